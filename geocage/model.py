@@ -1,0 +1,153 @@
+"""The plan: what the pipeline hands to export, report and verify.
+
+A :class:`Plan` holds every geometry in the projected work CRS (metres) with
+depths positive down; only :mod:`geocage.export` converts to EPSG:4326. The
+field names match the feature properties of ``plan.geojson`` in
+../shared/CONTRACT.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+from pyproj import CRS
+from shapely.geometry.base import BaseGeometry
+
+from geocage.errors import InputError
+
+__all__ = ["CageType", "Plan", "Sighting", "Sphere", "Station", "Transit"]
+
+CageType = str  # "containing" | "capturing"
+CAGE_TYPES = ("containing", "capturing")
+
+
+@dataclass(frozen=True, slots=True)
+class Sighting:
+    """One sighting of the entity: position in the work CRS, depth and time."""
+
+    x_m: float
+    y_m: float
+    depth_m: float
+    time: datetime
+    index: int = 0
+
+    def __post_init__(self) -> None:
+        if self.time.tzinfo is None:
+            msg = f"sighting {self.index} time {self.time} has no time zone; add 'Z'"
+            raise InputError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class Station:
+    """Where one vehicle's sensor disc is centred.
+
+    ``vehicle_xyz_m`` is where the vehicle itself holds (x_m, y_m, depth_m):
+    the station for a spherical sensor, a point ``cone_height_m`` off the
+    wall for a cone.
+    """
+
+    auv_id: int
+    x_m: float
+    y_m: float
+    depth_m: float
+    sensor_range_m: float
+    cage_type: CageType
+    eta_s: float | None = None
+    vehicle_xyz_m: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.cage_type not in CAGE_TYPES:
+            msg = f"station cage_type {self.cage_type!r}; use one of {CAGE_TYPES}"
+            raise InputError(msg)
+        if not self.sensor_range_m > 0:
+            msg = f"station sensor_range_m {self.sensor_range_m}; must be > 0"
+            raise InputError(msg)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Transit:
+    """A vehicle's route from its start to its station through water.
+
+    ``path_xyz_m`` is an (n, 3) array of (x_m, y_m, depth_m) vertices.
+    """
+
+    auv_id: int
+    path_xyz_m: np.ndarray
+    length_m: float
+    eta_s: float
+
+    def __post_init__(self) -> None:
+        if self.path_xyz_m.ndim != 2 or self.path_xyz_m.shape[1] != 3:
+            msg = f"transit {self.auv_id}: path must be (n, 3), got {self.path_xyz_m.shape}"
+            raise InputError(msg)
+
+
+@dataclass(frozen=True, slots=True)
+class Sphere:
+    """A capturing cage: a sphere of stations around a sighting."""
+
+    centre_x_m: float
+    centre_y_m: float
+    centre_depth_m: float
+    radius_m: float
+    time_to_capture_s: float | None = None
+
+    def equator_xy_m(self, vertex_count: int = 128) -> list[tuple[float, float]]:
+        """Closed ring of the sphere's horizontal great circle (x_m, y_m)."""
+        angles = np.linspace(0.0, 2.0 * math.pi, vertex_count + 1)
+        return [
+            (self.centre_x_m + self.radius_m * math.cos(a), self.centre_y_m + self.radius_m * math.sin(a))
+            for a in angles
+        ]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Plan:
+    """Everything one planning step produced, in the work CRS.
+
+    Attributes
+    ----------
+    crs : pyproj.CRS
+        The projected work CRS of every coordinate here.
+    cage_type : str
+        "containing" or "capturing".
+    sightings : tuple of Sighting
+    contaminated_area : shapely geometry
+        Where the entity may be when the cage closes ((Multi)Polygon).
+    contaminated_at_time : datetime
+    entity_speed_m_s : float
+    cage_lines : shapely (Multi)LineString
+        Surface trace of the containing wall, or the capture sphere's equator.
+    wall_area_m2, cage_length_m : float
+    stations, transits : tuples
+    sphere : Sphere or None
+        Set for a capturing cage.
+    summary : dict
+        The figures of ``summary.json`` (CONTRACT.md), JSON-ready.
+    """
+
+    crs: CRS
+    cage_type: CageType
+    sightings: tuple[Sighting, ...]
+    contaminated_area: BaseGeometry
+    contaminated_at_time: datetime
+    entity_speed_m_s: float
+    cage_lines: BaseGeometry
+    wall_area_m2: float
+    cage_length_m: float
+    stations: tuple[Station, ...] = ()
+    transits: tuple[Transit, ...] = ()
+    sphere: Sphere | None = None
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.cage_type not in CAGE_TYPES:
+            msg = f"plan cage_type {self.cage_type!r}; use one of {CAGE_TYPES}"
+            raise InputError(msg)
+        if not self.crs.is_projected:
+            msg = f"plan CRS {self.crs.to_string()} must be projected (metres)"
+            raise InputError(msg)
