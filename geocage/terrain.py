@@ -12,8 +12,11 @@ and ``transform * (col + 0.5, row + 0.5)`` its centre.
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from affine import Affine
@@ -21,7 +24,7 @@ from pyproj import CRS
 
 from geocage.errors import CRSError, InputError
 
-__all__ = ["Terrain", "make_terrain"]
+__all__ = ["Terrain", "make_terrain", "read_terrain", "sha256_file", "work_crs_for"]
 
 logger = logging.getLogger(__name__)
 
@@ -190,3 +193,328 @@ def make_terrain(
         cell_size_m=float(cell_size_m),
         source=source,
     )
+
+
+# --------------------------------------------------------------------------
+# Reading real terrain
+# --------------------------------------------------------------------------
+
+VALUES_CHOICES = ("auto", "elevation", "depth")
+NODATA_CHOICES = ("auto", "land", "unknown", "coastline")
+_AUTO_LAND_FRACTION = 0.95
+
+
+def sha256_file(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file (and of its shapefile sidecars' main file only)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def work_crs_for(lon_deg: float, lat_deg: float) -> CRS:
+    """The UTM zone of a point, or UPS beyond 84N / 80S (WGS 84)."""
+    if lat_deg > 84.0:
+        return CRS.from_epsg(32661)
+    if lat_deg < -80.0:
+        return CRS.from_epsg(32761)
+    zone = int(np.floor((lon_deg + 180.0) / 6.0)) % 60 + 1
+    return CRS.from_epsg((32600 if lat_deg >= 0 else 32700) + zone)
+
+
+def read_terrain(
+    bathymetry: str | os.PathLike[str],
+    coastline: str | os.PathLike[str] | None = None,
+    *,
+    values: str = "auto",
+    nodata: str = "auto",
+    work_crs: CRS | str | int | None = None,
+    window_lonlat: tuple[float, float, float, float] | None = None,
+) -> Terrain:
+    """Read a bathymetry raster (and optional coastline) into a metric :class:`Terrain`.
+
+    Parameters
+    ----------
+    bathymetry : path
+        Any raster GDAL reads (GeoTIFF, BAG, netCDF, ...), band 1.
+    coastline : path, optional
+        Land polygons or closed coastline lines in any CRS and any format
+        GDAL/OGR reads (shapefile, GeoPackage, GeoJSON). Burned in as land.
+    values : {"auto", "elevation", "depth"}
+        What the raster stores. "elevation": metres positive up (negative
+        below sea level). "depth": metres positive down. "auto" decides from
+        the band description / metadata, else from the value range (any
+        negative value means elevation), and logs the decision.
+    nodata : {"auto", "land", "unknown", "coastline"}
+        What a nodata cell means. "land": always land. "unknown": water of
+        unknown depth (the entity may escape through it, no wall rests on it).
+        "coastline": land where the coastline covers or touches the cell,
+        else unknown (a survey mask, as in the Firth of Lorn). "auto": with a
+        coastline, "land" if it covers at least 95 % of the nodata cells
+        (small mismatches along the shore are land), else "coastline";
+        without one, "land".
+    work_crs : CRS, optional
+        Projected metric CRS to compute in. Default: the raster's own CRS if
+        projected in metres, else the UTM zone of the raster's centre (UPS
+        beyond 84N / 80S).
+    window_lonlat : (west, south, east, north), optional
+        Read only this part of the raster (degrees, WGS 84).
+
+    Returns
+    -------
+    Terrain
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, no water, a coastline that does not
+        overlap the raster, a bad option value.
+    CRSError
+        The raster has no CRS, or ``work_crs`` is not projected in metres.
+    """
+    import rasterio
+    from rasterio.errors import RasterioError
+
+    path = Path(bathymetry)
+    _check_choice("terrain.values", values, VALUES_CHOICES)
+    _check_choice("terrain.nodata", nodata, NODATA_CHOICES)
+    if not path.is_file():
+        msg = f"bathymetry file {path} does not exist; check terrain.bathymetry"
+        raise InputError(msg)
+    try:
+        with rasterio.open(path) as ds:
+            src_crs, window = _source_crs_and_window(ds, path, window_lonlat)
+            band = ds.read(1, window=window, masked=True).astype("float64")
+            src_transform = ds.window_transform(window) if window is not None else ds.transform
+            hints = " ".join(
+                filter(None, [*(ds.descriptions or ()), *ds.tags().values(), *ds.tags(1).values()])
+            )
+            units = " ".join(u for u in (ds.units or ()) if u)
+    except RasterioError as exc:
+        msg = f"cannot read bathymetry {path}: {exc}; give a raster GDAL can open (GeoTIFF, BAG, netCDF)"
+        raise InputError(msg) from exc
+    raw = band.filled(np.nan)
+    raw[~np.isfinite(raw)] = np.nan
+    kind = _decide_values(values, raw, f"{hints} {units}", path)
+    depth = -raw if kind == "elevation" else raw
+    codes = _classify(depth, src_transform, src_crs, coastline, nodata, path)
+    target = _work_crs(work_crs, src_crs, src_transform, depth.shape, path)
+    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target)
+    water = codes == _WATER
+    if not water.any():
+        msg = f"{path} has no water cells (depth > 0); check terrain.values ({kind}) and the coastline"
+        raise InputError(msg)
+    land = codes == _LAND
+    unknown = codes == _UNKNOWN
+    depth = np.where(water, depth, np.where(land, 0.0, np.nan))
+    checksums = {"bathymetry": sha256_file(path)}
+    if coastline is not None:
+        checksums["coastline"] = sha256_file(coastline)
+    source = path.name if coastline is None else f"{path.name} + {Path(coastline).name}"
+    logger.info(
+        "terrain %s: %d x %d cells of %.1f m in %s; %d water, %d land, %d unknown",
+        source,
+        depth.shape[1],
+        depth.shape[0],
+        cell,
+        target.to_string(),
+        int(water.sum()),
+        int(land.sum()),
+        int(unknown.sum()),
+    )
+    return Terrain(
+        depth_m=depth,
+        water=water,
+        land=land,
+        unknown=unknown,
+        transform=transform,
+        crs=target,
+        cell_size_m=cell,
+        source=source,
+        checksums=checksums,
+    )
+
+
+_WATER, _LAND, _UNKNOWN, _OFFMAP = 1, 2, 3, 0
+
+
+def _check_choice(key: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        msg = f"{key} = {value!r} is not allowed; use one of {', '.join(choices)}"
+        raise InputError(msg)
+
+
+def _source_crs_and_window(ds, path: Path, window_lonlat):
+    from rasterio.warp import transform_bounds
+    from rasterio.windows import from_bounds
+
+    if ds.crs is None:
+        msg = f"{path} has no CRS; assign one first (e.g. gdal_edit.py -a_srs EPSG:32632 {path.name})"
+        raise CRSError(msg)
+    src_crs = CRS.from_user_input(ds.crs.to_wkt())
+    if window_lonlat is None:
+        return src_crs, None
+    bounds = transform_bounds("EPSG:4326", ds.crs, *window_lonlat)
+    window = from_bounds(*bounds, transform=ds.transform).round_offsets().round_lengths()
+    window = window.intersection(rasterio_full_window(ds))
+    return src_crs, window
+
+
+def rasterio_full_window(ds):
+    """The window covering the whole dataset."""
+    from rasterio.windows import Window
+
+    return Window(0, 0, ds.width, ds.height)
+
+
+def _decide_values(values: str, raw: np.ndarray, hints: str, path: Path) -> str:
+    if values != "auto":
+        return values
+    text = hints.lower()
+    finite = raw[np.isfinite(raw)]
+    if finite.size == 0:
+        msg = f"{path} holds only nodata; give a raster with depths"
+        raise InputError(msg)
+    if "elev" in text or "height" in text or "topo" in text:
+        decided, why = "elevation", "metadata says elevation"
+    elif "depth" in text:
+        decided, why = "depth", "metadata says depth"
+    elif finite.min() < 0:
+        decided, why = "elevation", f"values go below 0 (min {finite.min():.2f})"
+    else:
+        decided, why = "depth", f"all values are >= 0 (min {finite.min():.2f})"
+    logger.info("terrain values in %s: %s (%s); set terrain.values to override", path.name, decided, why)
+    return decided
+
+
+def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> np.ndarray:
+    """Codes per source cell: water, land or unknown (before reprojection)."""
+    nod = ~np.isfinite(depth)
+    codes = np.full(depth.shape, _WATER, dtype=np.uint8)
+    codes[np.isfinite(depth) & (depth <= 0)] = _LAND
+    if coastline is None:
+        codes[nod] = _UNKNOWN if nodata == "unknown" else _LAND
+        return codes
+    inside, touched = _burn_coastline(coastline, depth.shape, transform, crs, path)
+    codes[inside & ~nod] = _LAND
+    mode = nodata
+    if mode == "auto":
+        covered = float(touched[nod].mean()) if nod.any() else 1.0
+        mode = "land" if covered >= _AUTO_LAND_FRACTION else "coastline"
+        logger.info(
+            "nodata in %s: %.1f %% covered by the coastline -> %s; set terrain.nodata to override",
+            path.name,
+            100 * covered,
+            mode,
+        )
+    if mode == "land":
+        codes[nod] = _LAND
+    elif mode == "unknown":
+        codes[nod] = _UNKNOWN
+    else:
+        codes[nod] = np.where(touched[nod], _LAND, _UNKNOWN)
+    return codes
+
+
+def _burn_coastline(coastline, shape, transform, crs, raster_path: Path):
+    """Rasterize land polygons (or closed coastline lines): (centre-inside, touched) masks."""
+    import geopandas as gpd
+    import shapely
+    from rasterio import features
+
+    cpath = Path(coastline)
+    if not cpath.exists():
+        msg = f"coastline file {cpath} does not exist; check terrain.coastline or remove it"
+        raise InputError(msg)
+    try:
+        frame = gpd.read_file(cpath)
+    except Exception as exc:  # pyogrio raises several unrelated types
+        msg = f"cannot read coastline {cpath}: {exc}; give polygons in a format OGR reads"
+        raise InputError(msg) from exc
+    if frame.crs is None:
+        msg = f"coastline {cpath} has no CRS; add a .prj or save it with one"
+        raise CRSError(msg)
+    geoms = frame.to_crs(crs).geometry
+    geoms = geoms[~geoms.is_empty & geoms.notna()]
+    polys = [g for g in geoms if g.geom_type in ("Polygon", "MultiPolygon")]
+    lines = [g for g in geoms if g.geom_type in ("LineString", "MultiLineString", "LinearRing")]
+    if lines:
+        polys.extend(shapely.get_parts(shapely.polygonize(lines)))
+    rows, cols = shape
+    left, top = transform * (0, 0)
+    right, bottom = transform * (cols, rows)
+    frame_box = shapely.box(min(left, right), min(top, bottom), max(left, right), max(top, bottom))
+    polys = [p for p in polys if p.intersects(frame_box)]
+    if not polys:
+        msg = (
+            f"coastline {cpath} does not overlap {raster_path.name}; give a coastline of the same "
+            "area (it is reprojected, any CRS works)"
+        )
+        raise InputError(msg)
+    inside = features.rasterize(polys, out_shape=shape, transform=transform).astype(bool)
+    touched = features.rasterize(polys, out_shape=shape, transform=transform, all_touched=True).astype(bool)
+    return inside, touched
+
+
+def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:
+    if work_crs is not None:
+        target = CRS.from_user_input(work_crs)
+        if not target.is_projected or target.axis_info[0].unit_name not in ("metre", "meter"):
+            msg = f"work CRS {target.to_string()} must be projected in metres; use a UTM zone"
+            raise CRSError(msg)
+        return target
+    if src_crs.is_projected and src_crs.axis_info[0].unit_name in ("metre", "meter"):
+        return src_crs
+    if not src_crs.is_geographic:
+        msg = f"{path} CRS {src_crs.to_string()} is neither geographic nor metric; reproject it"
+        raise CRSError(msg)
+    from pyproj import Transformer
+
+    rows, cols = shape
+    x, y = transform * (cols / 2, rows / 2)
+    lon, lat = Transformer.from_crs(src_crs, 4326, always_xy=True).transform(x, y)
+    return work_crs_for(lon, lat)
+
+
+def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS):
+    """Reproject (nearest neighbour, square cells) unless already in the work CRS."""
+    if src_crs == target and abs(abs(transform.a) - abs(transform.e)) < 1e-6 * abs(transform.a):
+        return depth, codes, transform, float(abs(transform.a))
+    from rasterio.warp import Resampling, calculate_default_transform, reproject
+
+    rows, cols = depth.shape
+    left, top = transform * (0, 0)
+    right, bottom = transform * (cols, rows)
+    dst_transform, width, height = calculate_default_transform(
+        src_crs.to_wkt(), target.to_wkt(), cols, rows, left=left, bottom=bottom, right=right, top=top
+    )
+    cell = float(min(abs(dst_transform.a), abs(dst_transform.e)))
+    dst_transform, width, height = calculate_default_transform(
+        src_crs.to_wkt(),
+        target.to_wkt(),
+        cols,
+        rows,
+        left=left,
+        bottom=bottom,
+        right=right,
+        top=top,
+        resolution=(cell, cell),
+    )
+    out_depth = np.full((height, width), np.nan)
+    out_codes = np.full((height, width), _OFFMAP, dtype=np.uint8)
+    common = {
+        "src_transform": transform,
+        "src_crs": src_crs.to_wkt(),
+        "dst_transform": dst_transform,
+        "dst_crs": target.to_wkt(),
+        "resampling": Resampling.nearest,
+    }
+    reproject(
+        np.where(np.isfinite(depth), depth, -1e9), out_depth, src_nodata=-1e9, dst_nodata=np.nan, **common
+    )
+    reproject(codes, out_codes, src_nodata=_OFFMAP, dst_nodata=_OFFMAP, **common)
+    out_codes[out_codes == _OFFMAP] = _UNKNOWN  # beyond the source frame: off the map
+    out_codes[(out_codes == _WATER) & ~(out_depth > 0)] = _UNKNOWN
+    logger.info("reprojected %s -> %s at %.1f m cells", src_crs.to_string(), target.to_string(), cell)
+    return out_depth, out_codes, dst_transform, cell
