@@ -6,8 +6,8 @@ and the cells whose content is unknown (nodata outside a survey mask). The
 sign convention of the source raster is resolved here, once, and nowhere else.
 
 Grid conventions (the same as rasterio's): ``depth_m[row, col]``, row 0 is the
-northern edge, ``transform * (col, row)`` is the north-west corner of a cell
-and ``transform * (col + 0.5, row + 0.5)`` its centre.
+northern edge, ``transform @ (col, row)`` is the north-west corner of a cell
+and ``transform @ (col + 0.5, row + 0.5)`` its centre.
 """
 
 from __future__ import annotations
@@ -96,15 +96,15 @@ class Terrain:
     def bounds(self) -> tuple[float, float, float, float]:
         """(left, bottom, right, top) in the work CRS, metres."""
         rows, cols = self.shape
-        left, top = self.transform * (0, 0)
-        right, bottom = self.transform * (cols, rows)
+        left, top = self.transform @ (0, 0)
+        right, bottom = self.transform @ (cols, rows)
         return (min(left, right), min(bottom, top), max(left, right), max(bottom, top))
 
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """Return (x_m, y_m) arrays of every cell centre, each of grid shape."""
         rows, cols = self.shape
         c, r = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
-        x, y = self.transform * (c, r)
+        x, y = self.transform @ (c, r)
         return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
 
     def rowcol(self, x_m: float, y_m: float) -> tuple[int, int]:
@@ -112,7 +112,7 @@ class Terrain:
 
         The result may lie outside the grid; check with :meth:`contains`.
         """
-        col, row = ~self.transform * (x_m, y_m)
+        col, row = ~self.transform @ (x_m, y_m)
         return int(np.floor(row)), int(np.floor(col))
 
     def contains(self, row: int, col: int) -> bool:
@@ -129,7 +129,7 @@ class Terrain:
         """
         x = np.atleast_1d(np.asarray(x_m, dtype=float))
         y = np.atleast_1d(np.asarray(y_m, dtype=float))
-        col, row = ~self.transform * (x, y)
+        col, row = ~self.transform @ (x, y)
         fc = np.asarray(col, dtype=float) - 0.5
         fr = np.asarray(row, dtype=float) - 0.5
         rows, cols = self.shape
@@ -140,12 +140,19 @@ class Terrain:
         r1 = np.clip(r0 + 1, 0, rows - 1)
         tc = np.clip(fc - c0, 0.0, 1.0)
         tr = np.clip(fr - r0, 0.0, 1.0)
-        top = grid[r0, c0] * (1 - tc) + grid[r0, c1] * tc
-        bottom = grid[r1, c0] * (1 - tc) + grid[r1, c1] * tc
-        out = top * (1 - tr) + bottom * tr
+        top = _lerp(grid[r0, c0], grid[r0, c1], tc)
+        bottom = _lerp(grid[r1, c0], grid[r1, c1], tc)
+        out = _lerp(top, bottom, tr)
         outside = (fc < -0.5) | (fr < -0.5) | (fc > cols - 0.5) | (fr > rows - 0.5)
         out[outside] = np.nan
         return out
+
+
+def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Linear interpolation that ignores an end with zero weight (so NaN there does not leak)."""
+    with np.errstate(invalid="ignore"):
+        mixed = a * (1.0 - t) + b * t
+    return np.where(t <= 0.0, a, np.where(t >= 1.0, b, mixed))
 
 
 def make_terrain(
@@ -442,8 +449,8 @@ def _burn_coastline(coastline, shape, transform, crs, raster_path: Path):
     if lines:
         polys.extend(shapely.get_parts(shapely.polygonize(lines)))
     rows, cols = shape
-    left, top = transform * (0, 0)
-    right, bottom = transform * (cols, rows)
+    left, top = transform @ (0, 0)
+    right, bottom = transform @ (cols, rows)
     frame_box = shapely.box(min(left, right), min(top, bottom), max(left, right), max(top, bottom))
     polys = [p for p in polys if p.intersects(frame_box)]
     if not polys:
@@ -472,7 +479,7 @@ def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:
     from pyproj import Transformer
 
     rows, cols = shape
-    x, y = transform * (cols / 2, rows / 2)
+    x, y = transform @ (cols / 2, rows / 2)
     lon, lat = Transformer.from_crs(src_crs, 4326, always_xy=True).transform(x, y)
     return work_crs_for(lon, lat)
 
@@ -484,8 +491,8 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS):
     from rasterio.warp import Resampling, calculate_default_transform, reproject
 
     rows, cols = depth.shape
-    left, top = transform * (0, 0)
-    right, bottom = transform * (cols, rows)
+    left, top = transform @ (0, 0)
+    right, bottom = transform @ (cols, rows)
     dst_transform, width, height = calculate_default_transform(
         src_crs.to_wkt(), target.to_wkt(), cols, rows, left=left, bottom=bottom, right=right, top=top
     )

@@ -1,0 +1,84 @@
+# geocage pipeline. `make demo` and `make test` create their own environment.
+SHELL := /bin/bash
+.DELETE_ON_ERROR:
+.SUFFIXES:
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+GEOCAGE := $(BIN)/geocage
+OUT    := out
+SHARED := ../shared/data
+
+REGIONS := kattegat firth_of_lorn medes sandy_strait
+CONFIGS := sample $(REGIONS)
+
+.PHONY: help venv demo test lint all survey bench clean $(CONFIGS)
+
+help:
+	@echo "make demo    - plan and simulate on the embedded Salish Sea sample (out/sample/)"
+	@echo "make test    - lint and run the whole test suite"
+	@echo "make all     - plan every pipelines/*.toml scenario into out/<name>/"
+	@echo "make survey BATHY=x.tif COAST=land.shp CONFIG=pipelines/x.toml [NAME=x]"
+	@echo "make bench   - run the benchmarks in bench/"
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $@
+
+venv: $(STAMP)
+
+# The embedded sample survey, built from data that installed packages ship.
+$(OUT)/sample-data/salish_sea.tif: $(STAMP)
+	$(GEOCAGE) sample --out $(OUT)/sample-data --overwrite
+
+$(OUT)/sample/plan.geojson: pipelines/sample.toml $(OUT)/sample-data/salish_sea.tif $(STAMP)
+	$(GEOCAGE) plan $< --out $(@D) --overwrite
+
+$(OUT)/sample-sim/timeline.json: pipelines/sample.toml $(OUT)/sample-data/salish_sea.tif $(STAMP)
+	$(GEOCAGE) simulate $< --out $(@D) --seed 1 --overwrite
+
+demo: $(OUT)/sample/plan.geojson $(OUT)/sample-sim/timeline.json
+	$(GEOCAGE) verify $(OUT)/sample
+	@echo
+	@echo "Outputs: $(OUT)/sample/ (report.html, plan.geojson, plan.kml, mission.plan, routes.gpx, summary.json)"
+	@echo "Simulation: $(OUT)/sample-sim/timeline.json"
+
+lint: $(STAMP)
+	$(BIN)/ruff check geocage tests bench
+	$(BIN)/ruff format --check geocage tests bench
+
+test: lint
+	$(BIN)/python -m pytest -q
+
+# One target per region config; each plan depends on its config and its inputs.
+$(OUT)/kattegat/plan.geojson: pipelines/kattegat.toml $(SHARED)/kattegat_danish_straits/bathymetry.tif $(SHARED)/kattegat_danish_straits/land.shp $(STAMP)
+	$(GEOCAGE) plan $< --out $(@D) --overwrite
+$(OUT)/firth_of_lorn/plan.geojson: pipelines/firth_of_lorn.toml $(SHARED)/firth_of_lorn_scotland/bathymetry.tif $(SHARED)/firth_of_lorn_scotland/land.shp $(STAMP)
+	$(GEOCAGE) plan $< --out $(@D) --overwrite
+$(OUT)/medes/plan.geojson: pipelines/medes.toml $(SHARED)/medes_islands_catalonia/bathymetry.tif $(SHARED)/medes_islands_catalonia/land_from_raster_mask.shp $(STAMP)
+	$(GEOCAGE) plan $< --out $(@D) --overwrite
+$(OUT)/sandy_strait/plan.geojson: pipelines/sandy_strait.toml $(SHARED)/sandy_strait_queensland/bathymetry.tif $(SHARED)/sandy_strait_queensland/land.shp $(STAMP)
+	$(GEOCAGE) plan $< --out $(@D) --overwrite
+
+$(CONFIGS): %: $(OUT)/%/plan.geojson
+
+all: $(addprefix $(OUT)/,$(addsuffix /plan.geojson,$(CONFIGS)))
+
+# Any survey: make survey BATHY=path.tif COAST=land.shp CONFIG=pipelines/x.toml
+NAME ?= survey
+survey: $(STAMP)
+	@test -n "$(BATHY)" -a -n "$(CONFIG)" || { echo "usage: make survey BATHY=x.tif [COAST=land.shp] CONFIG=x.toml [NAME=x]"; exit 2; }
+	$(GEOCAGE) plan $(CONFIG) --out $(OUT)/$(NAME) --overwrite \
+	  --set terrain.bathymetry='"$(abspath $(BATHY))"' \
+	  $(if $(COAST),--set terrain.coastline='"$(abspath $(COAST))"')
+
+bench: $(STAMP)
+	$(BIN)/pip install --quiet -e '.[bench]'
+	for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(OUT)

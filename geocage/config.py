@@ -1,0 +1,418 @@
+"""Scenario configuration: pipelines/*.toml -> frozen dataclasses.
+
+The file format is fixed by ../shared/CONTRACT.md. Every error names the file
+and the key path (``entity.sightings[1].lat``) and says how to fix it. Paths
+in ``[terrain]`` are relative to the config file. ``--set key=value`` on the
+command line overrides any scalar (the value is parsed as TOML, so
+``--set sensor.range_m=200`` is a number and ``--set sensor.shape=cone`` a
+string).
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from geocage.errors import InputError
+
+__all__ = [
+    "CageConfig",
+    "CaptureConfig",
+    "EntityConfig",
+    "FleetConfig",
+    "Point",
+    "ScenarioConfig",
+    "SensorConfig",
+    "SightingConfig",
+    "SimulationConfig",
+    "TerrainConfig",
+    "apply_overrides",
+    "load_config",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class Point:
+    """A position in WGS 84 with a depth (m, positive down)."""
+
+    lon: float
+    lat: float
+    depth_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SightingConfig:
+    """A sighting: where and when the entity was seen."""
+
+    lon: float
+    lat: float
+    depth_m: float
+    time: datetime
+
+
+@dataclass(frozen=True, slots=True)
+class TerrainConfig:
+    """``[terrain]``: input rasters and how to read them."""
+
+    bathymetry: Path
+    coastline: Path | None = None
+    values: str = "auto"
+    nodata: str = "auto"
+    work_crs: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class EntityConfig:
+    """``[entity]``: sightings (time-ordered) and the entity's top speed."""
+
+    sightings: tuple[SightingConfig, ...]
+    speed_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class FleetConfig:
+    """``[fleet]``: vehicle starts, speed and when they leave."""
+
+    speed_m_s: float
+    starts: tuple[Point, ...]
+    deploy_time: datetime
+
+
+@dataclass(frozen=True, slots=True)
+class SensorConfig:
+    """``[sensor]``: the sensing volume; its disc of radius range_m builds the cage."""
+
+    shape: str = "sphere"
+    range_m: float = 150.0
+    cone_height_m: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CageConfig:
+    """``[cage]`` (optional): how the containing cage is computed."""
+
+    neighbourhood: int = 16
+    spread: str = "water"
+    margin_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class CaptureConfig:
+    """``[capture]`` (optional): how the capturing sphere is built."""
+
+    points: str = "thomson"
+    rule: str = "exact"
+
+
+@dataclass(frozen=True, slots=True)
+class SimulationConfig:
+    """``[simulate]`` (optional): the time-stepped run."""
+
+    duration_s: float = 6 * 3600.0
+    step_s: float = 30.0
+    entity_model: str = "random_walk"
+    detection_probability: float = 0.2
+    runs: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioConfig:
+    """One scenario, as read from a pipelines/*.toml file."""
+
+    path: Path
+    terrain: TerrainConfig
+    entity: EntityConfig
+    fleet: FleetConfig
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    cage: CageConfig = field(default_factory=CageConfig)
+    capture: CaptureConfig = field(default_factory=CaptureConfig)
+    simulate: SimulationConfig = field(default_factory=SimulationConfig)
+    name: str = ""
+
+
+_SECTIONS: dict[str, set[str]] = {
+    "terrain": {"bathymetry", "coastline", "values", "nodata", "work_crs"},
+    "entity": {"sightings", "speed_m_s"},
+    "fleet": {"speed_m_s", "starts", "deploy_time"},
+    "sensor": {"shape", "range_m", "cone_height_m"},
+    "cage": {"neighbourhood", "spread", "margin_s"},
+    "capture": {"points", "rule"},
+    "simulate": {"duration_s", "step_s", "entity_model", "detection_probability", "runs"},
+}
+_REQUIRED = ("terrain", "entity", "fleet")
+_TOP_LEVEL = {"name", "description"}
+
+
+class _Reader:
+    """Typed access to a parsed TOML table with key paths in every error."""
+
+    def __init__(self, source: Path) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str, fix: str) -> InputError:
+        return InputError(f"{self.source}: {key} {problem}; {fix}")
+
+    def number(
+        self, table: dict, key: str, path: str, *, default: Any = None, positive: bool = True
+    ) -> float:
+        if key not in table:
+            if default is None:
+                raise self.fail(f"{path}.{key}", "is missing", "add it")
+            return default
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(f"{path}.{key}", f"= {value!r} is not a number", "give a number")
+        if positive and not value > 0:
+            raise self.fail(f"{path}.{key}", f"= {value} must be > 0", "give a positive value")
+        return float(value)
+
+    def text(
+        self,
+        table: dict,
+        key: str,
+        path: str,
+        *,
+        choices: tuple[str, ...] | None = None,
+        default: str | None = None,
+    ) -> str:
+        value = table.get(key, default)
+        if value is None:
+            raise self.fail(f"{path}.{key}", "is missing", "add it")
+        if not isinstance(value, str):
+            raise self.fail(f"{path}.{key}", f"= {value!r} is not a string", "quote it")
+        if choices and value not in choices:
+            raise self.fail(
+                f"{path}.{key}", f"= {value!r} is not allowed", f"use one of {', '.join(choices)}"
+            )
+        return value
+
+    def time(self, table: dict, key: str, path: str) -> datetime:
+        value = table.get(key)
+        if value is None:
+            raise self.fail(f"{path}.{key}", "is missing", 'add an ISO time like "2026-06-01T08:00:00Z"')
+        if isinstance(value, str):
+            try:
+                value = datetime.fromisoformat(value.replace("Z", "+00:00"))
+            except ValueError as exc:
+                raise self.fail(
+                    f"{path}.{key}",
+                    f"= {value!r} is not an ISO-8601 time",
+                    'write it like "2026-06-01T08:00:00Z"',
+                ) from exc
+        if not isinstance(value, datetime):
+            raise self.fail(f"{path}.{key}", f"= {value!r} is not a time", 'write "2026-06-01T08:00:00Z"')
+        if value.tzinfo is None:
+            raise self.fail(f"{path}.{key}", f"= {value.isoformat()} has no time zone", "append Z for UTC")
+        return value
+
+    def point(self, table: Any, path: str, *, need_time: bool = False) -> dict[str, Any]:
+        if not isinstance(table, dict):
+            raise self.fail(path, f"= {table!r} is not a table", "write { lon = ..., lat = ... }")
+        allowed = {"lon", "lat", "depth_m"} | ({"time"} if need_time else set())
+        self.no_unknown(table, allowed, path)
+        lon = self.number(table, "lon", path, positive=False)
+        lat = self.number(table, "lat", path, positive=False)
+        if not -180.0 <= lon <= 360.0 or not -90.0 <= lat <= 90.0:
+            raise self.fail(path, f"({lon}, {lat}) is not a lon/lat position", "give degrees, WGS 84")
+        depth = self.number(table, "depth_m", path, default=0.0, positive=False)
+        if depth < 0:
+            raise self.fail(f"{path}.depth_m", f"= {depth} is negative", "give depth positive down")
+        out: dict[str, Any] = {"lon": lon, "lat": lat, "depth_m": depth}
+        if need_time:
+            out["time"] = self.time(table, "time", path)
+        return out
+
+    def no_unknown(self, table: dict, allowed: set[str], path: str) -> None:
+        for key in table:
+            if key not in allowed:
+                where = f"{path}.{key}" if path else key
+                raise self.fail(where, "is not a known key", f"use one of {', '.join(sorted(allowed))}")
+
+
+def load_config(path: str | Path, *, overrides: list[str] | tuple[str, ...] = ()) -> ScenarioConfig:
+    """Read and validate a scenario TOML file.
+
+    Parameters
+    ----------
+    path : path
+        The pipelines/*.toml file.
+    overrides : list of "key.path=value"
+        Command-line overrides (``--set``), applied before validation.
+
+    Raises
+    ------
+    InputError
+        A missing file, bad TOML, an unknown key, a wrong type or value;
+        the message names the file and the key path.
+    """
+    source = Path(path)
+    if not source.is_file():
+        msg = f"config file {source} does not exist; give a pipelines/*.toml file"
+        raise InputError(msg)
+    try:
+        raw = tomllib.loads(source.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        msg = f"{source}: not valid TOML ({exc}); fix the syntax"
+        raise InputError(msg) from exc
+    raw = apply_overrides(raw, overrides, source)
+    return _parse(raw, source)
+
+
+def apply_overrides(
+    raw: dict[str, Any], overrides: list[str] | tuple[str, ...], source: Path
+) -> dict[str, Any]:
+    """Return a copy of ``raw`` with ``key.path=value`` overrides applied."""
+    out = copy.deepcopy(raw)
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            msg = f"--set {item!r} is not key=value; write e.g. --set entity.speed_m_s=1.2"
+            raise InputError(msg)
+        try:
+            value = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text
+        parts = key.strip().split(".")
+        table = out
+        for part in parts[:-1]:
+            table = table.setdefault(part, {})
+            if not isinstance(table, dict):
+                msg = f"--set {key}: {part} is not a table in {source}"
+                raise InputError(msg)
+        table[parts[-1]] = value
+    return out
+
+
+def _parse(raw: dict[str, Any], source: Path) -> ScenarioConfig:
+    r = _Reader(source)
+    r.no_unknown(raw, set(_SECTIONS) | _TOP_LEVEL, "")
+    for name in _REQUIRED:
+        if not isinstance(raw.get(name), dict):
+            raise r.fail(f"[{name}]", "is missing", f"add a [{name}] table (see pipelines/sample.toml)")
+    for name, keys in _SECTIONS.items():
+        section = raw.get(name, {})
+        if not isinstance(section, dict):
+            raise r.fail(name, "is not a table", f"write [{name}]")
+        r.no_unknown(section, keys, name)
+    return ScenarioConfig(
+        path=source,
+        name=str(raw.get("name", source.stem)),
+        terrain=_terrain(r, raw["terrain"], source),
+        entity=_entity(r, raw["entity"]),
+        fleet=_fleet(r, raw["fleet"]),
+        sensor=_sensor(r, raw.get("sensor", {})),
+        cage=_cage(r, raw.get("cage", {})),
+        capture=CaptureConfig(
+            points=r.text(
+                raw.get("capture", {}),
+                "points",
+                "capture",
+                choices=("thomson", "covering"),
+                default="thomson",
+            ),
+            rule=r.text(
+                raw.get("capture", {}), "rule", "capture", choices=("exact", "paper"), default="exact"
+            ),
+        ),
+        simulate=_simulate(r, raw.get("simulate", {})),
+    )
+
+
+def _resolve(r: _Reader, table: dict, key: str, base: Path) -> Path:
+    text = r.text(table, key, "terrain")
+    p = Path(text).expanduser()
+    p = p if p.is_absolute() else (base / p)
+    if not p.exists():
+        raise r.fail(
+            f"terrain.{key}", f"= {text!r}: {p} does not exist", "give a path relative to the config"
+        )
+    return p.resolve()
+
+
+def _terrain(r: _Reader, t: dict, source: Path) -> TerrainConfig:
+    base = source.parent
+    return TerrainConfig(
+        bathymetry=_resolve(r, t, "bathymetry", base),
+        coastline=_resolve(r, t, "coastline", base) if "coastline" in t else None,
+        values=r.text(t, "values", "terrain", choices=("auto", "elevation", "depth"), default="auto"),
+        nodata=r.text(
+            t, "nodata", "terrain", choices=("auto", "land", "unknown", "coastline"), default="auto"
+        ),
+        work_crs=r.text(t, "work_crs", "terrain") if "work_crs" in t else None,
+    )
+
+
+def _entity(r: _Reader, e: dict) -> EntityConfig:
+    items = e.get("sightings")
+    if not isinstance(items, list) or not items:
+        raise r.fail(
+            "entity.sightings", "is missing or empty", "give at least one { lon, lat, depth_m, time }"
+        )
+    sightings = tuple(
+        SightingConfig(**r.point(s, f"entity.sightings[{i}]", need_time=True)) for i, s in enumerate(items)
+    )
+    for i in range(1, len(sightings)):
+        if sightings[i].time <= sightings[i - 1].time:
+            raise r.fail(
+                f"entity.sightings[{i}].time",
+                f"= {sightings[i].time.isoformat()} is not after the previous sighting",
+                "list sightings in time order",
+            )
+    return EntityConfig(sightings=sightings, speed_m_s=r.number(e, "speed_m_s", "entity"))
+
+
+def _fleet(r: _Reader, f: dict) -> FleetConfig:
+    items = f.get("starts")
+    if not isinstance(items, list) or not items:
+        raise r.fail("fleet.starts", "is missing or empty", "give one { lon, lat, depth_m } per vehicle")
+    starts = tuple(Point(**r.point(s, f"fleet.starts[{i}]")) for i, s in enumerate(items))
+    return FleetConfig(
+        speed_m_s=r.number(f, "speed_m_s", "fleet"),
+        starts=starts,
+        deploy_time=r.time(f, "deploy_time", "fleet"),
+    )
+
+
+def _sensor(r: _Reader, s: dict) -> SensorConfig:
+    shape = r.text(s, "shape", "sensor", choices=("sphere", "cone"), default="sphere")
+    cone = r.number(s, "cone_height_m", "sensor") if shape == "cone" else None
+    return SensorConfig(
+        shape=shape, range_m=r.number(s, "range_m", "sensor", default=150.0), cone_height_m=cone
+    )
+
+
+def _cage(r: _Reader, c: dict) -> CageConfig:
+    n = c.get("neighbourhood", 16)
+    if n not in (4, 8, 16):
+        raise r.fail("cage.neighbourhood", f"= {n!r} is not allowed", "use 4 (the paper's), 8 or 16")
+    return CageConfig(
+        neighbourhood=int(n),
+        spread=r.text(c, "spread", "cage", choices=("water", "euclidean"), default="water"),
+        margin_s=r.number(c, "margin_s", "cage", default=0.0, positive=False),
+    )
+
+
+def _simulate(r: _Reader, s: dict) -> SimulationConfig:
+    p = r.number(s, "detection_probability", "simulate", default=0.2, positive=False)
+    if not 0.0 <= p <= 1.0:
+        raise r.fail("simulate.detection_probability", f"= {p} is not in [0, 1]", "give a probability")
+    runs = s.get("runs", 1)
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
+        raise r.fail("simulate.runs", f"= {runs!r} is not a positive integer", "give e.g. 100")
+    return SimulationConfig(
+        duration_s=r.number(s, "duration_s", "simulate", default=6 * 3600.0),
+        step_s=r.number(s, "step_s", "simulate", default=30.0),
+        entity_model=r.text(
+            s,
+            "entity_model",
+            "simulate",
+            choices=("random_walk", "straight", "adversary"),
+            default="random_walk",
+        ),
+        detection_probability=p,
+        runs=runs,
+    )
