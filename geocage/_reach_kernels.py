@@ -1,0 +1,209 @@
+"""Grid graphs and line-of-sight kernels for :mod:`geocage.reach`.
+
+Two 16-neighbour graphs are built here, both as symmetric
+``scipy.sparse.csr_array`` with edge weights in cells (multiply by the cell
+size for metres):
+
+* the *corner lattice* (nodes at cell corners) used for the entity's arrival
+  field: a move is an edge when its straight segment lies in the union of the
+  closed passable cells (see :func:`geocage.reach.entity_arrival_s` for why
+  this gives a provable lower bound);
+* the *centre graph* (nodes at cell centres) used for vehicle transit: a move
+  is an edge when its segment touches no cell that is not known water, not
+  even at a corner.
+
+Coordinates in this module are fractional (row, col) grid units: the cell
+``(r, c)`` is the square ``[r, r + 1] x [c, c + 1]`` and its centre is
+``(r + 0.5, c + 0.5)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import sparse
+
+# Worst ratio of the shortest 16-neighbour path to the straight line: the
+# widest angle between neighbouring moves is atan(1/2) (between (1, 0) and
+# (2, 1)), and a path made of two moves of directions u, v that span the angle
+# theta is at most 1 / cos(theta / 2) times the straight line.
+GRID_FACTOR_16 = 1.0 / math.cos(math.atan(0.5) / 2.0)
+
+# (d_row, d_col, clauses) for the corner lattice. The node (i, j) is the
+# north-west corner of cell (i, j). Each clause is a tuple of cell offsets of
+# which at least one must be passable; all clauses must hold. A move along a
+# cell edge needs one of the two cells beside it; a diagonal or knight move
+# needs every cell whose interior it crosses.
+_CORNER_MOVES: tuple[tuple[int, int, tuple[tuple[tuple[int, int], ...], ...]], ...] = (
+    (0, 1, (((-1, 0), (0, 0)),)),
+    (1, 0, (((0, -1), (0, 0)),)),
+    (1, 1, (((0, 0),),)),
+    (1, -1, (((0, -1),),)),
+    (1, 2, (((0, 0),), ((0, 1),))),
+    (1, -2, (((0, -1),), ((0, -2),))),
+    (2, 1, (((0, 0),), ((1, 0),))),
+    (2, -1, (((0, -1),), ((1, -1),))),
+)
+
+# (d_row, d_col, cells) for the centre graph: every cell the closed segment
+# between the two centres touches (including cells met only at a corner).
+_CENTRE_MOVES: tuple[tuple[int, int, tuple[tuple[int, int], ...]], ...] = (
+    (0, 1, ((0, 0), (0, 1))),
+    (1, 0, ((0, 0), (1, 0))),
+    (1, 1, ((0, 0), (0, 1), (1, 0), (1, 1))),
+    (1, -1, ((0, 0), (0, -1), (1, 0), (1, -1))),
+    (1, 2, ((0, 0), (0, 1), (1, 1), (1, 2))),
+    (1, -2, ((0, 0), (0, -1), (1, -1), (1, -2))),
+    (2, 1, ((0, 0), (1, 0), (1, 1), (2, 1))),
+    (2, -1, ((0, 0), (1, 0), (1, -1), (2, -1))),
+)
+
+_PAD = 2
+
+
+def _shifted(padded: np.ndarray, d_row: int, d_col: int, shape: tuple[int, int]) -> np.ndarray:
+    """``mask[i + d_row, j + d_col]`` over a node grid of ``shape`` (False outside)."""
+    r0, c0 = _PAD + d_row, _PAD + d_col
+    return padded[r0 : r0 + shape[0], c0 : c0 + shape[1]]
+
+
+def _assemble(node_shape: tuple[int, int], edges: list[tuple[int, int, np.ndarray]]) -> sparse.csr_array:
+    """Symmetric CSR graph from per-move boolean masks of valid source nodes.
+
+    The CSR arrays are written directly (rows in node order, columns sorted),
+    which is several times faster than going through COO for millions of
+    edges.
+    """
+    n_rows, n_cols = node_shape
+    slots = []  # (flat offset, weight, valid mask over nodes)
+    for d_row, d_col, ok in edges:
+        fwd = ok.copy()
+        # the far end must be a node too
+        if d_row > 0:
+            fwd[n_rows - d_row :, :] = False
+        if d_col > 0:
+            fwd[:, n_cols - d_col :] = False
+        elif d_col < 0:
+            fwd[:, :-d_col] = False
+        # the reverse move is valid at v when the forward one is at v - (d_row, d_col)
+        rev = np.zeros_like(fwd)
+        rev[d_row:, max(d_col, 0) : n_cols + min(d_col, 0)] = fwd[
+            : n_rows - d_row, max(-d_col, 0) : n_cols - max(d_col, 0)
+        ]
+        weight = math.hypot(d_row, d_col)
+        slots.append((d_row * n_cols + d_col, weight, fwd.ravel()))
+        slots.append((-(d_row * n_cols + d_col), weight, rev.ravel()))
+    slots.sort(key=lambda s: s[0])
+    n = n_rows * n_cols
+    valid = np.stack([s[2] for s in slots], axis=1)
+    offsets = np.array([s[0] for s in slots], dtype=np.int64)
+    weights = np.array([s[1] for s in slots])
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(valid.sum(axis=1), out=indptr[1:])
+    node, slot = np.nonzero(valid)
+    indices = (node + offsets[slot]).astype(np.int32)
+    return sparse.csr_array((weights[slot], indices, indptr.astype(np.int32)), shape=(n, n))
+
+
+def corner_lattice_graph(passable: np.ndarray) -> sparse.csr_array:
+    """16-neighbour graph on the ``(rows + 1) x (cols + 1)`` cell corners of ``passable``.
+
+    An edge joins two corners when the straight segment between them lies in
+    the union of the closed passable cells (weights in cell units).
+    """
+    rows, cols = passable.shape
+    padded = np.pad(passable, _PAD, constant_values=False)
+    node_shape = (rows + 1, cols + 1)
+    edges = []
+    for d_row, d_col, clauses in _CORNER_MOVES:
+        ok = np.ones(node_shape, dtype=bool)
+        for clause in clauses:
+            any_cell = np.zeros(node_shape, dtype=bool)
+            for a, b in clause:
+                any_cell |= _shifted(padded, a, b, node_shape)
+            ok &= any_cell
+        edges.append((d_row, d_col, ok))
+    return _assemble(node_shape, edges)
+
+
+def centre_graph(water: np.ndarray) -> sparse.csr_array:
+    """16-neighbour graph on the cell centres of ``water`` (weights in cell units).
+
+    An edge joins two water cells when every cell the segment between their
+    centres touches, corners included, is water.
+    """
+    padded = np.pad(water, _PAD, constant_values=False)
+    shape = water.shape
+    edges = []
+    for d_row, d_col, cells in _CENTRE_MOVES:
+        ok = np.ones(shape, dtype=bool)
+        for a, b in cells:
+            ok &= _shifted(padded, a, b, shape)
+        edges.append((d_row, d_col, ok))
+    return _assemble(shape, edges)
+
+
+def segment_clear(water: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray, eps: float = 1e-9) -> bool:
+    """True if the closed segment a-b (fractional row, col) touches only water cells.
+
+    Every cell the segment meets is found exactly: between two consecutive
+    crossings of grid lines the segment stays in one cell, and at a crossing
+    it touches the cells of a tiny box around the crossing point (two cells
+    on an edge, four at a corner). Points outside the grid are not water.
+    """
+    a = np.asarray(a_rc, dtype=float)
+    b = np.asarray(b_rc, dtype=float)
+    d = b - a
+    ts = [np.array([0.0, 1.0])]
+    for k in range(2):
+        if d[k] != 0.0:
+            lo, hi = sorted((a[k], b[k]))
+            lines = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=float)
+            ts.append((lines - a[k]) / d[k])
+    t = np.concatenate(ts)
+    t = t[(t >= 0.0) & (t <= 1.0)]
+    pts = a[None, :] + t[:, None] * d[None, :]
+    rows, cols = water.shape
+    for dr in (-eps, eps):
+        for dc in (-eps, eps):
+            r = np.floor(pts[:, 0] + dr).astype(np.int64)
+            c = np.floor(pts[:, 1] + dc).astype(np.int64)
+            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+            if not inside.all() or not water[r, c].all():
+                return False
+    return True
+
+
+def simplify_path(water: np.ndarray, path_rc: np.ndarray) -> np.ndarray:
+    """Shorten a polyline by keeping straight segments that touch only water.
+
+    Greedy string pulling: from each kept vertex, jump to the farthest later
+    vertex in direct line of sight, found by doubling then bisection (line of
+    sight along a grid path is nearly monotone; every kept segment is checked
+    exactly with :func:`segment_clear`, so the result is always valid).
+    """
+    n = len(path_rc)
+    if n <= 2:
+        return path_rc.copy()
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        step, best = 1, i + 1
+        while i + step * 2 < n and segment_clear(water, path_rc[i], path_rc[i + step * 2]):
+            step *= 2
+            best = i + step
+        hi = min(n - 1, i + step * 2)
+        if hi > best and segment_clear(water, path_rc[i], path_rc[hi]):
+            best = hi
+        lo = best
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if segment_clear(water, path_rc[i], path_rc[mid]):
+                lo = mid
+            else:
+                hi = mid
+        best = lo
+        keep.append(best)
+        i = best
+    return path_rc[keep]

@@ -1,0 +1,505 @@
+"""Arrival-time fields through water: the entity's spread and the vehicles' transit.
+
+Two questions about time on a :class:`~geocage.terrain.Terrain`:
+
+* :func:`entity_arrival_s` -- when could the entity first be in each cell?
+  Its level set at ``t`` is the contaminated set of the paper (Definition 1),
+  bounded by the sphere of radius ``v_e t`` and by land. The field is a
+  *lower bound* of the true earliest arrival, so the contaminated set it
+  gives is never smaller than the truth (:func:`contaminated_mask`,
+  :func:`contaminated_polygon`).
+* :func:`transit_routes` -- how long does each vehicle take to reach each
+  target through known water, and by which route? These ETAs are the costs of
+  the bottleneck assignment in :mod:`geocage.assign` ("Reachable Cages").
+
+Both run Dijkstra (``scipy.sparse.csgraph.dijkstra``) on 16-neighbour grid
+graphs built in :mod:`geocage._reach_kernels`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import rasterio.features
+from scipy.sparse import csgraph
+from shapely.geometry import MultiPolygon, Polygon, shape
+
+from geocage import _reach_kernels as kernels
+from geocage.errors import InfeasibleError, InputError
+from geocage.terrain import Terrain
+
+__all__ = [
+    "ENTITY_METHODS",
+    "GRID_FACTOR_16",
+    "TransitRoutes",
+    "contaminated_mask",
+    "contaminated_polygon",
+    "entity_arrival_s",
+    "transit_routes",
+]
+
+logger = logging.getLogger(__name__)
+
+ENTITY_METHODS = ("water", "euclidean")
+GRID_FACTOR_16 = kernels.GRID_FACTOR_16
+_HALF_DIAGONAL = math.sqrt(0.5)  # half a cell diagonal, in cells
+_SOURCE_BYTES = 400e6  # memory for one batch of Dijkstra sources (distances + predecessors)
+
+
+def _check_speed(speed_m_s: float, what: str) -> float:
+    speed = float(speed_m_s)
+    if not (math.isfinite(speed) and speed > 0):
+        msg = f"{what} speed_m_s = {speed_m_s!r}; give a finite speed > 0 in m/s"
+        raise InputError(msg)
+    return speed
+
+
+def _fractional_rc(terrain: Terrain, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
+    """(n, 2) fractional (row, col) grid coordinates of points in the work CRS."""
+    col, row = ~terrain.transform * (np.asarray(x_m, float), np.asarray(y_m, float))
+    return np.column_stack([np.atleast_1d(row), np.atleast_1d(col)]).astype(float)
+
+
+def _locate(terrain: Terrain, rc: np.ndarray, allowed: np.ndarray, what: str, fix: str) -> tuple[int, int]:
+    """Cell of a fractional (row, col) point; InputError when outside ``allowed``."""
+    x_m, y_m = terrain.transform * (rc[1], rc[0])
+    where = f"{what} ({x_m:.1f}, {y_m:.1f}) m in {terrain.crs.to_string()}"
+    if not np.all(np.isfinite(rc)):
+        msg = f"{what} has a non-finite coordinate; {fix}"
+        raise InputError(msg)
+    row, col = math.floor(rc[0]), math.floor(rc[1])
+    if not terrain.contains(row, col):
+        left, bottom, right, top = terrain.bounds
+        msg = (
+            f"{where} lies outside the grid of {terrain.source} "
+            f"(x {left:.0f}..{right:.0f}, y {bottom:.0f}..{top:.0f}); {fix}"
+        )
+        raise InputError(msg)
+    if not allowed[row, col]:
+        kind = "land" if terrain.land[row, col] else "water of unknown depth"
+        msg = f"{where} lies on {kind} (cell row {row}, col {col}) in {terrain.source}; {fix}"
+        raise InputError(msg)
+    return row, col
+
+
+def entity_arrival_s(
+    terrain: Terrain,
+    sighting_xy_m: tuple[float, float],
+    *,
+    speed_m_s: float,
+    method: str = "water",
+) -> np.ndarray:
+    """Earliest time (s after the sighting) at which the entity could be in each cell.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        The grid; the entity moves through water and unknown cells, never land.
+    sighting_xy_m : (x_m, y_m)
+        Where the entity was seen, in the terrain's work CRS.
+    speed_m_s : float
+        The entity's maximum speed ``v_e``.
+    method : {"water", "euclidean"}
+        "water" (default): shortest paths through water and unknown cells
+        around land. "euclidean": the paper's disc, straight lines that ignore
+        land (land cells themselves are still never reached).
+
+    Returns
+    -------
+    ndarray of float64, grid shape
+        A lower bound of the true earliest arrival time at any point of each
+        cell; ``inf`` on land and where the entity can never go.
+
+    Raises
+    ------
+    InputError
+        The sighting lies outside the grid or on land; a bad speed or method.
+
+    Notes
+    -----
+    The entity is modelled as a point moving at ``speed_m_s`` in the free
+    space ``P``: the union of the closed water and unknown cells (and the sea
+    outside the grid). Its horizontal track is no longer than its 3-D track,
+    so horizontal distance gives a lower bound. Let ``s`` be the cell size,
+    ``F = 1 / cos(atan(1/2) / 2) = 1.02749`` and ``h = s / sqrt(2)`` half a
+    cell diagonal. The field is ``max(0, min_w D(w) / F - 2 h) / speed`` over
+    the four corners ``w`` of the cell, where ``D`` is the Dijkstra distance
+    from the four corners of the sighting cell on the *corner lattice*: nodes
+    at cell corners, moves (1, 0), (1, 1), (2, 1) and their symmetric images,
+    a move being an edge when its segment lies in ``P`` (an edge move needs
+    one of its two cells passable, a diagonal or knight move every cell it
+    crosses).
+
+    *Claim:* for any point ``q`` of a passable cell ``C``,
+    ``d_P(p, q) >= min_w D(w) / F - 2 h`` (``p`` the sighting).
+
+    1. *Lemma.* If the segment ``[a, b]`` between two corners lies in ``P``,
+       the lattice has a path from ``a`` to ``b`` no longer than
+       ``F |ab|``. By the symmetries of the grid take ``0 <= slope <= 1``,
+       ``b - a = (X, Y)``. For slope <= 1/2 take the corners
+       ``(x, floor(x Y / X))``: each unit step is the bottom edge of a cell
+       that ``[a, b]`` crosses, and where the floor steps up (never twice
+       within two columns) replace the last two unit steps by one (2, 1) move,
+       which crosses the two cells the segment crosses there. For slope
+       >= 1/2 take ``(x, ceil(x Y / X))``: diagonal steps cross cells the
+       segment crosses, and each flat step merges with the diagonal before it
+       into a (2, 1) move over two crossed cells. Crossed cells are passable,
+       so every move is an edge, and the path uses the two moves bracketing
+       the direction of ``[a, b]``, which is at most ``1 / cos(theta / 2)``
+       times ``|ab|`` for the angle ``theta <= atan(1/2)`` between them.
+    2. A shortest path in ``P`` between two corners is a polyline whose bends
+       are corners of ``P``, i.e. lattice corners; applying the lemma to each
+       segment gives ``D_lattice(a, b) <= F d_P(a, b)``.
+    3. Let ``c`` be the corner of the sighting cell nearest ``p`` and ``w``
+       the corner of ``C`` nearest ``q``; both are within ``h`` in a straight
+       line inside a passable cell. Hence
+       ``min_w D(w) <= D(w) <= F d_P(c, w) <= F (d_P(p, q) + 2 h)``.
+
+    Paths that leave the grid are covered too: a one-cell passable ring is
+    added around the grid, and projecting any path outside the grid onto the
+    (convex) grid rectangle makes it shorter and keeps it on that ring.
+
+    The straight line to the nearest point of the cell is a lower bound too,
+    and the field is the larger of the two. So in open water the field *is*
+    the paper's disc (exact up to the cell), and behind land it is the path
+    bound, within 2.7 % + ``2 h`` of the true time (figures in
+    ``bench/bench_reach.py``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from geocage.terrain import make_terrain
+    >>> t = make_terrain(np.full((5, 5), 10.0), cell_size_m=100.0)
+    >>> a = entity_arrival_s(t, (500_250.0, 5_999_750.0), speed_m_s=1.0)
+    >>> float(a[2, 2])
+    0.0
+    """
+    speed = _check_speed(speed_m_s, "entity")
+    if method not in ENTITY_METHODS:
+        msg = f"entity arrival method {method!r}; use one of {ENTITY_METHODS}"
+        raise InputError(msg)
+    passable = terrain.water | terrain.unknown
+    rc = _fractional_rc(terrain, *sighting_xy_m)[0]
+    row, col = _locate(terrain, rc, passable, "sighting", "give a sighting in water")
+    dist_cells = _distance_to_cells(rc, terrain.shape)
+    if method == "water":
+        # both are lower bounds of the true distance, so their maximum is too
+        dist_cells = np.maximum(dist_cells, _water_lower_bound_cells(passable, row, col))
+    arrival = np.where(passable, dist_cells * terrain.cell_size_m / speed, np.inf)
+    reached = int(np.isfinite(arrival).sum())
+    logger.info(
+        "entity arrival (%s) from (%.0f, %.0f) m at %.2f m/s: %d of %d cells reachable",
+        method,
+        sighting_xy_m[0],
+        sighting_xy_m[1],
+        speed,
+        reached,
+        arrival.size,
+    )
+    return arrival
+
+
+def _distance_to_cells(rc: np.ndarray, grid_shape: tuple[int, int]) -> np.ndarray:
+    """Straight-line distance (cells) from a point to the nearest point of every cell."""
+    rows, cols = grid_shape
+    r = np.arange(rows, dtype=float)
+    c = np.arange(cols, dtype=float)
+    dr = np.maximum(np.maximum(r - rc[0], rc[0] - (r + 1.0)), 0.0)
+    dc = np.maximum(np.maximum(c - rc[1], rc[1] - (c + 1.0)), 0.0)
+    return np.hypot(dr[:, None], dc[None, :])
+
+
+def _water_lower_bound_cells(passable: np.ndarray, row: int, col: int) -> np.ndarray:
+    """The corrected corner-lattice distance (cells) of :func:`entity_arrival_s`."""
+    ringed = np.pad(passable, 1, constant_values=True)  # the sea goes on past the grid
+    graph = kernels.corner_lattice_graph(ringed)
+    n_cols = ringed.shape[1] + 1
+    sources = [(row + 1 + i) * n_cols + (col + 1 + j) for i in (0, 1) for j in (0, 1)]
+    dist = csgraph.dijkstra(graph, directed=True, indices=sources, min_only=True)
+    corners = dist.reshape(ringed.shape[0] + 1, n_cols)
+    nearest = np.minimum(
+        np.minimum(corners[:-1, :-1], corners[:-1, 1:]), np.minimum(corners[1:, :-1], corners[1:, 1:])
+    )[1:-1, 1:-1]
+    return np.maximum(nearest / GRID_FACTOR_16 - 2.0 * _HALF_DIAGONAL, 0.0)
+
+
+def contaminated_mask(arrival_s: np.ndarray, t_s: float) -> np.ndarray:
+    """Cells the entity may occupy ``t_s`` seconds after the sighting (``arrival <= t``)."""
+    return np.asarray(arrival_s) <= float(t_s)
+
+
+def contaminated_polygon(terrain: Terrain, arrival_s: np.ndarray, t_s: float) -> Polygon | MultiPolygon:
+    """The contaminated set at ``t_s`` as a (Multi)Polygon in the work CRS.
+
+    Cells are traced as squares with ``rasterio.features.shapes``
+    (4-connected), so the area is exactly the number of cells times the cell
+    area; regions that touch only at a corner become separate parts of a
+    MultiPolygon. An empty set gives an empty Polygon.
+    """
+    mask = contaminated_mask(arrival_s, t_s)
+    if mask.shape != terrain.shape:
+        msg = f"arrival grid shape {mask.shape} does not match the terrain {terrain.shape}"
+        raise InputError(msg)
+    polys = [
+        shape(geom)
+        for geom, _ in rasterio.features.shapes(
+            mask.astype(np.uint8), mask=mask, connectivity=4, transform=terrain.transform
+        )
+    ]
+    if not polys:
+        return Polygon()
+    return polys[0] if len(polys) == 1 else MultiPolygon(polys)
+
+
+def seabed_clearance_m(seabed_depth_m: np.ndarray) -> np.ndarray:
+    """Clearance a transit keeps above the seabed: 1 m, or 10 % of the depth if shallower than 10 m."""
+    return np.minimum(1.0, 0.1 * np.asarray(seabed_depth_m, dtype=float))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TransitRoutes:
+    """Routes of every vehicle to every target through known water.
+
+    Attributes
+    ----------
+    eta_s : ndarray of float64, shape (n_vehicles, n_targets)
+        Travel time at ``speed_m_s`` along the route; ``inf`` if unreachable.
+    length_m : ndarray of float64, shape (n_vehicles, n_targets)
+        3-D length of the route (horizontal and depth change together).
+    speed_m_s : float
+        The vehicles' speed.
+    paths : tuple of tuples of ndarray or None
+        ``paths[i][j]`` is the (n, 3) route of vehicle i to target j; use
+        :meth:`path_xyz_m`.
+    """
+
+    eta_s: np.ndarray
+    length_m: np.ndarray
+    speed_m_s: float
+    paths: tuple[tuple[np.ndarray | None, ...], ...]
+
+    def __post_init__(self) -> None:
+        if self.eta_s.shape != self.length_m.shape or self.eta_s.ndim != 2:
+            msg = f"eta_s {self.eta_s.shape} and length_m {self.length_m.shape} must be equal 2-D shapes"
+            raise InputError(msg)
+        if len(self.paths) != self.eta_s.shape[0]:
+            msg = f"{len(self.paths)} path rows for {self.eta_s.shape[0]} vehicles"
+            raise InputError(msg)
+
+    def path_xyz_m(self, vehicle: int, target: int) -> np.ndarray:
+        """The (n, 3) vertices (x_m, y_m, depth_m) from vehicle's start to target.
+
+        Raises
+        ------
+        InfeasibleError
+            The vehicle cannot reach that target.
+        """
+        path = self.paths[vehicle][target]
+        if path is None:
+            msg = f"vehicle {vehicle} cannot reach target {target} through known water"
+            raise InfeasibleError(msg)
+        return path.copy()
+
+
+def _check_points(points: np.ndarray, what: str) -> np.ndarray:
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim == 1 and pts.size == 3:
+        pts = pts[None, :]
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        msg = f"{what} must be an (n, 3) array of (x_m, y_m, depth_m), got shape {pts.shape}"
+        raise InputError(msg)
+    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1) | (pts[:, 2] < 0))
+    if bad.size:
+        i = int(bad[0])
+        msg = f"{what} {i} = {pts[i].tolist()}: coordinates must be finite and depth_m >= 0 (positive down)"
+        raise InputError(msg)
+    return pts
+
+
+def transit_routes(
+    terrain: Terrain,
+    starts_xyz_m: np.ndarray,
+    targets_xyz_m: np.ndarray,
+    *,
+    speed_m_s: float,
+    allow_unreachable: bool = False,
+) -> TransitRoutes:
+    """Shortest routes through known water from every start to every target.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Vehicles travel through known water only (``terrain.water``): never
+        over land, never through unsurveyed (unknown) cells.
+    starts_xyz_m : array_like, shape (n_vehicles, 3)
+        Vehicle starts (x_m, y_m, depth_m) in the work CRS, depth positive down.
+    targets_xyz_m : array_like, shape (n_targets, 3)
+        Targets (stations) in the same form.
+    speed_m_s : float
+        Vehicle speed.
+    allow_unreachable : bool
+        If False (default) a (vehicle, target) pair with no route raises
+        InfeasibleError; if True its eta is ``inf`` and its path None.
+
+    Returns
+    -------
+    TransitRoutes
+
+    Raises
+    ------
+    InputError
+        A start or target outside the grid, or not in known water; bad shapes.
+    InfeasibleError
+        A vehicle cannot reach a target (unless ``allow_unreachable``).
+
+    Notes
+    -----
+    One Dijkstra per start (or per target, when there are fewer targets) on
+    the 16-neighbour graph of water-cell centres, whose edges touch no other
+    cell, not even at a corner. The grid path (start, cell centres, target)
+    is then shortened by string pulling: a straight segment is kept when the
+    cells it touches are all water, so routes are straight in open water.
+    The depth goes linearly (in horizontal distance) from the start depth to
+    the target depth and is clipped, at every vertex, to the seabed
+    (bilinear :meth:`Terrain.depth_at`) minus :func:`seabed_clearance_m`;
+    vertices are added at most one cell apart where the clip is active. The
+    length is the sum of the 3-D segment lengths; the ETA is length / speed.
+    """
+    speed = _check_speed(speed_m_s, "vehicle")
+    starts = _check_points(starts_xyz_m, "start")
+    targets = _check_points(targets_xyz_m, "target")
+    start_rc = _fractional_rc(terrain, starts[:, 0], starts[:, 1])
+    target_rc = _fractional_rc(terrain, targets[:, 0], targets[:, 1])
+    fix = "give a point in known (surveyed) water"
+    start_cells = [
+        _locate(terrain, p, terrain.water, f"vehicle {i} start", fix) for i, p in enumerate(start_rc)
+    ]
+    target_cells = [_locate(terrain, p, terrain.water, f"target {j}", fix) for j, p in enumerate(target_rc)]
+    graph = kernels.centre_graph(terrain.water)
+    grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
+    n_v, n_t = len(starts), len(targets)
+    length = np.full((n_v, n_t), np.inf)
+    rows: list[tuple[np.ndarray | None, ...]] = []
+    for i in range(n_v):
+        row: list[np.ndarray | None] = []
+        for j in range(n_t):
+            cells = grid_paths[i][j]
+            if cells is None:
+                if not allow_unreachable:
+                    _raise_unreachable(terrain, i, starts[i], j, targets[j])
+                row.append(None)
+                continue
+            path = _route(terrain, start_rc[i], cells, target_rc[j], starts[i, 2], targets[j, 2])
+            length[i, j] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+            row.append(path)
+        rows.append(tuple(row))
+    eta = length / speed
+    logger.info(
+        "transit: %d vehicles x %d targets at %.2f m/s, %d reachable pairs, longest %.0f s",
+        n_v,
+        n_t,
+        speed,
+        int(np.isfinite(eta).sum()),
+        float(eta[np.isfinite(eta)].max()) if np.isfinite(eta).any() else math.nan,
+    )
+    return TransitRoutes(eta_s=eta, length_m=length, speed_m_s=speed, paths=tuple(rows))
+
+
+def _raise_unreachable(terrain: Terrain, i: int, start: np.ndarray, j: int, target: np.ndarray) -> None:
+    msg = (
+        f"vehicle {i} at ({start[0]:.1f}, {start[1]:.1f}) m cannot reach target {j} at "
+        f"({target[0]:.1f}, {target[1]:.1f}) m through known water in {terrain.source} "
+        "(separated by land or unsurveyed cells); move the start, or pass "
+        "allow_unreachable=True to give it eta inf"
+    )
+    raise InfeasibleError(msg)
+
+
+def _grid_paths(
+    graph, n_cols: int, start_cells: list[tuple[int, int]], target_cells: list[tuple[int, int]]
+) -> list[list[np.ndarray | None]]:
+    """Cell-index paths ``[i][j]`` start -> target (None if unreachable).
+
+    Dijkstra runs from whichever side has fewer distinct cells, in batches
+    that keep the distance and predecessor arrays within a few hundred MB.
+    """
+    s_idx = np.array([r * n_cols + c for r, c in start_cells], dtype=np.int64)
+    t_idx = np.array([r * n_cols + c for r, c in target_cells], dtype=np.int64)
+    from_targets = np.unique(t_idx).size < np.unique(s_idx).size
+    src, dst = (t_idx, s_idx) if from_targets else (s_idx, t_idx)
+    uniq = np.unique(src)
+    batch = max(1, int(_SOURCE_BYTES // (12 * graph.shape[0])))
+    found: dict[int, list[np.ndarray | None]] = {}
+    for k in range(0, uniq.size, batch):
+        chunk = uniq[k : k + batch]
+        dist, pred = csgraph.dijkstra(graph, directed=True, indices=chunk, return_predecessors=True)
+        for row, source in enumerate(chunk):
+            found[int(source)] = [
+                _walk(pred[row], int(d)) if np.isfinite(dist[row, d]) else None for d in dst
+            ]
+    out: list[list[np.ndarray | None]] = []
+    for i in range(len(s_idx)):
+        if from_targets:
+            out.append([found[int(t_idx[j])][i] for j in range(len(t_idx))])
+        else:
+            out.append([None if p is None else p[::-1] for p in found[int(s_idx[i])]])
+    return out
+
+
+def _walk(pred: np.ndarray, node: int) -> np.ndarray:
+    """Nodes from ``node`` back to the Dijkstra source (source last)."""
+    chain = [node]
+    while pred[node] >= 0:
+        node = int(pred[node])
+        chain.append(node)
+    return np.array(chain, dtype=np.int64)
+
+
+def _route(
+    terrain: Terrain,
+    start_rc: np.ndarray,
+    cells: np.ndarray,
+    target_rc: np.ndarray,
+    start_depth_m: float,
+    target_depth_m: float,
+) -> np.ndarray:
+    """(n, 3) route: string-pulled grid path with a clipped depth profile."""
+    n_cols = terrain.shape[1]
+    centres = np.column_stack([cells // n_cols + 0.5, cells % n_cols + 0.5])
+    rc = np.vstack([start_rc, centres, target_rc])
+    rc = kernels.simplify_path(terrain.water, rc)
+    x, y = terrain.transform * (rc[:, 1], rc[:, 0])
+    xy = np.column_stack([x, y])
+    return _depth_profile(terrain, xy, start_depth_m, target_depth_m)
+
+
+def _depth_profile(terrain: Terrain, xy: np.ndarray, z0: float, z1: float) -> np.ndarray:
+    """Add depths to a horizontal polyline: linear from z0 to z1, kept off the seabed."""
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    # sample every segment at most one cell apart to find shoals between vertices
+    n_sub = np.maximum(1, np.ceil(seg / terrain.cell_size_m).astype(int))
+    pts = [xy[:1]]
+    is_vertex = [np.array([True])]
+    for k in range(len(seg)):
+        f = np.arange(1, n_sub[k] + 1)[:, None] / n_sub[k]
+        pts.append(xy[k] + f * (xy[k + 1] - xy[k]))
+        flag = np.zeros(n_sub[k], dtype=bool)
+        flag[-1] = True
+        is_vertex.append(flag)
+    dense = np.vstack(pts)
+    vertex = np.concatenate(is_vertex)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
+    frac = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
+    z = z0 + (z1 - z0) * frac
+    seabed = np.nan_to_num(terrain.depth_at(dense[:, 0], dense[:, 1]), nan=0.0)
+    ceiling = np.maximum(seabed - seabed_clearance_m(seabed), 0.0)
+    clipped = z > ceiling
+    clipped[[0, -1]] = False  # the start and the target keep their own depths
+    z = np.where(clipped, ceiling, z)
+    near_clip = clipped | np.r_[clipped[1:], False] | np.r_[False, clipped[:-1]]
+    keep = vertex | near_clip
+    keep[0] = True
+    return np.column_stack([dense[keep], z[keep]])
