@@ -1,0 +1,492 @@
+"""The cage-and-capture decision at a sighting (the paper's Algorithm 1).
+
+At the first sighting the planner looks for the *smallest containing cage the
+fleet can close in time*; at a later sighting it checks whether a capturing
+sphere is reachable and, if so, switches to it.
+
+Smallest reachable containing cage
+-----------------------------------
+A cage must enclose where the entity can be when the cage closes, and when
+it closes depends on the cage. The planner searches over the *design time*
+``T`` (seconds after the sighting): the contaminated set ``C(T)`` is every
+cell the entity can reach by ``T``; the min cut around ``C(T)`` is the wall;
+set cover gives its stations; the bottleneck assignment gives the closing
+time ``t_close(T)`` (deployment plus the latest arrival). The cage holds if
+the entity cannot reach any point of the wall before it closes:
+``margin(T) = min over the wall of arrival(x) - t_close(T) >= cage.margin_s``.
+
+Why the first feasible ``T`` gives the best cage: the source sets are nested
+(``C(T) ⊆ C(T')`` for ``T <= T'``) and any cut separating ``C(T')`` from the
+map edge also separates ``C(T)``, so the min-cut wall area is non-decreasing
+in ``T``. The smallest feasible ``T`` therefore has the smallest wall. The
+search scans ``T`` geometrically from the deployment time until a cage is
+feasible or the contaminated set reaches the map edge, then bisects between
+the last infeasible and the first feasible design time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from datetime import datetime
+from typing import Any
+
+import numpy as np
+from pyproj import Transformer
+from shapely.geometry import MultiLineString
+
+from geocage.assign import Assignment, assign_vehicles
+from geocage.config import ScenarioConfig
+from geocage.cover import WallCover, cover_wall
+from geocage.cut import Cage, solve_cage
+from geocage.errors import InfeasibleError, InputError
+from geocage.model import Plan, Sighting, Sphere, Station, Transit
+from geocage.reach import contaminated_mask, contaminated_polygon, entity_arrival_s, transit_routes
+from geocage.terrain import Terrain, read_terrain
+
+__all__ = [
+    "CagePhase",
+    "PlanResult",
+    "Scenario",
+    "plan_scenario",
+    "prepare_scenario",
+    "search_containing_cage",
+]
+
+logger = logging.getLogger(__name__)
+
+_SCAN_FACTOR = 1.35
+_SCAN_STEPS = 14
+_BISECT_STEPS = 4
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Scenario:
+    """A config resolved onto its terrain: every position in the work CRS."""
+
+    config: ScenarioConfig
+    terrain: Terrain
+    sightings: tuple[Sighting, ...]
+    starts_xyz_m: np.ndarray
+    deploy_s: float  # deployment time, seconds after the first sighting
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CagePhase:
+    """One evaluated cage: geometry, stations, assignment and timing (s after sighting 0)."""
+
+    cage_type: str
+    design_s: float
+    cage_lines: Any
+    wall_area_m2: float
+    cage_length_m: float
+    stations_xyz_m: np.ndarray
+    vehicle_xyz_m: np.ndarray
+    station_vehicle: np.ndarray
+    etas_s: np.ndarray
+    transits: tuple[Transit, ...]
+    close_s: float
+    wall_arrival_s: float
+    margin_s: float
+    reachable: bool
+    contaminated: Any
+    auv_lower_bound: float = float("nan")
+    sphere: Sphere | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PlanResult:
+    """What :func:`plan_scenario` returns: the plan, its terrain and figures for the report."""
+
+    plan: Plan
+    terrain: Terrain
+    figures: dict[str, bytes]
+    phases: tuple[CagePhase, ...]
+
+
+def prepare_scenario(cfg: ScenarioConfig) -> Scenario:
+    """Read the terrain and put sightings and vehicle starts into the work CRS.
+
+    Raises
+    ------
+    InputError
+        A sighting or start on land, in unknown water or outside the raster.
+    """
+    t = cfg.terrain
+    terrain = read_terrain(t.bathymetry, t.coastline, values=t.values, nodata=t.nodata, work_crs=t.work_crs)
+    to_work = Transformer.from_crs(4326, terrain.crs, always_xy=True)
+    sightings = []
+    for i, s in enumerate(cfg.entity.sightings):
+        x, y = to_work.transform(s.lon, s.lat)
+        _check_in_water(terrain, x, y, s.depth_m, f"sighting {i} ({s.lon:.5f}, {s.lat:.5f})", cfg)
+        sightings.append(Sighting(x_m=x, y_m=y, depth_m=s.depth_m, time=s.time, index=i))
+    starts = []
+    for i, p in enumerate(cfg.fleet.starts):
+        x, y = to_work.transform(p.lon, p.lat)
+        _check_in_water(terrain, x, y, p.depth_m, f"fleet.starts[{i}] ({p.lon:.5f}, {p.lat:.5f})", cfg)
+        starts.append((x, y, p.depth_m))
+    deploy_s = (cfg.fleet.deploy_time - sightings[0].time).total_seconds()
+    if deploy_s < 0:
+        logger.info("fleet deploys %.0f s before the first sighting; planning from the sighting", -deploy_s)
+    return Scenario(cfg, terrain, tuple(sightings), np.asarray(starts, dtype=float), max(0.0, deploy_s))
+
+
+def _check_in_water(
+    terrain: Terrain, x: float, y: float, depth_m: float, what: str, cfg: ScenarioConfig
+) -> None:
+    row, col = terrain.rowcol(x, y)
+    name = cfg.terrain.bathymetry.name
+    if not terrain.contains(row, col):
+        msg = f"{what} lies outside {name}; give a point inside the raster"
+        raise InputError(msg)
+    if not terrain.water[row, col]:
+        where = "on land" if terrain.land[row, col] else "in unknown water (no data)"
+        msg = f"{what} lies {where} in {name}; give a point in water"
+        raise InputError(msg)
+    seabed = float(terrain.depth_m[row, col])
+    if depth_m > seabed:
+        msg = f"{what} depth_m = {depth_m} is below the seabed ({seabed:.1f} m) in {name}; give a shallower depth"
+        raise InputError(msg)
+
+
+def _wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> float:
+    """Earliest time the entity can reach any point of the cage lines (nearest-cell lower bound)."""
+    if lines is None or lines.is_empty:
+        return math.inf
+    step = terrain.cell_size_m / 4
+    pts = []
+    for line in getattr(lines, "geoms", [lines]):
+        n = max(2, int(math.ceil(line.length / step)) + 1)
+        d = np.linspace(0.0, line.length, n)
+        pts.extend((p.x, p.y) for p in (line.interpolate(v) for v in d))
+    xy = np.asarray(pts)
+    col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
+    r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
+    c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+    return float(np.min(arrival_s[r, c]))
+
+
+def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float) -> CagePhase:
+    """Build, cover, assign and time the containing cage for one design time.
+
+    Raises
+    ------
+    InfeasibleError
+        The contaminated set touches the map edge or unknown water, or the
+        fleet is too small for the wall.
+    """
+    cfg = scn.config
+    terrain = scn.terrain
+    mask = contaminated_mask(arrival_s, design_s)
+    cage: Cage = solve_cage(terrain, mask, neighbourhood=cfg.cage.neighbourhood)
+    polygon = contaminated_polygon(terrain, arrival_s, design_s)
+    if getattr(cage, "closed_basin", False) or cage.lines.is_empty:
+        empty = np.zeros((0, 3))
+        return CagePhase(
+            "containing",
+            design_s,
+            cage.lines,
+            0.0,
+            0.0,
+            empty,
+            empty,
+            np.zeros(0, int),
+            np.zeros(0),
+            (),
+            scn.deploy_s,
+            math.inf,
+            math.inf,
+            True,
+            polygon,
+            0.0,
+            extra={"closed_basin": True},
+        )
+    cover: WallCover = cover_wall(
+        terrain,
+        cage.lines,
+        shape=cfg.sensor.shape,
+        range_m=cfg.sensor.range_m,
+        cone_height_m=cfg.sensor.cone_height_m,
+        max_stations=len(cfg.fleet.starts),
+    )
+    routes = transit_routes(terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
+    assignment: Assignment = assign_vehicles(routes.eta_s)
+    close_s = scn.deploy_s + assignment.bottleneck_eta_s
+    wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
+    margin = wall_arrival - close_s
+    transits = tuple(
+        Transit(
+            auv_id=int(v) + 1,
+            path_xyz_m=routes.path(int(v), j),
+            length_m=float(routes.length_m[v, j]),
+            eta_s=float(routes.eta_s[v, j]),
+        )
+        for j, v in enumerate(assignment.station_vehicle)
+    )
+    etas = np.array([routes.eta_s[v, j] for j, v in enumerate(assignment.station_vehicle)])
+    return CagePhase(
+        "containing",
+        design_s,
+        cage.lines,
+        float(cage.wall_area_m2),
+        float(cage.length_m),
+        np.asarray(cover.stations_xyz_m),
+        np.asarray(cover.vehicle_xyz_m),
+        np.asarray(assignment.station_vehicle),
+        etas,
+        transits,
+        close_s,
+        wall_arrival,
+        margin,
+        bool(margin >= cfg.cage.margin_s),
+        polygon,
+        float(cover.lower_bound),
+        extra={"cover_gap": float(cover.gap), "cover_method": cover.method},
+    )
+
+
+def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
+    """Find the smallest containing cage the fleet can close in time (see the module notes).
+
+    Returns
+    -------
+    best : CagePhase or None
+        The reachable cage with the smallest wall, else the unreachable
+        candidate with the largest margin (``reachable`` False), else None.
+    trace : list of dict
+        Every evaluated design time with its figures, for the summary.
+    why : str
+        Why the search stopped (for messages).
+    """
+    cfg = scn.config
+    s0 = scn.sightings[0]
+    arrival = entity_arrival_s(
+        scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
+    )
+    trace: list[dict[str, Any]] = []
+    best_bad: CagePhase | None = None
+    last_bad_t: float | None = None
+    why = "scan finished"
+    t = max(scn.deploy_s, 60.0)
+    found: CagePhase | None = None
+    for _ in range(_SCAN_STEPS):
+        phase, note = _try(scn, arrival, t, trace)
+        if phase is not None and phase.reachable:
+            found = phase
+            break
+        if phase is not None:
+            best_bad = phase if best_bad is None or phase.margin_s > best_bad.margin_s else best_bad
+            last_bad_t = t
+        elif note == "edge":
+            why = trace[-1]["note"]
+            break
+        else:
+            last_bad_t = t
+        t *= _SCAN_FACTOR
+    if found is None:
+        return best_bad, trace, why
+    lo, hi = last_bad_t, found.design_s
+    for _ in range(_BISECT_STEPS if lo is not None else 0):
+        mid = 0.5 * (lo + hi)
+        phase, _note = _try(scn, arrival, mid, trace)
+        if phase is not None and phase.reachable:
+            found, hi = phase, mid
+        else:
+            lo = mid
+    return found, trace, "found"
+
+
+def _try(scn: Scenario, arrival: np.ndarray, t: float, trace: list[dict[str, Any]]):
+    try:
+        phase = evaluate_containing(scn, arrival, t)
+    except InfeasibleError as exc:
+        text = str(exc)
+        note = "edge" if ("edge" in text or "unknown" in text) else "fleet"
+        trace.append({"design_s": t, "feasible": False, "note": text})
+        logger.info("design time %.0f s: %s", t, text)
+        return None, note
+    trace.append(
+        {
+            "design_s": t,
+            "feasible": phase.reachable,
+            "wall_area_m2": phase.wall_area_m2,
+            "stations": len(phase.stations_xyz_m),
+            "close_s": phase.close_s,
+            "margin_s": phase.margin_s,
+        }
+    )
+    logger.info(
+        "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
+        t,
+        phase.wall_area_m2,
+        len(phase.stations_xyz_m),
+        phase.close_s,
+        phase.margin_s,
+    )
+    return phase, "ok"
+
+
+def plan_scenario(cfg: ScenarioConfig) -> PlanResult:
+    """The whole pipeline for one scenario: Algorithm 1 at each configured sighting.
+
+    At sighting 0 the smallest reachable containing cage; at the last later
+    sighting, a capturing sphere if the fleet can close it in time
+    (:func:`geocage.capture.plan_capture`), else the containing cage stays.
+
+    Raises
+    ------
+    InputError
+        Bad positions or inputs.
+    InfeasibleError
+        No containing cage exists on this map at all (the contaminated set
+        reaches the edge before any cage can be designed).
+    """
+    from geocage.capture import plan_capture
+
+    scn = prepare_scenario(cfg)
+    containing, trace, why = search_containing_cage(scn)
+    if containing is None:
+        msg = f"no containing cage can be designed: {why}"
+        raise InfeasibleError(msg)
+    phases = [containing]
+    decision = "contain" if containing.reachable else "wait"
+    if len(scn.sightings) > 1 and containing.reachable:
+        capture = plan_capture(scn, containing)
+        phases.append(capture)
+        if capture.reachable:
+            decision = "capture"
+    plan = _assemble_plan(scn, phases, trace, decision, why)
+    return PlanResult(plan=plan, terrain=scn.terrain, figures={}, phases=tuple(phases))
+
+
+def _stations(phase: CagePhase, sensor_range_m: float) -> list[Station]:
+    out = []
+    for j, (x, y, d) in enumerate(phase.stations_xyz_m):
+        vx, vy, vd = phase.vehicle_xyz_m[j]
+        out.append(
+            Station(
+                auv_id=int(phase.station_vehicle[j]) + 1,
+                x_m=float(x),
+                y_m=float(y),
+                depth_m=float(d),
+                sensor_range_m=sensor_range_m,
+                cage_type=phase.cage_type,
+                eta_s=float(phase.etas_s[j]),
+                vehicle_xyz_m=(float(vx), float(vy), float(vd)),
+            )
+        )
+    return out
+
+
+def _assemble_plan(scn: Scenario, phases: list[CagePhase], trace, decision: str, why: str) -> Plan:
+    cfg = scn.config
+    final = phases[-1] if decision == "capture" else phases[0]
+    containing = phases[0]
+    t0 = scn.sightings[0].time
+    stations = [s for p in phases for s in _stations(p, cfg.sensor.range_m)]
+    transits = [t for p in phases for t in p.transits]
+    summary = _summary(scn, phases, final, trace, decision, why)
+    lines = containing.cage_lines if not containing.cage_lines.is_empty else MultiLineString()
+    return Plan(
+        crs=scn.terrain.crs,
+        cage_type=final.cage_type,
+        sightings=scn.sightings,
+        contaminated_area=final.contaminated,
+        contaminated_at_time=_at(t0, final.close_s),
+        entity_speed_m_s=cfg.entity.speed_m_s,
+        cage_lines=lines if isinstance(lines, MultiLineString) else MultiLineString([lines]),
+        wall_area_m2=containing.wall_area_m2,
+        cage_length_m=containing.cage_length_m,
+        stations=tuple(stations),
+        transits=tuple(transits),
+        sphere=phases[-1].sphere if len(phases) > 1 else None,
+        summary=summary,
+    )
+
+
+def _at(t0: datetime, seconds: float) -> datetime:
+    from datetime import timedelta
+
+    return t0 + timedelta(seconds=float(seconds) if math.isfinite(seconds) else 0.0)
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why: str) -> dict[str, Any]:
+    cfg = scn.config
+    t = cfg.terrain
+    containing = phases[0]
+    inputs = {
+        "config": {"path": str(cfg.path.resolve()), "sha256": _sha(cfg.path)},
+        "bathymetry": {"path": str(t.bathymetry), "sha256": scn.terrain.checksums.get("bathymetry")},
+        "coastline": None
+        if t.coastline is None
+        else {"path": str(t.coastline), "sha256": scn.terrain.checksums.get("coastline")},
+    }
+    out: dict[str, Any] = {
+        "scenario": cfg.name,
+        "cage_type": final.cage_type,
+        "decision": decision,
+        "auv_count": len(final.stations_xyz_m),
+        "auvs_available": len(cfg.fleet.starts),
+        "auv_lower_bound": _finite(containing.auv_lower_bound),
+        "cover_gap": containing.extra.get("cover_gap"),
+        "wall_area_m2": containing.wall_area_m2,
+        "cage_length_m": containing.cage_length_m,
+        "bottleneck_eta_s": _finite(float(np.max(final.etas_s)) if len(final.etas_s) else 0.0),
+        "close_time": _at(scn.sightings[0].time, final.close_s).isoformat().replace("+00:00", "Z"),
+        "containment_margin_s": _finite(final.margin_s),
+        "reachable": bool(final.reachable),
+        "design_time_s": containing.design_s,
+        "entity_speed_m_s": cfg.entity.speed_m_s,
+        "fleet_speed_m_s": cfg.fleet.speed_m_s,
+        "sensor_shape": cfg.sensor.shape,
+        "sensor_range_m": cfg.sensor.range_m,
+        "cone_height_m": cfg.sensor.cone_height_m,
+        "neighbourhood": cfg.cage.neighbourhood,
+        "spread": cfg.cage.spread,
+        "work_crs": scn.terrain.crs.to_string(),
+        "cell_size_m": scn.terrain.cell_size_m,
+        "inputs": inputs,
+        "terrain_options": {"values": t.values, "nodata": t.nodata, "work_crs": t.work_crs},
+        "search": trace,
+        "search_stop": why,
+    }
+    if not containing.reachable:
+        out["advice"] = _advice(scn, containing)
+    if len(phases) > 1:
+        cap = phases[1]
+        out["capture"] = {
+            "reachable": cap.reachable,
+            "radius_m": cap.sphere.radius_m if cap.sphere else None,
+            "auv_count": len(cap.stations_xyz_m),
+            "close_s_after_sighting": cap.extra.get("close_after_sighting_s"),
+            "margin_m": cap.extra.get("margin_m"),
+            "time_to_capture_s": cap.extra.get("time_to_capture_s"),
+            **{k: v for k, v in cap.extra.items() if k not in ("margin_m", "time_to_capture_s")},
+        }
+    return out
+
+
+def _advice(scn: Scenario, phase: CagePhase) -> str:
+    """What fleet speed would close the best unreachable cage in time."""
+    cfg = scn.config
+    travel_m = float(np.max(phase.etas_s)) * cfg.fleet.speed_m_s if len(phase.etas_s) else 0.0
+    window = phase.wall_arrival_s - scn.deploy_s - cfg.cage.margin_s
+    if window <= 0:
+        return "the entity reaches the wall before the fleet deploys: deploy earlier"
+    need = travel_m / window
+    return (
+        f"the best cage found closes {-phase.margin_s:.0f} s too late; a fleet speed of at least "
+        f"{need:.2f} m/s (now {cfg.fleet.speed_m_s}) or vehicles starting closer would close it"
+    )
+
+
+def _sha(path) -> str:
+    from geocage.terrain import sha256_file
+
+    return sha256_file(path)

@@ -1,0 +1,128 @@
+"""Scenario config loading: types, key paths in every error, --set overrides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from geocage.config import load_config
+from geocage.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+GOOD = """
+[terrain]
+bathymetry = "{bathy}"
+values = "elevation"
+
+[entity]
+sightings = [ {{ lon = 11.20, lat = 56.10, depth_m = 20.0, time = "2026-06-01T08:00:00Z" }} ]
+speed_m_s = 1.5
+
+[fleet]
+speed_m_s = 2.0
+starts = [ {{ lon = 10.9, lat = 56.0, depth_m = 0.0 }}, {{ lon = 10.95, lat = 56.0 }} ]
+deploy_time = "2026-06-01T09:00:00Z"
+
+[sensor]
+shape = "sphere"
+range_m = 150.0
+"""
+
+
+def _write(tmp_path, text, name="s.toml"):
+    bathy = tmp_path / "b.tif"
+    bathy.write_bytes(b"")
+    path = tmp_path / name
+    path.write_text(text.format(bathy=bathy.name))
+    return path
+
+
+def test_good_config_loads_with_types_and_relative_paths(tmp_path):
+    cfg = load_config(_write(tmp_path, GOOD))
+    assert cfg.terrain.bathymetry == (tmp_path / "b.tif").resolve()
+    assert cfg.entity.speed_m_s == 1.5
+    assert cfg.entity.sightings[0].depth_m == 20.0
+    assert cfg.entity.sightings[0].time.tzinfo is not None
+    assert len(cfg.fleet.starts) == 2 and cfg.fleet.starts[1].depth_m == 0.0
+    assert cfg.sensor.range_m == 150.0 and cfg.sensor.cone_height_m is None
+    assert cfg.cage.neighbourhood == 16
+
+
+def test_set_override_parses_toml_values(tmp_path):
+    cfg = load_config(
+        _write(tmp_path, GOOD),
+        overrides=["entity.speed_m_s=1.2", "sensor.shape=cone", "sensor.cone_height_m=40"],
+    )
+    assert cfg.entity.speed_m_s == 1.2
+    assert cfg.sensor.shape == "cone" and cfg.sensor.cone_height_m == 40.0
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (("speed_m_s = 1.5", "speed_m_s = -1.5"), r"entity.speed_m_s = -1.5 must be > 0"),
+        (("speed_m_s = 2.0", "speed_m_s = 0"), r"fleet.speed_m_s = 0 must be > 0"),
+        (("range_m = 150.0", "range_m = 150.0\ncolour = 1"), r"sensor.colour is not a known key"),
+        (("[sensor]", "[sensors]"), r"sensors is not a known key"),
+        (("lat = 56.10", "lat = 'north'"), r"entity.sightings\[0\].lat = 'north' is not a number"),
+        (("2026-06-01T08:00:00Z", "2026-06-01T08:00:00"), r"entity.sightings\[0\].time .* no time zone"),
+        (("2026-06-01T09:00:00Z", "yesterday"), r"fleet.deploy_time = 'yesterday' is not an ISO-8601"),
+        (('shape = "sphere"', 'shape = "cube"'), r"sensor.shape = 'cube' is not allowed; use one of sphere"),
+        (('shape = "sphere"', 'shape = "cone"'), r"sensor.cone_height_m is missing"),
+        (('values = "elevation"', 'values = "metres"'), r"terrain.values = 'metres' is not allowed"),
+        (("depth_m = 20.0", "depth_m = -3.0"), r"depth_m = -3.0 is negative"),
+    ],
+)
+def test_bad_values_name_file_key_and_fix(tmp_path, edit, match):
+    text = GOOD.replace(*edit)
+    path = _write(tmp_path, text)
+    with pytest.raises(InputError, match=match) as info:
+        load_config(path)
+    assert str(path) in str(info.value)
+
+
+def test_missing_bathymetry_file_names_the_key(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD.format(bathy="missing.tif"))
+    with pytest.raises(InputError, match=r"terrain.bathymetry = 'missing.tif'.*does not exist"):
+        load_config(path)
+
+
+def test_missing_section_and_file(tmp_path):
+    path = _write(tmp_path, GOOD.split("[fleet]")[0])
+    with pytest.raises(InputError, match=r"\[fleet\] is missing"):
+        load_config(path)
+    with pytest.raises(InputError, match=r"config file .*nope.toml does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_bad_toml_and_bad_override(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[terrain\n")
+    with pytest.raises(InputError, match=r"not valid TOML"):
+        load_config(path)
+    with pytest.raises(InputError, match=r"--set 'speed' is not key=value"):
+        load_config(_write(tmp_path, GOOD), overrides=["speed"])
+
+
+def test_sightings_must_be_in_time_order(tmp_path):
+    text = GOOD.replace(
+        'time = "2026-06-01T08:00:00Z" }}',
+        'time = "2026-06-01T08:00:00Z" }}, {{ lon = 11.2, lat = 56.1, depth_m = 5, time = "2026-06-01T07:00:00Z" }}',
+    )
+    with pytest.raises(InputError, match=r"sightings\[1\].time .* not after the previous"):
+        load_config(_write(tmp_path, text))
+
+
+@pytest.mark.parametrize("config", sorted((ROOT / "pipelines").glob("*.toml")), ids=lambda p: p.stem)
+def test_every_pipeline_config_is_valid(config):
+    if config.stem == "sample" and not (ROOT / "out" / "sample-data" / "salish_sea.tif").exists():
+        pytest.skip("sample data not built (make demo builds it)")
+    from tests.conftest import SHARED_DATA
+
+    if config.stem != "sample" and not SHARED_DATA.exists():
+        pytest.skip("../shared/data missing")
+    cfg = load_config(config)
+    assert cfg.entity.sightings and cfg.fleet.starts
