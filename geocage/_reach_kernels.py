@@ -164,15 +164,13 @@ def segment_clear(water: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray, eps: fl
     t = np.concatenate(ts)
     t = t[(t >= 0.0) & (t <= 1.0)]
     pts = a[None, :] + t[:, None] * d[None, :]
+    box = np.array([[-eps, -eps], [-eps, eps], [eps, -eps], [eps, eps]])
+    cells = np.floor(pts[:, None, :] + box[None, :, :]).astype(np.int64).reshape(-1, 2)
     rows, cols = water.shape
-    for dr in (-eps, eps):
-        for dc in (-eps, eps):
-            r = np.floor(pts[:, 0] + dr).astype(np.int64)
-            c = np.floor(pts[:, 1] + dc).astype(np.int64)
-            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-            if not inside.all() or not water[r, c].all():
-                return False
-    return True
+    r, c = cells[:, 0], cells[:, 1]
+    if r.min() < 0 or c.min() < 0 or r.max() >= rows or c.max() >= cols:
+        return False
+    return bool(water[r, c].all())
 
 
 def simplify_path(water: np.ndarray, path_rc: np.ndarray) -> np.ndarray:

@@ -122,8 +122,7 @@ def assign_vehicles(eta_s: np.ndarray) -> Assignment:
         return Assignment(np.zeros(0, dtype=np.int64), 0.0, 0.0, np.arange(n_vehicles))
     if n_vehicles < n_stations:
         msg = (
-            f"the cage needs {n_stations} vehicles, the fleet has {n_vehicles}: "
-            f"add {n_stations - n_vehicles}"
+            f"the cage needs {n_stations} vehicles, the fleet has {n_vehicles}: add {n_stations - n_vehicles}"
         )
         raise InfeasibleError(msg)
     cost = np.ascontiguousarray(eta.T)  # rows are stations

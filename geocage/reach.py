@@ -18,6 +18,7 @@ graphs built in :mod:`geocage._reach_kernels`.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from dataclasses import dataclass
@@ -59,13 +60,13 @@ def _check_speed(speed_m_s: float, what: str) -> float:
 
 def _fractional_rc(terrain: Terrain, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     """(n, 2) fractional (row, col) grid coordinates of points in the work CRS."""
-    col, row = ~terrain.transform * (np.asarray(x_m, float), np.asarray(y_m, float))
+    col, row = ~terrain.transform @ (np.asarray(x_m, float), np.asarray(y_m, float))
     return np.column_stack([np.atleast_1d(row), np.atleast_1d(col)]).astype(float)
 
 
 def _locate(terrain: Terrain, rc: np.ndarray, allowed: np.ndarray, what: str, fix: str) -> tuple[int, int]:
     """Cell of a fractional (row, col) point; InputError when outside ``allowed``."""
-    x_m, y_m = terrain.transform * (rc[1], rc[0])
+    x_m, y_m = terrain.transform @ (rc[1], rc[0])
     where = f"{what} ({x_m:.1f}, {y_m:.1f}) m in {terrain.crs.to_string()}"
     if not np.all(np.isfinite(rc)):
         msg = f"{what} has a non-finite coordinate; {fix}"
@@ -381,21 +382,20 @@ def transit_routes(
     graph = kernels.centre_graph(terrain.water)
     grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
     n_v, n_t = len(starts), len(targets)
+    pairs = []
+    for i, j in itertools.product(range(n_v), range(n_t)):
+        if grid_paths[i][j] is None:
+            if not allow_unreachable:
+                _raise_unreachable(terrain, i, starts[i], j, targets[j])
+            continue
+        pairs.append((i, j, _horizontal_route(terrain, start_rc[i], grid_paths[i][j], target_rc[j])))
+    routes = _depth_profiles(terrain, [p[2] for p in pairs], starts, targets, pairs)
     length = np.full((n_v, n_t), np.inf)
-    rows: list[tuple[np.ndarray | None, ...]] = []
-    for i in range(n_v):
-        row: list[np.ndarray | None] = []
-        for j in range(n_t):
-            cells = grid_paths[i][j]
-            if cells is None:
-                if not allow_unreachable:
-                    _raise_unreachable(terrain, i, starts[i], j, targets[j])
-                row.append(None)
-                continue
-            path = _route(terrain, start_rc[i], cells, target_rc[j], starts[i, 2], targets[j, 2])
-            length[i, j] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-            row.append(path)
-        rows.append(tuple(row))
+    table: list[list[np.ndarray | None]] = [[None] * n_t for _ in range(n_v)]
+    for (i, j, _), path in zip(pairs, routes, strict=True):
+        length[i, j] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        table[i][j] = path
+    rows = [tuple(r) for r in table]
     eta = length / speed
     logger.info(
         "transit: %d vehicles x %d targets at %.2f m/s, %d reachable pairs, longest %.0f s",
@@ -458,48 +458,49 @@ def _walk(pred: np.ndarray, node: int) -> np.ndarray:
     return np.array(chain, dtype=np.int64)
 
 
-def _route(
-    terrain: Terrain,
-    start_rc: np.ndarray,
-    cells: np.ndarray,
-    target_rc: np.ndarray,
-    start_depth_m: float,
-    target_depth_m: float,
-) -> np.ndarray:
-    """(n, 3) route: string-pulled grid path with a clipped depth profile."""
+def _horizontal_route(terrain: Terrain, start_rc: np.ndarray, cells: np.ndarray, target_rc: np.ndarray):
+    """(n, 2) x, y of the string-pulled grid path start -> cell centres -> target."""
     n_cols = terrain.shape[1]
     centres = np.column_stack([cells // n_cols + 0.5, cells % n_cols + 0.5])
-    rc = np.vstack([start_rc, centres, target_rc])
-    rc = kernels.simplify_path(terrain.water, rc)
-    x, y = terrain.transform * (rc[:, 1], rc[:, 0])
-    xy = np.column_stack([x, y])
-    return _depth_profile(terrain, xy, start_depth_m, target_depth_m)
+    rc = kernels.simplify_path(terrain.water, np.vstack([start_rc, centres, target_rc]))
+    x, y = terrain.transform @ (rc[:, 1], rc[:, 0])
+    return np.column_stack([x, y])
 
 
-def _depth_profile(terrain: Terrain, xy: np.ndarray, z0: float, z1: float) -> np.ndarray:
-    """Add depths to a horizontal polyline: linear from z0 to z1, kept off the seabed."""
+def _densify(xy: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points at most ``step_m`` apart along a polyline, and which are its vertices."""
     seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    # sample every segment at most one cell apart to find shoals between vertices
-    n_sub = np.maximum(1, np.ceil(seg / terrain.cell_size_m).astype(int))
-    pts = [xy[:1]]
-    is_vertex = [np.array([True])]
-    for k in range(len(seg)):
-        f = np.arange(1, n_sub[k] + 1)[:, None] / n_sub[k]
-        pts.append(xy[k] + f * (xy[k + 1] - xy[k]))
-        flag = np.zeros(n_sub[k], dtype=bool)
-        flag[-1] = True
-        is_vertex.append(flag)
-    dense = np.vstack(pts)
-    vertex = np.concatenate(is_vertex)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(dense, axis=0), axis=1))])
-    frac = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
-    z = z0 + (z1 - z0) * frac
-    seabed = np.nan_to_num(terrain.depth_at(dense[:, 0], dense[:, 1]), nan=0.0)
-    ceiling = np.maximum(seabed - seabed_clearance_m(seabed), 0.0)
-    clipped = z > ceiling
-    clipped[[0, -1]] = False  # the start and the target keep their own depths
-    z = np.where(clipped, ceiling, z)
-    near_clip = clipped | np.r_[clipped[1:], False] | np.r_[False, clipped[:-1]]
-    keep = vertex | near_clip
-    keep[0] = True
-    return np.column_stack([dense[keep], z[keep]])
+    n_sub = np.maximum(1, np.ceil(seg / step_m).astype(int))
+    k = np.repeat(np.arange(len(seg)), n_sub)
+    first = np.cumsum(n_sub) - n_sub
+    f = (np.arange(k.size) - first[k] + 1) / n_sub[k]
+    dense = np.vstack([xy[:1], xy[k] + f[:, None] * (xy[k + 1] - xy[k])])
+    vertex = np.concatenate([[True], f == 1.0])
+    return dense, vertex
+
+
+def _depth_profiles(terrain: Terrain, routes_xy, starts, targets, pairs) -> list[np.ndarray]:
+    """Add depths to horizontal routes: linear from start to target depth, off the seabed.
+
+    Every route is sampled at most one cell apart to find shoals between its
+    vertices; the seabed of all samples is looked up in one call.
+    """
+    dense = [_densify(xy, terrain.cell_size_m) for xy in routes_xy]
+    if not dense:
+        return []
+    every = np.vstack([d for d, _ in dense])
+    seabed_all = np.nan_to_num(terrain.depth_at(every[:, 0], every[:, 1]), nan=0.0)
+    ceiling_all = np.maximum(seabed_all - seabed_clearance_m(seabed_all), 0.0)
+    bounds = np.cumsum([0] + [len(d) for d, _ in dense])
+    out = []
+    for (i, j, _), (pts, vertex), lo, hi in zip(pairs, dense, bounds[:-1], bounds[1:], strict=True):
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        frac = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
+        z = starts[i, 2] + (targets[j, 2] - starts[i, 2]) * frac
+        ceiling = ceiling_all[lo:hi]
+        clipped = z > ceiling
+        clipped[[0, -1]] = False  # the start and the target keep their own depths
+        z = np.where(clipped, ceiling, z)
+        keep = vertex | clipped | np.r_[clipped[1:], False] | np.r_[False, clipped[:-1]]
+        out.append(np.column_stack([pts[keep], z[keep]]))
+    return out
