@@ -9,7 +9,7 @@ Prints, in one process:
   of the grid (``--window``, default 250 cells; ``--window 0`` = the whole
   grid, which needs a few GB of memory), and the ratio.
 
-Run: ``.venv/bin/python bench/bench_reach.py [--targets 20] [--window 250]``
+Run: ``.venv/bin/python bench/bench_reach.py [--targets 20] [--window 250] [--many 1000]``
 """
 
 from __future__ import annotations
@@ -77,6 +77,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--targets", type=int, default=20)
     parser.add_argument("--window", type=int, default=250, help="networkx window side (0 = all)")
+    parser.add_argument("--many", type=int, default=0, help="also time this many starts to 5 targets")
     args = parser.parse_args()
     t_read, terrain = timed(lambda: read_terrain(REGION / "bathymetry.tif", REGION / "land.shp"))
     print(f"read_terrain {terrain.shape} in {t_read:.2f} s; {int(terrain.water.sum())} water cells")
@@ -114,6 +115,12 @@ def main() -> None:
         f"route / straight line median {np.median(routes.length_m[fin] / straight[fin]):.3f}, "
         f"max {np.max(routes.length_m[fin] / straight[fin]):.2f}"
     )
+    if args.many:
+        many = pick(args.many)
+        t_many, routes = timed(
+            lambda: reach.transit_routes(terrain, many, targets[:5], speed_m_s=2.0, allow_unreachable=True)
+        )
+        print(f"transit {args.many} starts x 5 targets (Dijkstra from the targets): {t_many:.2f} s")
     networkx_ratio(terrain.water | terrain.unknown, args.window)
 
 

@@ -182,26 +182,22 @@ def simplify_path(water: np.ndarray, path_rc: np.ndarray) -> np.ndarray:
     exactly with :func:`segment_clear`, so the result is always valid).
     """
     n = len(path_rc)
-    if n <= 2:
-        return path_rc.copy()
     keep = [0]
     i = 0
     while i < n - 1:
-        step, best = 1, i + 1
-        while i + step * 2 < n and segment_clear(water, path_rc[i], path_rc[i + step * 2]):
+        if segment_clear(water, path_rc[i], path_rc[-1]):
+            keep.append(n - 1)
+            break
+        step = 1  # i -> i + step is clear, i -> n - 1 is not
+        while i + 2 * step < n - 1 and segment_clear(water, path_rc[i], path_rc[i + 2 * step]):
             step *= 2
-            best = i + step
-        hi = min(n - 1, i + step * 2)
-        if hi > best and segment_clear(water, path_rc[i], path_rc[hi]):
-            best = hi
-        lo = best
+        lo, hi = i + step, min(i + 2 * step, n - 1)  # lo clear, hi blocked
         while hi - lo > 1:
             mid = (lo + hi) // 2
             if segment_clear(water, path_rc[i], path_rc[mid]):
                 lo = mid
             else:
                 hi = mid
-        best = lo
-        keep.append(best)
-        i = best
+        keep.append(lo)
+        i = lo
     return path_rc[keep]

@@ -389,7 +389,7 @@ def transit_routes(
                 _raise_unreachable(terrain, i, starts[i], j, targets[j])
             continue
         pairs.append((i, j, _horizontal_route(terrain, start_rc[i], grid_paths[i][j], target_rc[j])))
-    routes = _depth_profiles(terrain, [p[2] for p in pairs], starts, targets, pairs)
+    routes = _depth_profiles(terrain, pairs, starts, targets)
     length = np.full((n_v, n_t), np.inf)
     table: list[list[np.ndarray | None]] = [[None] * n_t for _ in range(n_v)]
     for (i, j, _), path in zip(pairs, routes, strict=True):
@@ -437,9 +437,8 @@ def _grid_paths(
         chunk = uniq[k : k + batch]
         dist, pred = csgraph.dijkstra(graph, directed=True, indices=chunk, return_predecessors=True)
         for row, source in enumerate(chunk):
-            found[int(source)] = [
-                _walk(pred[row], int(d)) if np.isfinite(dist[row, d]) else None for d in dst
-            ]
+            back = pred[row].tolist()  # list indexing is much faster than numpy scalars here
+            found[int(source)] = [_walk(back, int(d)) if np.isfinite(dist[row, d]) else None for d in dst]
     out: list[list[np.ndarray | None]] = []
     for i in range(len(s_idx)):
         if from_targets:
@@ -449,11 +448,11 @@ def _grid_paths(
     return out
 
 
-def _walk(pred: np.ndarray, node: int) -> np.ndarray:
+def _walk(pred: list[int], node: int) -> np.ndarray:
     """Nodes from ``node`` back to the Dijkstra source (source last)."""
     chain = [node]
     while pred[node] >= 0:
-        node = int(pred[node])
+        node = pred[node]
         chain.append(node)
     return np.array(chain, dtype=np.int64)
 
@@ -479,13 +478,13 @@ def _densify(xy: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
     return dense, vertex
 
 
-def _depth_profiles(terrain: Terrain, routes_xy, starts, targets, pairs) -> list[np.ndarray]:
+def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.ndarray) -> list[np.ndarray]:
     """Add depths to horizontal routes: linear from start to target depth, off the seabed.
 
     Every route is sampled at most one cell apart to find shoals between its
     vertices; the seabed of all samples is looked up in one call.
     """
-    dense = [_densify(xy, terrain.cell_size_m) for xy in routes_xy]
+    dense = [_densify(xy, terrain.cell_size_m) for _, _, xy in pairs]
     if not dense:
         return []
     every = np.vstack([d for d, _ in dense])
