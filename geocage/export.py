@@ -34,6 +34,7 @@ import logging
 import math
 import os
 import secrets
+import shutil
 from collections.abc import Iterable
 from datetime import UTC, datetime
 from pathlib import Path
@@ -59,14 +60,19 @@ from geocage.model import Plan, Station, Transit
 
 __all__ = [
     "DEGREE_DECIMALS",
+    "PLAN_FILE_NAMES",
+    "check_outputs_free",
     "gpx_tree",
+    "lonlat_geometry",
     "plan_feature_collection",
     "qgc_plan",
     "qgc_plan_name",
     "route_xyz_m",
+    "write_atomic",
     "write_geojson",
     "write_gpx",
     "write_kml",
+    "write_plan_files",
     "write_qgc_plan",
     "write_qgc_plans",
 ]
@@ -86,7 +92,7 @@ GPX_NS = "http://www.topografix.com/GPX/1/1"
 # ---------------------------------------------------------------- shared helpers
 
 
-def _atomic_write(path: Path | str, data: bytes | str) -> Path:
+def write_atomic(path: Path | str, data: bytes | str) -> Path:
     """Write ``data`` to a temporary file beside ``path`` and rename it into place.
 
     The temporary file is created with mode 0o666 less the umask, like
@@ -104,6 +110,11 @@ def _atomic_write(path: Path | str, data: bytes | str) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def lonlat_geometry(geom: BaseGeometry, crs: Any) -> BaseGeometry:
+    """A 2-D work-CRS geometry in EPSG:4326 lon/lat (rounded, right-hand-rule rings)."""
+    return _geometry_lonlat(Transformer.from_crs(crs, "EPSG:4326", always_xy=True), geom)
 
 
 def _iso_z(t: datetime) -> str:
@@ -387,7 +398,7 @@ def write_geojson(plan: Plan, path: Path | str) -> Path:
     head = {k: v for k, v in fc.items() if k != "features"}
     lines = ",\n".join(json.dumps(f, **dump) for f in fc["features"])
     text = json.dumps(head, **dump)[:-1] + ',"features":[\n' + lines + "\n]}\n"
-    out = _atomic_write(path, text)
+    out = write_atomic(path, text)
     logger.info("wrote %s: %d features", out, len(fc["features"]))
     return out
 
@@ -476,7 +487,7 @@ def write_kml(plan: Plan, path: Path | str) -> Path:
         features=folders,
     )
     text = KML(features=[doc]).to_string(prettyprint=True, precision=7)
-    out = _atomic_write(path, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
+    out = write_atomic(path, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
     logger.info("wrote %s: %d placemarks", out, len(fc["features"]))
     return out
 
@@ -607,7 +618,7 @@ def write_qgc_plan(
         The written file.
     """
     doc = qgc_plan(plan, auv_id, home=home, **options)
-    out = _atomic_write(path, json.dumps(doc, indent=4, allow_nan=False) + "\n")
+    out = write_atomic(path, json.dumps(doc, indent=4, allow_nan=False) + "\n")
     logger.info("wrote %s: %d waypoints for vehicle %d", out, len(doc["mission"]["items"]), auv_id)
     return out
 
@@ -691,6 +702,136 @@ def write_gpx(
     """
     tree = gpx_tree(plan, created=created, tolerance_m=tolerance_m)
     raw = etree.tostring(tree, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    out = _atomic_write(path, raw)
+    out = write_atomic(path, raw)
     logger.info("wrote %s: %d routes", out, len(tree.getroot()) - 1)
     return out
+
+
+# ---------------------------------------------------------------- the set of plan files
+
+PLAN_FILE_NAMES = ("plan.geojson", "plan.kml", "routes.gpx", "report.html", "summary.json")
+_MISSION_GLOB = "mission-auv*.plan"
+
+
+def _json_ready(value: Any) -> Any:
+    """Summary values as plain JSON: numpy scalars to Python, non-finite floats to null."""
+    if isinstance(value, dict):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _existing_outputs(out_dir: Path, names: Iterable[str]) -> list[Path]:
+    if not out_dir.exists():
+        return []
+    if not out_dir.is_dir():
+        msg = f"{out_dir} is a file; give --out a folder"
+        raise InputError(msg)
+    found = [out_dir / n for n in names if (out_dir / n).exists()]
+    return found + sorted(set(out_dir.glob(_MISSION_GLOB)) - set(found))
+
+
+def check_outputs_free(out_dir: Path | str, *, overwrite: bool = False) -> None:
+    """Refuse early if ``out_dir`` already holds plan files and ``overwrite`` is off.
+
+    Checks :data:`PLAN_FILE_NAMES` and any ``mission-auv*.plan``, so the CLI
+    can stop before the (long) planning rather than after it.
+
+    Raises
+    ------
+    InputError
+        "<file> exists; pass --overwrite", or ``out_dir`` is a file.
+    """
+    existing = _existing_outputs(Path(out_dir), PLAN_FILE_NAMES)
+    if existing and not overwrite:
+        more = f" (and {len(existing) - 1} more plan files)" if len(existing) > 1 else ""
+        msg = f"{existing[0]} exists{more}; pass --overwrite"
+        raise InputError(msg)
+
+
+def _write_set(plan: Plan, terrain: Any, folder: Path, figures: Any) -> list[str]:
+    from geocage.report import write_report  # report draws on export; import it late
+
+    write_geojson(plan, folder / "plan.geojson")
+    write_kml(plan, folder / "plan.kml")
+    missions = [p.name for p in write_qgc_plans(plan, folder)]
+    write_gpx(plan, folder / "routes.gpx")
+    write_report(plan, terrain, folder / "report.html", figures=figures)
+    summary = json.dumps(_json_ready(plan.summary), indent=2, allow_nan=False)
+    write_atomic(folder / "summary.json", summary + "\n")
+    return [*PLAN_FILE_NAMES[:2], *missions, *PLAN_FILE_NAMES[2:]]
+
+
+def _move_into(staging: Path, out_dir: Path, names: list[str], stale: list[Path]) -> None:
+    """Move the staged files into ``out_dir``; on failure put the old files back."""
+    backup = staging / ".previous"
+    backup.mkdir()
+    saved: list[tuple[Path, Path]] = []
+    placed: list[Path] = []
+    try:
+        for target in [out_dir / n for n in names] + stale:
+            if target.exists():
+                keep = backup / target.name
+                os.replace(target, keep)
+                saved.append((keep, target))
+        for n in names:
+            os.replace(staging / n, out_dir / n)
+            placed.append(out_dir / n)
+    except BaseException:
+        for p in placed:
+            p.unlink(missing_ok=True)
+        for keep, target in saved:
+            os.replace(keep, target)
+        raise
+
+
+def write_plan_files(
+    plan: Plan, terrain: Any, out_dir: Path | str, *, overwrite: bool = False, figures: Any = None
+) -> list[Path]:
+    """Write every ``plan`` output into ``out_dir``, all or nothing.
+
+    Writes ``plan.geojson``, ``plan.kml``, ``mission-auv<K>.plan`` per
+    vehicle, ``routes.gpx``, ``report.html`` (:func:`geocage.report.write_report`,
+    with ``figures``) and ``summary.json`` (``plan.summary``, indent 2,
+    non-finite numbers as null).
+
+    Everything is first written into a temporary folder beside ``out_dir``
+    (same file system); a new ``out_dir`` is then that folder renamed, an
+    existing one receives the files by rename. If anything fails, the
+    temporary folder is removed and files already moved are taken back, so
+    no half-written set remains. With ``overwrite``, stale
+    ``mission-auv*.plan`` files of vehicles no longer in the plan are removed.
+
+    Returns
+    -------
+    list of Path
+        The written files.
+
+    Raises
+    ------
+    InputError
+        If a target exists and ``overwrite`` is off ("… exists; pass
+        --overwrite"), or ``out_dir`` is a file.
+    """
+    out_dir = Path(out_dir)
+    check_outputs_free(out_dir, overwrite=overwrite)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}.tmp"
+    staging.mkdir(0o777)
+    try:
+        names = _write_set(plan, terrain, staging, figures)
+        if not out_dir.exists():
+            os.rename(staging, out_dir)
+        else:
+            stale = [p for p in out_dir.glob(_MISSION_GLOB) if p.name not in names]
+            _move_into(staging, out_dir, names, stale)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
+    logger.info("wrote %d plan files to %s", len(names), out_dir)
+    return [out_dir / n for n in names]

@@ -1,0 +1,242 @@
+"""The report in a real browser, offline: headless Chromium through selenium.
+
+Chromium opens ``report.html`` from disk with the network emulated offline
+(Chrome DevTools Protocol) and every host name resolving to nothing, so a
+file the report still fetched from a CDN would fail. The test collects the
+DevTools network events, the browser console and in-page error events, and
+asserts that nothing but file:// and data: URLs was requested, that no
+request failed and that no script raised; then that every layer is in the
+layer control and that clicking a station opens a popup with its depth. A
+negative control shows the same harness catches a CDN script and a JS error.
+
+Screenshots go to the test's tmp folder and to out/test-artifacts/.
+Skipped only when Chromium is missing and the environment variable CI is
+unset; in CI the test must run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+from _plan_fixtures import make_capturing_plan, make_containing_plan, make_fixture_terrain
+
+from geocage.export import plan_feature_collection
+from geocage.report import write_report
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMEDRIVER = Path("/usr/bin/chromedriver")
+ARTIFACTS = Path(__file__).resolve().parents[1] / "out" / "test-artifacts"
+IN_CI = bool(os.environ.get("CI"))
+
+if not IN_CI and not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
+    pytest.skip(
+        "needs /usr/bin/chromium and /usr/bin/chromedriver (apt-get install chromium chromium-driver)",
+        allow_module_level=True,
+    )
+if not IN_CI:
+    pytest.importorskip("selenium")
+
+from selenium import webdriver  # noqa: E402
+from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.support import expected_conditions as ec  # noqa: E402
+from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
+
+ERROR_HOOK = """
+window.__geocageErrors = [];
+window.addEventListener('error', function (e) {
+  var t = e.target;
+  var what = (t && t !== window && (t.src || t.href)) ? 'failed to load ' + (t.src || t.href) : e.message;
+  window.__geocageErrors.push(String(what));
+}, true);
+window.addEventListener('unhandledrejection', function (e) {
+  window.__geocageErrors.push('unhandled rejection: ' + e.reason);
+});
+"""
+
+LAYERS = ["Bathymetry", "Land", "Contaminated area", "Cage", "Transits", "Stations", "Sightings"]
+
+
+@pytest.fixture(scope="module")
+def driver(tmp_path_factory):
+    options = webdriver.ChromeOptions()
+    options.binary_location = str(CHROMIUM)
+    for flag in (
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--disable-default-apps",
+        "--disable-extensions",
+        "--no-default-browser-check",
+        "--disable-domain-reliability",
+        "--disable-client-side-phishing-detection",
+        "--disable-dev-shm-usage",
+        "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE localhost",
+        "--window-size=1400,900",
+        f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}",
+    ):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"performance": "ALL", "browser": "ALL"})
+    # an explicit chromedriver: selenium-manager must never download one
+    drv = webdriver.Chrome(service=Service(executable_path=str(CHROMEDRIVER)), options=options)
+    drv.execute_cdp_cmd("Network.enable", {})
+    drv.execute_cdp_cmd(
+        "Network.emulateNetworkConditions",
+        {"offline": True, "latency": 0, "downloadThroughput": -1, "uploadThroughput": -1},
+    )
+    drv.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": ERROR_HOOK})
+    yield drv
+    drv.quit()
+
+
+def _open(driver, path: Path) -> None:
+    driver.get_log("performance")  # drop events of earlier pages
+    driver.get_log("browser")
+    driver.get(path.as_uri())
+    WebDriverWait(driver, 20).until(lambda d: d.execute_script("return document.readyState") == "complete")
+
+
+def _problems(driver) -> list[str]:
+    """Remote or failed requests, console errors and in-page error events so far."""
+    problems = []
+    for entry in driver.get_log("performance"):
+        message = json.loads(entry["message"])["message"]
+        params = message.get("params", {})
+        if message["method"] == "Network.requestWillBeSent":
+            url = params["request"]["url"]
+            if not url.startswith(("file:", "data:", "about:")):
+                problems.append(f"request to {url}")
+        elif message["method"] == "Network.loadingFailed":
+            problems.append(f"failed request {params.get('requestId')}: {params.get('errorText')}")
+    problems += [f"console: {e['message']}" for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    problems += [f"page error: {e}" for e in driver.execute_script("return window.__geocageErrors || []")]
+    return problems
+
+
+def _auv_ids(marker) -> list[int]:
+    classes = marker.get_attribute("class").split()
+    return [int(c.removeprefix("geocage-auv-")) for c in classes if c.startswith("geocage-auv-")]
+
+
+def _station_lonlat(plan) -> dict[int, tuple[float, float]]:
+    fc = plan_feature_collection(plan)
+    return {
+        f["properties"]["auv_id"]: tuple(f["geometry"]["coordinates"][:2])
+        for f in fc["features"]
+        if f["properties"]["kind"] == "station"
+    }
+
+
+def _popup_text(driver) -> str:
+    """Text of the open popup ('' if none); re-queried, as Leaflet replaces popups."""
+    texts = [e.text for e in driver.find_elements(By.CSS_SELECTOR, ".leaflet-popup-content")]
+    return " ".join(texts)
+
+
+def _screenshot(driver, path: Path) -> None:
+    metrics = driver.execute_cdp_cmd("Page.getLayoutMetrics", {})
+    size = metrics["cssContentSize"]
+    shot = driver.execute_cdp_cmd(
+        "Page.captureScreenshot",
+        {
+            "format": "png",
+            "captureBeyondViewport": True,
+            "clip": {"x": 0, "y": 0, "width": size["width"], "height": size["height"], "scale": 1},
+        },
+    )
+    import base64
+
+    path.write_bytes(base64.b64decode(shot["data"]))
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    shutil.copy(path, ARTIFACTS / path.name)
+
+
+@pytest.fixture(scope="module")
+def terrain():
+    return make_fixture_terrain()
+
+
+@pytest.mark.parametrize("cage_type", ["containing", "capturing"])
+def test_report_works_offline_with_layers_and_station_popups(driver, terrain, tmp_path, cage_type):
+    plan = make_containing_plan(terrain) if cage_type == "containing" else make_capturing_plan(terrain)
+    report = write_report(plan, terrain, tmp_path / "report.html")
+    _open(driver, report)
+    wait = WebDriverWait(driver, 20)
+    wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, ".leaflet-control-layers")))
+
+    names = [
+        e.text.strip()
+        for e in driver.find_elements(By.CSS_SELECTOR, ".leaflet-control-layers-overlays label")
+    ]
+    expected = LAYERS + (["Capture sphere"] if cage_type == "capturing" else [])
+    assert sorted(n for n in names if n) == sorted(expected)
+    assert driver.find_elements(By.CSS_SELECTOR, ".leaflet-control-measure")
+    assert driver.find_elements(By.CSS_SELECTOR, ".geocage-legend")
+
+    images = driver.execute_script(
+        "return Array.from(document.images).map(i => [i.className, i.complete && i.naturalWidth > 0])"
+    )
+    assert images and all(ok for _, ok in images), images
+    assert any("leaflet-image-layer" in cls for cls, _ in images)  # the bathymetry overlay
+
+    _screenshot(driver, tmp_path / f"report-{cage_type}.png")  # the view a user first sees
+    markers = driver.find_elements(By.CSS_SELECTOR, "path.geocage-station")
+    stations = {s.auv_id: s for s in plan.stations}
+    marked = [_auv_ids(m) for m in markers]
+    assert sorted(k for ids in marked for k in ids) == sorted(stations)  # each vehicle on one marker
+    positions = _station_lonlat(plan)
+    for ids in marked:
+        lon, lat = positions[ids[0]]
+        # zoom to the marker as a user would: the capture sphere's stations are metres apart
+        driver.execute_script(
+            "var map = window[document.querySelector('.folium-map').id];"
+            "map.closePopup(); map.setView([arguments[0], arguments[1]], 18, {animate: false});",
+            lat,
+            lon,
+        )
+        marker = driver.find_element(By.CSS_SELECTOR, f"path.geocage-auv-{ids[0]}")
+        ActionChains(driver).move_to_element(marker).click().perform()
+        text = wait.until(lambda d, k=ids[0]: _popup_text(d) if f"AUV {k}" in _popup_text(d) else None)
+        for k in ids:
+            assert f"AUV {k}" in text
+            assert f"depth {stations[k].depth_m:.1f} m" in text
+        assert "ETA" in text
+    if cage_type == "capturing":
+        assert any(len(ids) == 2 for ids in marked)  # top and bottom of the sphere share a marker
+
+    driver.execute_script(
+        "var map = window[document.querySelector('.folium-map').id];"
+        "map.setView([arguments[0], arguments[1]], 16, {animate: false});",
+        *positions[marked[-1][0]][::-1],  # the marker whose popup is open
+    )
+    time.sleep(0.5)  # let the popup fade-in finish before the screenshot
+    shot = tmp_path / f"report-{cage_type}-popup.png"
+    _screenshot(driver, shot)
+    assert shot.stat().st_size > 10_000
+    assert _problems(driver) == []
+
+
+def test_harness_catches_cdn_loads_and_script_errors(driver, tmp_path):
+    page = tmp_path / "bad.html"
+    page.write_text(
+        "<html><head><script src='https://cdn.invalid/leaflet.js'></script></head>"
+        "<body><script>throw new Error('boom');</script></body></html>"
+    )
+    _open(driver, page)
+    problems = _problems(driver)
+    assert any("request to https://cdn.invalid/leaflet.js" in p for p in problems)
+    assert any("failed request" in p for p in problems)
+    assert any("boom" in p for p in problems)
