@@ -201,3 +201,24 @@ def simplify_path(water: np.ndarray, path_rc: np.ndarray) -> np.ndarray:
         keep.append(lo)
         i = lo
     return path_rc[keep]
+
+
+def walk_predecessors(pred: list[int], node: int) -> np.ndarray:
+    """Nodes from ``node`` back to the Dijkstra source (source last)."""
+    chain = [node]
+    while pred[node] >= 0:
+        node = pred[node]
+        chain.append(node)
+    return np.array(chain, dtype=np.int64)
+
+
+def densify(xy: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points at most ``step_m`` apart along a polyline, and which are its vertices."""
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    n_sub = np.maximum(1, np.ceil(seg / step_m).astype(int))
+    k = np.repeat(np.arange(len(seg)), n_sub)
+    first = np.cumsum(n_sub) - n_sub
+    f = (np.arange(k.size) - first[k] + 1) / n_sub[k]
+    dense = np.vstack([xy[:1], xy[k] + f[:, None] * (xy[k + 1] - xy[k])])
+    vertex = np.concatenate([[True], f == 1.0])
+    return dense, vertex

@@ -438,7 +438,9 @@ def _grid_paths(
         dist, pred = csgraph.dijkstra(graph, directed=True, indices=chunk, return_predecessors=True)
         for row, source in enumerate(chunk):
             back = pred[row].tolist()  # list indexing is much faster than numpy scalars here
-            found[int(source)] = [_walk(back, int(d)) if np.isfinite(dist[row, d]) else None for d in dst]
+            found[int(source)] = [
+                kernels.walk_predecessors(back, int(d)) if np.isfinite(dist[row, d]) else None for d in dst
+            ]
     out: list[list[np.ndarray | None]] = []
     for i in range(len(s_idx)):
         if from_targets:
@@ -446,15 +448,6 @@ def _grid_paths(
         else:
             out.append([None if p is None else p[::-1] for p in found[int(s_idx[i])]])
     return out
-
-
-def _walk(pred: list[int], node: int) -> np.ndarray:
-    """Nodes from ``node`` back to the Dijkstra source (source last)."""
-    chain = [node]
-    while pred[node] >= 0:
-        node = pred[node]
-        chain.append(node)
-    return np.array(chain, dtype=np.int64)
 
 
 def _horizontal_route(terrain: Terrain, start_rc: np.ndarray, cells: np.ndarray, target_rc: np.ndarray):
@@ -466,25 +459,13 @@ def _horizontal_route(terrain: Terrain, start_rc: np.ndarray, cells: np.ndarray,
     return np.column_stack([x, y])
 
 
-def _densify(xy: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points at most ``step_m`` apart along a polyline, and which are its vertices."""
-    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    n_sub = np.maximum(1, np.ceil(seg / step_m).astype(int))
-    k = np.repeat(np.arange(len(seg)), n_sub)
-    first = np.cumsum(n_sub) - n_sub
-    f = (np.arange(k.size) - first[k] + 1) / n_sub[k]
-    dense = np.vstack([xy[:1], xy[k] + f[:, None] * (xy[k + 1] - xy[k])])
-    vertex = np.concatenate([[True], f == 1.0])
-    return dense, vertex
-
-
 def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.ndarray) -> list[np.ndarray]:
     """Add depths to horizontal routes: linear from start to target depth, off the seabed.
 
     Every route is sampled at most one cell apart to find shoals between its
     vertices; the seabed of all samples is looked up in one call.
     """
-    dense = [_densify(xy, terrain.cell_size_m) for _, _, xy in pairs]
+    dense = [kernels.densify(xy, terrain.cell_size_m) for _, _, xy in pairs]
     if not dense:
         return []
     every = np.vstack([d for d, _ in dense])
