@@ -1,0 +1,464 @@
+"""Containing cage: the minimum cut of the wall-area grid graph, traced as lines.
+
+Özkahraman & Ögren, "Finding Non-Shrinkable Cages" (Algorithm 2): a vertical
+wall from the surface to the seabed around the contaminated set, of least
+area, resting on islands and coasts for free. On the grid graph of
+:mod:`geocage.grid` the sources are the contaminated cells and the sinks are
+the non-land cells of the map frame and every unknown cell; the minimum s–t
+cut is the cage. Its source side is ``Cage.inside``.
+
+Max-flow back end
+-----------------
+Measured on the same graphs (bench/bench_cut.py, 2 shared cores): OR-tools'
+push-relabel ``SimpleMaxFlow`` is the fastest exact solver here: 3–6× faster
+than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood (BK's worst case:
+one source blob in the middle, sinks on a distant frame, long augmenting
+paths), on par with it for the 4-neighbourhood, and 10–50× faster than
+``scipy.sparse.csgraph.maximum_flow`` (Dinic). ``backend="auto"`` takes
+OR-tools, else PyMaxflow, else scipy. OR-tools and scipy need integer
+capacities: they are scaled so the source capacity is 2**50 (2**28 for
+scipy's int32) and rounded; the returned cut then costs at most
+``(|K*| + |K_opt|) / (2 s)`` more than the true minimum, which
+:func:`min_cut` states as ``rounding_bound_m2`` (below 1e-6 of the wall with
+OR-tools). ``cut_value_m2`` is always the float sum of the capacities of the
+returned cut edges.
+
+Problem reduction (exact): land carries no edges; cells of water bodies that
+hold no source are dropped; sources and sinks are merged into two terminals.
+No radius bound is used: a wall on land costs nothing, so the optimal cage
+may use an island far away.
+
+Cage lines
+----------
+The cut is a set of graph edges; users need a line. The inside indicator is
+smoothed with a Gaussian of one cell and contoured at 0.5 between cell
+centres; before contouring, every non-land cell is clamped to its side of the
+cut (≥ 0.55 inside, ≤ 0.45 outside), so the line separates exactly the cells
+the cut separates, and land cells are pushed to the side of their nearest
+water (a tie sits at 0.5), so the line crosses land where the cut does. The
+parts over land and outside the frame are dropped. ``length_m`` and
+``wall_area_m2`` are measured on these output lines (``∫ depth ds`` with the
+bilinear seabed of :meth:`Terrain.depth_at`), not on the graph.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from affine import Affine
+from pyproj import CRS
+from scipy import ndimage
+from shapely.geometry import MultiLineString, MultiPolygon, Polygon, box, shape
+
+from geocage._cut_kernels import BACKENDS, available_backend, reduce_problem, solve_reduced
+from geocage.errors import InfeasibleError, InputError
+from geocage.grid import GridGraph, build_grid_graph, sink_mask
+from geocage.terrain import Terrain
+
+__all__ = ["Cage", "GraphCut", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_NEIGHBOURHOOD = 16
+_CLAMP = 0.05
+_SMOOTHING_CELLS = 1.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GraphCut:
+    """A minimum s–t cut of a grid graph.
+
+    Attributes
+    ----------
+    inside : ndarray of bool, grid shape
+        Source side: the sources and every cell the cut encloses with them.
+    cut_edges : ndarray of int
+        Indices into the graph's edge arrays of the edges the cut crosses.
+    cut_value_m2 : float
+        Sum of the capacities of ``cut_edges`` (m²).
+    flow_m2 : float
+        The max-flow value the back end found (m²); equals ``cut_value_m2``
+        up to ``rounding_bound_m2`` and float error.
+    rounding_bound_m2 : float
+        How much more than the true minimum cut the returned cut can cost
+        because of the back end's integer rounding (0 for float back ends).
+    backend : str
+    """
+
+    inside: np.ndarray
+    cut_edges: np.ndarray
+    cut_value_m2: float
+    flow_m2: float
+    rounding_bound_m2: float
+    backend: str
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Cage:
+    """The containing cage: a vertical wall around the contaminated set.
+
+    Attributes
+    ----------
+    inside : ndarray of bool, grid shape
+        Cells on the entity side of the cut.
+    lines : shapely MultiLineString
+        Surface trace of the wall through water, work CRS (m). Empty for a
+        closed basin.
+    region : shapely Polygon or MultiPolygon
+        The smoothed inside region whose boundary, less land, is ``lines``.
+    wall_area_m2 : float
+        ``∫ depth ds`` along ``lines`` (surface to seabed).
+    length_m : float
+        Length of ``lines``.
+    cut_value_m2 : float
+        Value of the minimum cut on the grid graph.
+    neighbourhood : int
+        4, 8 or 16.
+    crs : pyproj.CRS
+        Work CRS of ``lines`` and ``region``.
+    transform : affine.Affine
+        Grid of ``inside`` (the terrain's).
+    closed_basin : bool
+        True if no escape is reachable through water: the shore is the cage.
+    backend : str
+        Max-flow back end used ("" for a closed basin).
+    """
+
+    inside: np.ndarray
+    lines: MultiLineString
+    region: Polygon | MultiPolygon
+    wall_area_m2: float
+    length_m: float
+    cut_value_m2: float
+    neighbourhood: int
+    crs: CRS
+    transform: Affine
+    closed_basin: bool = False
+    backend: str = ""
+
+    def __post_init__(self) -> None:
+        if self.wall_area_m2 < 0 or self.length_m < 0 or self.cut_value_m2 < 0:
+            msg = "cage: wall area, length and cut value must be >= 0"
+            raise InputError(msg)
+        if self.inside.dtype != bool or self.inside.ndim != 2:
+            msg = "cage: inside must be a 2-D bool mask"
+            raise InputError(msg)
+
+
+def min_cut(
+    graph: GridGraph, source: np.ndarray, *, inner: np.ndarray | None = None, backend: str = "auto"
+) -> GraphCut:
+    """Minimum cut between ``source`` cells and the graph's sinks.
+
+    Parameters
+    ----------
+    graph : GridGraph
+    source : ndarray of bool, grid shape
+        Source cells; must not overlap ``graph.sink``.
+    inner : ndarray of bool, grid shape, optional
+        Cells kept as inner vertices; every other non-source cell joins the
+        sink. Default: every cell that is neither source nor sink.
+    backend : {"auto", "ortools", "pymaxflow", "scipy"}
+
+    Returns
+    -------
+    GraphCut
+
+    Raises
+    ------
+    InputError
+        Unknown back end, or sources on sinks.
+    """
+    if backend not in BACKENDS:
+        msg = f"max-flow backend {backend!r} is not known; use one of {', '.join(BACKENDS)}"
+        raise InputError(msg)
+    name = available_backend(backend)
+    src = np.asarray(source, dtype=bool).ravel()
+    if np.any(src & graph.sink.ravel()):
+        msg = "min cut: source cells overlap the sinks"
+        raise InputError(msg)
+    keep = (~src & ~graph.sink.ravel()) if inner is None else np.asarray(inner, bool).ravel() & ~src
+    problem = reduce_problem(graph.tail, graph.head, graph.capacity_m2, src, keep)
+    side, flow_m2, scale = solve_reduced(problem, name)
+    inside = src.copy()
+    inside[problem.cells[side]] = True
+    cut_edges = np.flatnonzero(inside[graph.tail] != inside[graph.head])
+    capacities = graph.capacity_m2[cut_edges]
+    value = float(capacities.sum())
+    bound = 0.0
+    if np.isfinite(scale) and cut_edges.size:
+        # |K_opt| <= min(all edges, c_opt / c_min) and c_opt <= value.
+        k_opt = min(float(graph.edge_count), value / float(graph.capacity_m2.min()))
+        bound = (cut_edges.size + k_opt) / (2.0 * scale)
+    return GraphCut(
+        inside=inside.reshape(graph.shape),
+        cut_edges=cut_edges,
+        cut_value_m2=value,
+        flow_m2=flow_m2 + problem.direct_m2,
+        rounding_bound_m2=bound,
+        backend=name,
+    )
+
+
+def solve_cage(
+    terrain: Terrain,
+    contaminated: np.ndarray,
+    *,
+    neighbourhood: int = DEFAULT_NEIGHBOURHOOD,
+    backend: str = "auto",
+) -> Cage:
+    """Find the containing cage of least wall area around a contaminated set.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    contaminated : ndarray of bool, shape ``terrain.shape``
+        Water cells where the entity may be when the cage closes.
+    neighbourhood : {4, 8, 16}
+        16 (default) and 8 use Cauchy–Crofton weights (Euclidean wall
+        length); 4 is the paper's graph (L1 lengths, up to 41 % long).
+    backend : {"auto", "ortools", "pymaxflow", "scipy"}
+        Max-flow solver; see the module notes.
+
+    Returns
+    -------
+    Cage
+        With ``closed_basin=True``, empty lines and zero wall if the
+        contaminated water reaches no escape (map frame or unknown water).
+
+    Raises
+    ------
+    InputError
+        Empty mask, wrong shape, or contaminated cells on land.
+    InfeasibleError
+        The contaminated set already touches the map frame or unknown water.
+
+    Notes
+    -----
+    Algorithm 2 of Özkahraman & Ögren on the graph of
+    :func:`geocage.grid.build_grid_graph`.
+    """
+    source = _check_contaminated(terrain, contaminated)
+    sinks = sink_mask(terrain)
+    _check_feasible(terrain, source, sinks)
+    labels, _ = ndimage.label(~terrain.land)
+    basins = np.isin(labels, np.unique(labels[source]))
+    if not np.any(basins & sinks):
+        return _closed_basin(terrain, basins, neighbourhood)
+    graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
+    cut = min_cut(graph, source, inner=basins & ~sinks, backend=backend)
+    region, lines = trace_cage(terrain, cut.inside)
+    area_m2, length_m = measure_wall(terrain, lines)
+    logger.info(
+        "cage (%d-neighbourhood, %s): %d cells inside, cut %.4g m2, wall %.4g m2 over %.1f m of line",
+        neighbourhood,
+        cut.backend,
+        int(cut.inside.sum()),
+        cut.cut_value_m2,
+        area_m2,
+        length_m,
+    )
+    return Cage(
+        inside=cut.inside,
+        lines=lines,
+        region=region,
+        wall_area_m2=area_m2,
+        length_m=length_m,
+        cut_value_m2=cut.cut_value_m2,
+        neighbourhood=neighbourhood,
+        crs=terrain.crs,
+        transform=terrain.transform,
+        backend=cut.backend,
+    )
+
+
+def _check_contaminated(terrain: Terrain, contaminated: np.ndarray) -> np.ndarray:
+    mask = np.asarray(contaminated)
+    if mask.shape != terrain.shape:
+        msg = (
+            f"contaminated mask has shape {mask.shape}, the terrain {terrain.shape}; pass a mask of the grid"
+        )
+        raise InputError(msg)
+    mask = mask.astype(bool)
+    if not mask.any():
+        msg = "contaminated mask is empty; it must hold at least the sighting's cell"
+        raise InputError(msg)
+    on_land = int(np.count_nonzero(mask & terrain.land))
+    if on_land:
+        msg = f"contaminated mask has {on_land} land cells in {terrain.source}; pass mask & terrain.water"
+        raise InputError(msg)
+    return mask
+
+
+def _check_feasible(terrain: Terrain, source: np.ndarray, sinks: np.ndarray) -> None:
+    """Raise if the contaminated set already touches an escape."""
+    touching = source & sinks
+    if not touching.any():
+        return
+    where = [
+        name
+        for name, edge in (
+            ("north", source[0, :]),
+            ("south", source[-1, :]),
+            ("west", source[:, 0]),
+            ("east", source[:, -1]),
+        )
+        if edge.any()
+    ]
+    if np.any(source & terrain.unknown):
+        where.append("unknown water (no data)")
+    msg = (
+        f"the contaminated set already reaches the {' and '.join(where)} "
+        f"(0 m away, {int(touching.sum())} cells) in {terrain.source}; no wall can contain it: "
+        "use a larger raster around the sighting or deploy earlier"
+    )
+    raise InfeasibleError(msg)
+
+
+def _closed_basin(terrain: Terrain, basins: np.ndarray, neighbourhood: int) -> Cage:
+    logger.info(
+        "cage: the contaminated water (%d cells) reaches no escape; the shore is the cage, no wall",
+        int(basins.sum()),
+    )
+    return Cage(
+        inside=basins,
+        lines=MultiLineString(),
+        region=_filled_region(terrain, basins.astype(float)),
+        wall_area_m2=0.0,
+        length_m=0.0,
+        cut_value_m2=0.0,
+        neighbourhood=neighbourhood,
+        crs=terrain.crs,
+        transform=terrain.transform,
+        closed_basin=True,
+    )
+
+
+def _line_field(terrain: Terrain, inside: np.ndarray) -> np.ndarray:
+    """Smoothed inside indicator, clamped so its 0.5 contour follows the cut."""
+    land = terrain.land
+    wet = ~land
+    d_in = ndimage.distance_transform_edt(~(inside & wet))
+    d_out = ndimage.distance_transform_edt(~(~inside & wet))
+    field = np.where(wet, inside.astype(float), d_out / np.maximum(d_in + d_out, 1e-12))
+    field = ndimage.gaussian_filter(field, _SMOOTHING_CELLS, mode="nearest")
+    hi, lo = 0.5 + _CLAMP, 0.5 - _CLAMP
+    up = (wet & inside) | (land & (d_in < d_out))
+    down = (wet & ~inside) | (land & (d_in > d_out))
+    tie = land & (d_in == d_out)
+    field = np.where(up, np.maximum(field, hi), field)
+    field = np.where(down, np.minimum(field, lo), field)
+    return np.where(tie, np.clip(field, 0.5 - _CLAMP / 2, 0.5 + _CLAMP / 2), field)
+
+
+def _to_world(terrain: Terrain, points: np.ndarray) -> np.ndarray:
+    """Padded-array (col, row) index coordinates to work-CRS (x, y)."""
+    col = points[:, 0] - 0.5  # pad of one cell; cell centre at index + 0.5
+    row = points[:, 1] - 0.5
+    t = terrain.transform
+    return np.column_stack([t.a * col + t.b * row + t.c, t.d * col + t.e * row + t.f])
+
+
+def _filled_region(terrain: Terrain, field: np.ndarray) -> Polygon | MultiPolygon:
+    """Polygon of ``field >= 0.5`` from a one-cell zero pad (closed rings)."""
+    import contourpy
+
+    padded = np.pad(field, 1, constant_values=0.0)
+    gen = contourpy.contour_generator(z=padded, fill_type="OuterOffset")
+    points, offsets = gen.filled(0.5, max(2.0, float(padded.max()) + 1.0))
+    polygons = []
+    for pts, offs in zip(points, offsets, strict=True):
+        rings = [_to_world(terrain, pts[a:b]) for a, b in itertools.pairwise(offs)]
+        polygons.append(Polygon(rings[0], rings[1:]))
+    region = shapely.union_all(polygons) if polygons else Polygon()
+    return region if isinstance(region, Polygon | MultiPolygon) else MultiPolygon()
+
+
+def _land_near(terrain: Terrain, bounds: tuple[float, float, float, float]):
+    """Land polygons (cell squares) of the cells that meet ``bounds`` (work CRS)."""
+    from rasterio.features import shapes
+
+    inv = ~terrain.transform
+    cols, rows = inv * (np.array(bounds[0::2]), np.array(bounds[1::2]))
+    r0, r1 = max(int(np.floor(rows.min())) - 1, 0), min(int(np.ceil(rows.max())) + 1, terrain.shape[0])
+    c0, c1 = max(int(np.floor(cols.min())) - 1, 0), min(int(np.ceil(cols.max())) + 1, terrain.shape[1])
+    land = terrain.land[r0:r1, c0:c1]
+    if not land.any():
+        return Polygon()
+    transform = terrain.transform * Affine.translation(c0, r0)
+    geoms = [
+        shape(geom)
+        for geom, _ in shapes(land.astype(np.uint8), mask=land, connectivity=8, transform=transform)
+    ]
+    return shapely.union_all(geoms)
+
+
+def trace_cage(terrain: Terrain, inside: np.ndarray) -> tuple[Polygon | MultiPolygon, MultiLineString]:
+    """Smooth surface trace of the wall around an inside region.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    inside : ndarray of bool, grid shape
+        The source side of a cut (non-land cells).
+
+    Returns
+    -------
+    region : Polygon or MultiPolygon
+        Smoothed inside region (work CRS), containing every inside cell
+        centre and no other non-land cell centre.
+    lines : MultiLineString
+        The boundary of ``region`` over water and inside the frame.
+    """
+    if not inside.any():
+        return Polygon(), MultiLineString()
+    region = _filled_region(terrain, _line_field(terrain, inside))
+    frame = box(*terrain.bounds)
+    lines = shapely.intersection(region.boundary, frame)
+    if lines.is_empty:
+        return region, MultiLineString()
+    land = _land_near(terrain, lines.bounds)
+    if not land.is_empty:
+        lines = shapely.difference(lines, land)
+    lines = shapely.line_merge(lines) if not lines.is_empty else lines
+    parts = [g for g in shapely.get_parts(lines) if isinstance(g, shapely.LineString) and g.length > 0]
+    return region, MultiLineString(parts)
+
+
+def measure_wall(terrain: Terrain, lines: MultiLineString) -> tuple[float, float]:
+    """Wall area (``∫ depth ds``, m²) and length (m) along cage lines.
+
+    The lines are densified to a quarter cell and the bilinear seabed
+    (:meth:`Terrain.depth_at`, 0 on land) is integrated with the trapezoid
+    rule. Next to unknown cells, where the seabed is not known, the nearest
+    known water depth stands in.
+    """
+    if lines.is_empty:
+        return 0.0, 0.0
+    step = terrain.cell_size_m / 4.0
+    total = 0.0
+    for part in shapely.get_parts(shapely.segmentize(lines, step)):
+        xy = shapely.get_coordinates(part)
+        depth = terrain.depth_at(xy[:, 0], xy[:, 1])
+        if np.isnan(depth).any():
+            depth = np.where(np.isnan(depth), _nearest_depth(terrain, xy), depth)
+        seg = np.hypot(np.diff(xy[:, 0]), np.diff(xy[:, 1]))
+        total += float(np.sum(seg * 0.5 * (depth[1:] + depth[:-1])))
+    return total, float(lines.length)
+
+
+def _nearest_depth(terrain: Terrain, xy: np.ndarray) -> np.ndarray:
+    """Depth of the nearest known cell (water or land) to each point."""
+    known = ~terrain.unknown
+    if not known.any():
+        return np.zeros(len(xy))
+    idx = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
+    col, row = ~terrain.transform * (xy[:, 0], xy[:, 1])
+    r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
+    c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+    filled = np.where(terrain.land, 0.0, np.nan_to_num(terrain.depth_m, nan=0.0))
+    return filled[idx[0][r, c], idx[1][r, c]]
