@@ -299,6 +299,25 @@ def test_transit_goes_round_the_wall_and_never_crosses_land():
     check_routes(t, reach.transit_routes(t, many, targets[:1], speed_m_s=1.0), many, targets[:1])
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_random_maps_transit_never_touches_land(seed):
+    rng = np.random.default_rng(seed)
+    depth = np.where(rng.random((12, 12)) < 0.3, 0.0, 5.0 + 20.0 * rng.random((12, 12)))
+    t = make_terrain(depth, cell_size_m=CELL)
+    water = np.argwhere(t.water)
+    pick = water[rng.choice(len(water), 4, replace=False)] + rng.random((4, 2))
+    pts = np.array([[*xy(r, c), float(rng.random() * 3)] for r, c in pick])
+    routes = reach.transit_routes(t, pts[:2], pts[2:], speed_m_s=1.5, allow_unreachable=True)
+    blocked = land_union(t)
+    for i, j in itertools.product(range(2), range(2)):
+        if np.isinf(routes.eta_s[i, j]):
+            continue
+        path = routes.path_xyz_m(i, j)
+        assert not LineString(path[:, :2]).intersects(blocked)
+        assert routes.length_m[i, j] >= np.linalg.norm(pts[i] - pts[2 + j]) - 1e-6
+
+
 def test_transit_stays_off_a_shoal():
     depth = np.full((20, 40), 50.0)
     depth[:, 18:22] = 4.0  # a shoal across the route
