@@ -177,16 +177,31 @@ def verify(plan_dir: Path, as_json: bool) -> None:
         sys.exit(1)
 
 
-def _register_optional() -> None:
-    try:
-        from geocage.cli_sphere import sphere, table1
-    except ImportError:  # pragma: no cover - only while the module is absent
-        return
-    cli.add_command(sphere)
-    cli.add_command(table1)
+def _adopt(command: click.Command) -> click.Command:
+    """Give a command defined elsewhere the shared -v/-q options and exit-code mapping."""
+    callback = command.callback
+    if callback is None:
+        msg = f"command {command.name} has no callback"
+        raise TypeError(msg)
+
+    @_verbosity_options
+    @functools.wraps(callback)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        return callback(*args, **kwargs)
+
+    command.params.extend(p for p in wrapped.__click_params__ if p.name in ("verbose", "quiet"))
+    command.callback = wrapped
+    return command
 
 
-_register_optional()
+def _register_sphere_commands() -> None:
+    from geocage.cli_sphere import sphere, table1
+
+    cli.add_command(_adopt(sphere))
+    cli.add_command(_adopt(table1))
+
+
+_register_sphere_commands()
 
 
 def main() -> None:

@@ -33,6 +33,7 @@ from datetime import datetime
 from typing import Any
 
 import numpy as np
+import shapely
 from pyproj import Transformer
 from shapely.geometry import MultiLineString
 
@@ -147,7 +148,9 @@ def _check_in_water(
         raise InputError(msg)
     seabed = float(terrain.depth_m[row, col])
     if depth_m > seabed:
-        msg = f"{what} depth_m = {depth_m} is below the seabed ({seabed:.1f} m) in {name}; give a shallower depth"
+        msg = (
+            f"{what} depth_m = {depth_m} is below the seabed ({seabed:.1f} m) in {name}; give a smaller depth"
+        )
         raise InputError(msg)
 
 
@@ -156,12 +159,11 @@ def _wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> floa
     if lines is None or lines.is_empty:
         return math.inf
     step = terrain.cell_size_m / 4
-    pts = []
+    parts = []
     for line in getattr(lines, "geoms", [lines]):
-        n = max(2, int(math.ceil(line.length / step)) + 1)
-        d = np.linspace(0.0, line.length, n)
-        pts.extend((p.x, p.y) for p in (line.interpolate(v) for v in d))
-    xy = np.asarray(pts)
+        along_m = np.linspace(0.0, line.length, max(2, math.ceil(line.length / step) + 1))
+        parts.append(shapely.get_coordinates(shapely.line_interpolate_point(line, along_m)))
+    xy = np.vstack(parts)
     col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
     r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
     c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
@@ -211,7 +213,9 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float) -
         cone_height_m=cfg.sensor.cone_height_m,
         max_stations=len(cfg.fleet.starts),
     )
-    routes = transit_routes(terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
+    routes = transit_routes(
+        terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True
+    )
     assignment: Assignment = assign_vehicles(routes.eta_s)
     close_s = scn.deploy_s + assignment.bottleneck_eta_s
     wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
@@ -219,7 +223,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float) -
     transits = tuple(
         Transit(
             auv_id=int(v) + 1,
-            path_xyz_m=routes.path(int(v), j),
+            path_xyz_m=routes.path_xyz_m(int(v), j),
             length_m=float(routes.length_m[v, j]),
             eta_s=float(routes.eta_s[v, j]),
         )

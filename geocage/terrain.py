@@ -66,6 +66,7 @@ class Terrain:
     cell_size_m: float
     source: str = "terrain"
     checksums: dict[str, str] = field(default_factory=dict)
+    _seabed_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         shape = self.depth_m.shape
@@ -86,6 +87,9 @@ class Terrain:
         if self.cell_size_m <= 0:
             msg = f"{self.source}: cell size {self.cell_size_m} m must be positive"
             raise InputError(msg)
+        seabed = np.where(self.unknown, np.nan, np.where(self.land, 0.0, self.depth_m))
+        seabed.flags.writeable = False
+        object.__setattr__(self, "_seabed_m", seabed)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -133,7 +137,7 @@ class Terrain:
         fc = np.asarray(col, dtype=float) - 0.5
         fr = np.asarray(row, dtype=float) - 0.5
         rows, cols = self.shape
-        grid = np.where(self.unknown, np.nan, np.where(self.land, 0.0, self.depth_m))
+        grid = self._seabed_m
         c0 = np.clip(np.floor(fc).astype(int), 0, cols - 1)
         r0 = np.clip(np.floor(fr).astype(int), 0, rows - 1)
         c1 = np.clip(c0 + 1, 0, cols - 1)
