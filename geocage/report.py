@@ -106,6 +106,21 @@ def _vendor_text(relative: str) -> str:
     return text
 
 
+def _leaflet_icon_script() -> str:
+    """Point Leaflet's default marker icon at data URIs (it would load marker-icon.png beside the page)."""
+    folder = resources.files("geocage") / "vendor" / "leaflet" / "images"
+
+    def uri(name: str) -> str:
+        return "data:image/png;base64," + base64.b64encode((folder / name).read_bytes()).decode("ascii")
+
+    options = {
+        "iconUrl": uri("marker-icon.png"),
+        "iconRetinaUrl": uri("marker-icon-2x.png"),
+        "shadowUrl": uri("marker-shadow.png"),
+    }
+    return f"L.Icon.Default.imagePath = ''; L.Icon.Default.mergeOptions({json.dumps(options)});"
+
+
 def _walk(element: Any):
     yield element
     for child in list(getattr(element, "_children", {}).values()):
@@ -128,7 +143,8 @@ def _inline_assets(root: Figure) -> None:
         if relative is None or name not in needed:
             continue
         tag = "style" if relative.endswith(".css") else "script"
-        root.header.add_child(Element(f"<{tag}>{_vendor_text(relative)}</{tag}>"), name=name)
+        code = _vendor_text(relative) + ("\n" + _leaflet_icon_script() if name == "leaflet" else "")
+        root.header.add_child(Element(f"<{tag}>{code}</{tag}>"), name=name)
 
 
 # ---------------------------------------------------------------- bathymetry overlay

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -146,6 +147,19 @@ def _popup_text(driver) -> str:
     return " ".join(texts)
 
 
+def _measure_a_line(driver) -> str:
+    wait = WebDriverWait(driver, 10)
+    ActionChains(driver).move_to_element(
+        driver.find_element(By.CSS_SELECTOR, ".leaflet-control-measure")
+    ).perform()
+    wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, ".leaflet-control-measure a.js-start"))).click()
+    the_map = driver.find_element(By.CSS_SELECTOR, ".folium-map")
+    for dx, dy in ((-200, 0), (100, 60)):
+        ActionChains(driver).move_to_element_with_offset(the_map, dx, dy).click().perform()
+    wait.until(ec.element_to_be_clickable((By.CSS_SELECTOR, ".leaflet-control-measure a.js-finish"))).click()
+    return wait.until(lambda d: "Linear measurement" in _popup_text(d) and _popup_text(d))
+
+
 def _screenshot(driver, path: Path) -> None:
     metrics = driver.execute_cdp_cmd("Page.getLayoutMetrics", {})
     size = metrics["cssContentSize"]
@@ -226,6 +240,10 @@ def test_report_works_offline_with_layers_and_station_popups(driver, terrain, tm
     shot = tmp_path / f"report-{cage_type}-popup.png"
     _screenshot(driver, shot)
     assert shot.stat().st_size > 10_000
+
+    # the measure tool: a two-point line gives a distance (and loads no marker images)
+    result = _measure_a_line(driver)
+    assert re.search(r"Linear measurement\s+[\d,]+ Meters", result), result
     assert _problems(driver) == []
 
 
