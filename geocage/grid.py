@@ -19,8 +19,9 @@ Three neighbourhoods:
     ``e_k`` gets the length weight ``w_k = δ² Δφ_k / (2 |e_k|)``, where δ is
     the cell size and Δφ_k the angle the family covers on the half circle
     (half the gap to each neighbouring direction). A cut of the graph then
-    costs the Euclidean length of the curve it stands for, with an angular
-    error of about 8 % (8) or 3 % (16) at worst and much less on average;
+    costs the Euclidean length of the curve it stands for: exact on average
+    over directions, and for a straight wall between −5.2 % and +2.6 % (8)
+    or −1.5 % and +1.3 % (16) depending on its direction (tests/test_grid.py);
     the capacity is ``w_k`` × mean depth of the two ends.
 
 Land and unknown water (deliberate choices)
