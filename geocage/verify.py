@@ -1,0 +1,628 @@
+"""Independent re-check of a written plan: does the cage really close?
+
+:func:`verify_plan` reads only what ``geocage plan`` wrote (``plan.geojson``
+and ``summary.json``) and the terrain files named in ``summary.json``, whose
+checksums must still match. It shares no code with the placement stages
+(grid, cut, cover, sphere, planner): it rebuilds the water volume in 3-D from
+the terrain, removes what the stations' sensors cover, and floods the water
+from the contaminated area. The cage is closed iff the flood cannot reach
+the map edge or unknown water.
+
+The model (details and the argument in :mod:`geocage._verify_kernels`):
+
+* Near the stations (a window of whole terrain cells around every sensor's
+  reach, plus a margin) the water is voxelised finer than the sensor range:
+  voxels are water if any part of them can be water, covered only if they lie
+  wholly inside one sensor, and open voxels join through shared faces.
+* Outside the window no sensor reaches, so the check is 2-D: every water or
+  unknown cell is passable at every depth; the two parts join across the
+  window's border faces.
+
+Both simplifications err one way: the check may report a leak that is not
+there (a gap thinner than the voxels), never a closed cage that leaks. To
+tell the two apart, a leak is re-checked optimistically (a voxel that meets
+any sensor counts as covered): if that closes, the result is ``unresolved``
+— the cage closes only within the voxel size; refine ``voxel_size_m`` or
+give the stations more overlap.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pyproj import CRS, Transformer
+from shapely.geometry import shape
+from shapely.geometry.base import BaseGeometry
+
+from geocage import _verify_kernels as vk
+from geocage.errors import InputError
+from geocage.terrain import Terrain, read_terrain, sha256_file
+
+__all__ = ["DEFAULT_MAX_VOXELS", "VOXELS_PER_RANGE", "VerifyResult", "verify_plan"]
+
+logger = logging.getLogger(__name__)
+
+VOXELS_PER_RANGE = 4
+"""Default horizontal voxel size is at most the smallest sensor range (or cone height) / this."""
+DEFAULT_MAX_VOXELS = 60_000_000
+"""Largest fine window (voxels); about 10 bytes each."""
+
+
+@dataclass(frozen=True, slots=True)
+class VerifyResult:
+    """Outcome of :func:`verify_plan`.
+
+    Attributes
+    ----------
+    closed : bool
+        True if no undetected water path joins the contaminated area to the
+        map edge or unknown water.
+    message : str
+        One line for the user.
+    leak_lon, leak_lat, leak_depth_m : float or None
+        Where the leaking water passes the cage (the leaking voxel nearest the
+        cage trace, or the capture sphere); None if closed.
+    checked_voxels : int
+        Water voxels of the fine window.
+    voxel_size_m : float
+        Horizontal voxel side (m); layers are as thick.
+    station_count : int
+        Stations checked (those of the plan's cage type).
+    status : str
+        "closed", "leak" (also leaks when every voxel touching a sensor counts
+        as covered: a real gap) or "unresolved" (closes only within the voxel
+        size).
+    cage_type : str
+        "containing" or "capturing".
+    leak_voxel_count : int
+        Fine voxels joined to both the contaminated area and an exit.
+    exit_lon, exit_lat : float or None
+        The exit nearest the leak.
+    exit_kind : str or None
+        "map edge" or "unknown water".
+    nearest_auv_id : int or None
+        The station nearest the leak.
+    seconds : float
+        Time the check took.
+    """
+
+    closed: bool
+    message: str
+    leak_lon: float | None
+    leak_lat: float | None
+    leak_depth_m: float | None
+    checked_voxels: int
+    voxel_size_m: float
+    station_count: int
+    status: str = "closed"
+    cage_type: str = "containing"
+    leak_voxel_count: int = 0
+    exit_lon: float | None = None
+    exit_lat: float | None = None
+    exit_kind: str | None = None
+    nearest_auv_id: int | None = None
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of every field."""
+        return asdict(self)
+
+
+@dataclass(frozen=True, slots=True)
+class _Sensor:
+    auv_id: int | None
+    station_xyz: tuple[float, float, float]
+    range_m: float
+    apex_xyz: tuple[float, float, float] | None = None  # cone only
+    height_m: float | None = None  # cone only
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _PlanGeometry:
+    cage_type: str
+    sensors: tuple[_Sensor, ...]
+    area: BaseGeometry
+    cage_lines: BaseGeometry | None
+    sighting_xyz: tuple[float, float, float] | None
+
+
+# ---------------------------------------------------------------- reading
+
+
+def _read_json(path: Path, fix: str) -> Any:
+    if not path.is_file():
+        msg = f"{path} does not exist; {fix}"
+        raise InputError(msg)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        msg = f"{path} is not valid JSON ({exc}); re-run geocage plan to rewrite it"
+        raise InputError(msg) from exc
+
+
+def _input_file(summary: dict, key: str, source: Path) -> Path | None:
+    inputs = summary.get("inputs")
+    if not isinstance(inputs, dict) or key not in inputs:
+        if key == "coastline":
+            return None
+        msg = f"{source}: inputs.{key} is missing; re-run geocage plan to write a complete summary"
+        raise InputError(msg)
+    entry = inputs[key]
+    if entry is None and key == "coastline":
+        return None
+    if not isinstance(entry, dict) or "path" not in entry or "sha256" not in entry:
+        msg = f"{source}: inputs.{key} must be {{path, sha256}}; re-run geocage plan"
+        raise InputError(msg)
+    path = Path(entry["path"])
+    if not path.is_file():
+        msg = f"{key} file {path} named in {source} does not exist; restore it or re-run geocage plan"
+        raise InputError(msg)
+    digest = sha256_file(path)
+    if digest != entry["sha256"]:
+        msg = (
+            f"{key} file {path} has changed since the plan was written (sha256 {digest[:12]}… but "
+            f"{source} records {str(entry['sha256'])[:12]}…); restore the file or re-run geocage plan"
+        )
+        raise InputError(msg)
+    return path
+
+
+def _read_plan_terrain(summary: dict, source: Path) -> Terrain:
+    bathymetry = _input_file(summary, "bathymetry", source)
+    coastline = _input_file(summary, "coastline", source)
+    options = summary.get("terrain_options") or {}
+    terrain = read_terrain(
+        bathymetry,
+        coastline,
+        values=options.get("values", "auto"),
+        nodata=options.get("nodata", "auto"),
+        work_crs=options.get("work_crs"),
+    )
+    recorded = summary.get("work_crs")
+    if recorded and not terrain.crs.equals(CRS.from_user_input(recorded)):
+        msg = (
+            f"{source}: work_crs is {recorded} but the terrain reads as {terrain.crs.to_string()}; "
+            "re-run geocage plan with the current terrain options"
+        )
+        raise InputError(msg)
+    return terrain
+
+
+def _xyz(tf: Transformer, lonlat: Any, depth_m: float, what: str) -> tuple[float, float, float]:
+    try:
+        lon, lat = float(lonlat[0]), float(lonlat[1])
+    except (TypeError, ValueError, IndexError) as exc:
+        msg = f"{what}: position {lonlat!r} is not [lon, lat, -depth]; re-run geocage plan"
+        raise InputError(msg) from exc
+    x, y = tf.transform(lon, lat)
+    return float(x), float(y), float(depth_m)
+
+
+def _number(props: dict, key: str, what: str, default: float | None = None) -> float:
+    value = props.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        msg = f"{what}: property {key} = {value!r} is not a number; re-run geocage plan"
+        raise InputError(msg)
+    return float(value)
+
+
+def _sensor(tf: Transformer, feature: dict, index: int, default_shape: str, source: Path) -> _Sensor:
+    props = feature.get("properties") or {}
+    what = f"{source}: station feature {index} (auv_id {props.get('auv_id')})"
+    coords = (feature.get("geometry") or {}).get("coordinates") or []
+    fallback = -float(coords[2]) if len(coords) > 2 else None
+    depth = _number(props, "depth_m", what, fallback)
+    radius = _number(props, "sensor_range_m", what)
+    if radius <= 0:
+        msg = f"{what}: sensor_range_m = {radius} must be > 0; re-run geocage plan"
+        raise InputError(msg)
+    station = _xyz(tf, coords, depth, what)
+    auv = props.get("auv_id")
+    auv = int(auv) if isinstance(auv, (int, float)) and not isinstance(auv, bool) else None
+    if props.get("sensor_shape", default_shape) != "cone":
+        return _Sensor(auv, station, radius)
+    vehicle = props.get("vehicle")
+    if not isinstance(vehicle, list) or len(vehicle) < 3:
+        msg = f"{what}: a cone sensor needs property vehicle = [lon, lat, -depth_m]; re-run geocage plan"
+        raise InputError(msg)
+    apex = _xyz(tf, vehicle, -float(vehicle[2]), what)
+    distance = float(np.linalg.norm(np.subtract(station, apex)))
+    height = _number(props, "cone_height_m", what, distance)
+    if distance <= 0 or height <= 0:
+        msg = f"{what}: the vehicle sits on its station; a cone needs a positive height"
+        raise InputError(msg)
+    return _Sensor(auv, station, radius, apex, height)
+
+
+def _parse_plan(doc: Any, summary: dict, terrain: Terrain, source: Path) -> _PlanGeometry:
+    if not isinstance(doc, dict) or not isinstance(doc.get("features"), list):
+        msg = f"{source} is not a GeoJSON FeatureCollection; re-run geocage plan"
+        raise InputError(msg)
+    tf = Transformer.from_crs("EPSG:4326", terrain.crs, always_xy=True)
+    by_kind: dict[str, list[dict]] = {}
+    for feature in doc["features"]:
+        kind = ((feature or {}).get("properties") or {}).get("kind")
+        by_kind.setdefault(str(kind), []).append(feature)
+    cage_type = summary.get("cage_type", "containing")
+    if cage_type not in ("containing", "capturing"):
+        msg = f"{source.with_name('summary.json')}: cage_type {cage_type!r}; use containing or capturing"
+        raise InputError(msg)
+    stations = by_kind.get("station", [])
+    of_type = [f for f in stations if (f.get("properties") or {}).get("cage_type", cage_type) == cage_type]
+    if not of_type:
+        msg = (
+            f"{source} has no station features of the {cage_type} cage; nothing to verify "
+            "(re-run geocage plan, or check that the plan found a cage)"
+        )
+        raise InputError(msg)
+    shape_default = summary.get("sensor_shape", "sphere")
+    sensors = tuple(_sensor(tf, f, i, shape_default, source) for i, f in enumerate(of_type))
+    area = _union(tf, by_kind.get("contaminated_area", []))
+    if area is None or area.is_empty:
+        msg = f"{source} has no contaminated_area feature; re-run geocage plan"
+        raise InputError(msg)
+    lines = _union(tf, by_kind.get("cage", []))
+    return _PlanGeometry(cage_type, sensors, area, lines, _last_sighting(tf, by_kind.get("sighting", [])))
+
+
+def _union(tf: Transformer, features: list[dict]) -> BaseGeometry | None:
+    import shapely
+
+    geoms = []
+    for f in features:
+        try:
+            g = shape(f["geometry"])
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            msg = f"plan feature {f.get('properties')} has no valid geometry ({exc}); re-run geocage plan"
+            raise InputError(msg) from exc
+        geoms.append(shapely.transform(g, lambda xy: np.column_stack(tf.transform(xy[:, 0], xy[:, 1]))))
+    return shapely.union_all(geoms) if geoms else None
+
+
+def _last_sighting(tf: Transformer, features: list[dict]) -> tuple[float, float, float] | None:
+    if not features:
+        return None
+    last = max(features, key=lambda f: (f.get("properties") or {}).get("index", 0))
+    props = last.get("properties") or {}
+    coords = (last.get("geometry") or {}).get("coordinates") or []
+    depth = props.get("depth_m", -coords[2] if len(coords) > 2 else 0.0)
+    return _xyz(tf, coords, float(depth), "sighting")
+
+
+# ---------------------------------------------------------------- voxel window
+
+
+def _sensor_box(s: _Sensor) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box (x, y, depth) of a sensor's volume."""
+    station = np.asarray(s.station_xyz)
+    if s.apex_xyz is None:
+        return station - s.range_m, station + s.range_m
+    apex = np.asarray(s.apex_xyz)
+    base = apex + (s.height_m or 0.0) * (station - apex) / np.linalg.norm(station - apex)
+    return np.minimum(apex, base - s.range_m), np.maximum(apex, base + s.range_m)
+
+
+def _window_cells(terrain: Terrain, sensors: tuple[_Sensor, ...]) -> tuple[int, int, int, int]:
+    """Terrain cells around every sensor's reach plus a margin (half-open, clipped to the grid)."""
+    boxes = [_sensor_box(s) for s in sensors]
+    lo = np.min([b[0] for b in boxes], axis=0)
+    hi = np.max([b[1] for b in boxes], axis=0)
+    margin = max(2.0 * terrain.cell_size_m, max(s.range_m for s in sensors))
+    inv = ~terrain.transform
+    cols_f, rows_f = zip(
+        *(inv @ (x, y) for x in (lo[0] - margin, hi[0] + margin) for y in (lo[1] - margin, hi[1] + margin)),
+        strict=True,
+    )
+    rows, cols = terrain.shape
+    r0 = min(max(math.floor(min(rows_f)), 0), rows - 1)
+    c0 = min(max(math.floor(min(cols_f)), 0), cols - 1)
+    r1 = max(min(math.ceil(max(rows_f)), rows), r0 + 1)
+    c1 = max(min(math.ceil(max(cols_f)), cols), c0 + 1)
+    return r0, r1, c0, c1
+
+
+def _choose_sub(
+    terrain: Terrain,
+    cells: tuple[int, int, int, int],
+    sensors: tuple[_Sensor, ...],
+    voxel_size_m: float | None,
+    max_voxels: int,
+) -> int:
+    """Voxels per cell side: finer than the sensors, within the voxel budget."""
+    cell = terrain.cell_size_m
+    scales = [s.range_m for s in sensors] + [s.height_m for s in sensors if s.height_m]
+    target = min(scales) / VOXELS_PER_RANGE if voxel_size_m is None else float(voxel_size_m)
+    if not target > 0:
+        msg = f"voxel_size_m = {voxel_size_m} must be > 0"
+        raise InputError(msg)
+    sub = max(1, math.ceil(cell / min(target, cell) - 1e-9))
+    r0, r1, c0, c1 = cells
+    deepest = vk.max_depth_estimate_m(terrain, cells)
+
+    def count(n: int) -> int:
+        return (n * (r1 - r0)) * (n * (c1 - c0)) * max(1, math.ceil(deepest * n / cell))
+
+    if count(sub) > max_voxels and voxel_size_m is not None:
+        msg = (
+            f"voxel_size_m = {voxel_size_m} needs {count(sub):,} voxels (limit {max_voxels:,}); "
+            "give a larger voxel size or a larger max_voxels"
+        )
+        raise InputError(msg)
+    wanted = sub
+    while sub > 1 and count(sub) > max_voxels:
+        sub -= 1
+    if sub != wanted:
+        logger.warning(
+            "verify: voxels of %.1f m would need %s voxels; using %.1f m (a coarser, more cautious check)",
+            cell / wanted,
+            f"{count(wanted):,}",
+            cell / sub,
+        )
+    return sub
+
+
+def _sensed(grid: vk.VoxelGrid, sensors: tuple[_Sensor, ...], *, optimistic: bool) -> np.ndarray:
+    """Voxels wholly inside a sensor (or, if optimistic, meeting one)."""
+    out = np.zeros(grid.shape, dtype=bool)
+    for s in sensors:
+        if s.apex_xyz is None:
+            (vk.touch_sphere if optimistic else vk.cover_sphere)(grid, out, s.station_xyz, s.range_m)
+        else:
+            mark = vk.touch_cone if optimistic else vk.cover_cone
+            mark(grid, out, s.apex_xyz, s.station_xyz, s.range_m, s.height_m)
+    return out
+
+
+def _rasterize(geom: BaseGeometry, out_shape: tuple[int, int], transform) -> np.ndarray:
+    from rasterio import features
+
+    if geom is None or geom.is_empty:
+        return np.zeros(out_shape, dtype=bool)
+    return features.rasterize([geom], out_shape=out_shape, transform=transform, all_touched=True).astype(bool)
+
+
+def _seeds(grid: vk.VoxelGrid, terrain: Terrain, plan: _PlanGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Fine and coarse seed masks: water under the contaminated area (capturing: near the sighting)."""
+    columns = _rasterize(plan.area, grid.shape[1:], grid.transform)
+    fine = columns[None] & ((grid.kind != vk.KIND_SOLID)[None])
+    fine = np.broadcast_to(fine, grid.shape).copy()
+    if plan.cage_type == "capturing" and plan.sighting_xyz is not None:
+        import shapely
+
+        cx, cy, cz = plan.sighting_xyz
+        ring = np.asarray(shapely.get_coordinates(plan.area.boundary))
+        reach = float(np.max(np.hypot(ring[:, 0] - cx, ring[:, 1] - cy))) if ring.size else 0.0
+        k, j, i = np.indices(grid.shape, sparse=True)
+        x, y, z = grid.centre_xyz(k, j, i)
+        half = 0.5 * math.sqrt(2 * grid.size_m**2 + grid.layer_m**2)
+        fine &= (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 <= (reach + half) ** 2
+    coarse = _rasterize(plan.area, terrain.shape, terrain.transform) & ~terrain.land
+    return fine, coarse
+
+
+# ---------------------------------------------------------------- flood and report
+
+
+@dataclass(frozen=True, slots=True)
+class _Leak:
+    xyz: tuple[float, float, float]
+    exit_xy: tuple[float, float]
+    exit_kind: str
+    voxel_count: int
+
+
+def _flood(grid, terrain, water, sensed, seeds) -> vk.Flood:
+    unknown = vk.unknown_voxels(grid)
+    open_ = (water & ~sensed) | unknown
+    exits = unknown | (grid.frame[None] & water)
+    return vk.flood(grid, terrain, open_, exits, seeds[0], seeds[1])
+
+
+def _band(grid: vk.VoxelGrid, plan: _PlanGeometry) -> np.ndarray | None:
+    """Voxels every path out of the cage must enter: the trace's columns, or the sphere's shell."""
+    if plan.cage_type == "capturing" and plan.sighting_xyz is not None:
+        c = np.asarray(plan.sighting_xyz)
+        radius = float(np.median([np.linalg.norm(np.subtract(s.station_xyz, c)) for s in plan.sensors]))
+        k, j, i = np.indices(grid.shape, sparse=True)
+        x = grid.x0_m + (i + 0.5) * grid.size_m
+        y = grid.y0_m - (j + 0.5) * grid.size_m
+        z = (k + 0.5) * grid.layer_m
+        half = 0.5 * math.sqrt(2 * grid.size_m**2 + grid.layer_m**2)
+        return np.abs(np.sqrt((x - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2) - radius) <= half
+    if plan.cage_lines is None or plan.cage_lines.is_empty:
+        return None
+    trace = _rasterize(plan.cage_lines, grid.shape[1:], grid.transform)
+    return np.broadcast_to(trace[None], grid.shape) if trace.any() else None
+
+
+def _centres(grid: vk.VoxelGrid, flat: np.ndarray) -> np.ndarray:
+    x, y, z = grid.centre_xyz(*np.unravel_index(flat, grid.shape))
+    return np.column_stack([x, y, z])
+
+
+def _locate_leak(grid, terrain, plan: _PlanGeometry, flood: vk.Flood, water, seeds) -> _Leak:
+    lut = np.zeros(int(flood.labels.max()) + 1, dtype=bool)
+    lut[flood.leaking_fine] = True
+    mask = lut[flood.labels]
+    count = int(mask.sum())
+    exits_x, exits_y, kinds = [], [], []
+    fine_exit = mask & (vk.unknown_voxels(grid) | (grid.frame[None] & water))
+    if fine_exit.any():
+        cols = fine_exit.any(axis=0)
+        j, i = np.nonzero(cols)
+        x, y, _ = grid.centre_xyz(np.zeros_like(j), j, i)
+        exits_x.append(x)
+        exits_y.append(y)
+        kinds.append(grid.kind[j, i] == vk.KIND_UNKNOWN)
+    lut_c = np.zeros(int(flood.coarse.max()) + 1, dtype=bool)
+    lut_c[flood.leaking_coarse] = True
+    coarse_exit = flood.coarse_exit & lut_c[flood.coarse]
+    if coarse_exit.any():
+        r, c = np.nonzero(coarse_exit)
+        x, y = terrain.transform @ (c + 0.5, r + 0.5)
+        exits_x.append(np.asarray(x))
+        exits_y.append(np.asarray(y))
+        kinds.append(terrain.unknown[r, c])
+    ex, ey, unknown = (np.concatenate(a) for a in (exits_x, exits_y, kinds))
+    band = _band(grid, plan) if count else None
+    hole = None
+    if band is not None:
+        inside = vk.seed_side(grid, terrain, mask & ~band, seeds[0], seeds[1])
+        stations = np.array([s.station_xyz for s in plan.sensors])
+        hole = vk.crossing(mask, band, inside, lambda flat: _centres(grid, flat), stations)
+    if hole is not None:
+        x, y, z = grid.centre_xyz(*(np.array(v) for v in hole))
+        where = (float(x), float(y), float(z))
+        nearest = int(np.argmin((ex - where[0]) ** 2 + (ey - where[1]) ** 2))
+    else:  # no hole in the cage: the water gets out another way; report where it leaves
+        centre = plan.area.representative_point()
+        nearest = int(np.argmin((ex - centre.x) ** 2 + (ey - centre.y) ** 2))
+        where = (float(ex[nearest]), float(ey[nearest]), 0.0)
+    kind = "unknown water" if unknown[nearest] else "map edge"
+    return _Leak(where, (float(ex[nearest]), float(ey[nearest])), kind, count)
+
+
+def _nearest_station(plan: _PlanGeometry, xy: tuple[float, float]) -> tuple[_Sensor, float]:
+    d = [math.hypot(s.station_xyz[0] - xy[0], s.station_xyz[1] - xy[1]) for s in plan.sensors]
+    best = int(np.argmin(d))
+    return plan.sensors[best], d[best]
+
+
+def verify_plan(
+    plan_dir: str | Path,
+    *,
+    voxel_size_m: float | None = None,
+    max_voxels: int = DEFAULT_MAX_VOXELS,
+) -> VerifyResult:
+    """Re-check that a written plan's cage closes, from its files and terrain alone.
+
+    Parameters
+    ----------
+    plan_dir : path
+        A folder written by ``geocage plan`` (``plan.geojson``, ``summary.json``).
+    voxel_size_m : float, optional
+        Horizontal voxel side (m; rounded down to a whole fraction of the
+        terrain cell). Default: the smallest sensor range or cone height
+        divided by :data:`VOXELS_PER_RANGE`, at most one cell.
+    max_voxels : int
+        Largest fine window. A default voxel size is coarsened to fit (with a
+        warning); an explicit one that does not fit is an error.
+
+    Returns
+    -------
+    VerifyResult
+        ``closed`` is True only if the check proves the cage closed.
+
+    Raises
+    ------
+    InputError
+        A missing or unreadable file, a plan without stations or contaminated
+        area, a terrain file missing or changed since the plan was written.
+    """
+    started = time.perf_counter()
+    folder = Path(plan_dir)
+    if not folder.is_dir():
+        msg = f"plan folder {folder} does not exist; give a folder written by geocage plan --out"
+        raise InputError(msg)
+    fix = "give a folder written by geocage plan --out (or re-run it)"
+    summary = _read_json(folder / "summary.json", fix)
+    doc = _read_json(folder / "plan.geojson", fix)
+    if not isinstance(summary, dict):
+        msg = f"{folder / 'summary.json'} is not a JSON object; re-run geocage plan"
+        raise InputError(msg)
+    terrain = _read_plan_terrain(summary, folder / "summary.json")
+    plan = _parse_plan(doc, summary, terrain, folder / "plan.geojson")
+    cells = _window_cells(terrain, plan.sensors)
+    grid = vk.build_grid(terrain, cells, _choose_sub(terrain, cells, plan.sensors, voxel_size_m, max_voxels))
+    water = vk.water_voxels(grid)
+    seeds = _seeds(grid, terrain, plan)
+    if not seeds[0].any() and not (seeds[1] & ~_inside(terrain, cells)).any():
+        msg = f"{folder / 'plan.geojson'}: the contaminated area covers no water of {terrain.source}"
+        raise InputError(msg)
+    flood = _flood(grid, terrain, water, _sensed(grid, plan.sensors, optimistic=False), seeds)
+    status = "closed"
+    leak = None
+    if flood.leaking_fine.size or flood.leaking_coarse.size:
+        leak = _locate_leak(grid, terrain, plan, flood, water, seeds)
+        del flood
+        optimistic = _flood(grid, terrain, water, _sensed(grid, plan.sensors, optimistic=True), seeds)
+        real = optimistic.leaking_fine.size or optimistic.leaking_coarse.size
+        status = "leak" if real else "unresolved"
+    return _result(plan, grid, int(water.sum()), status, leak, terrain, time.perf_counter() - started)
+
+
+def _inside(terrain: Terrain, cells: tuple[int, int, int, int]) -> np.ndarray:
+    r0, r1, c0, c1 = cells
+    mask = np.zeros(terrain.shape, dtype=bool)
+    mask[r0:r1, c0:c1] = True
+    return mask
+
+
+def _result(plan, grid, checked: int, status: str, leak: _Leak | None, terrain, seconds: float):
+    n = len(plan.sensors)
+    size = grid.size_m
+    common = {
+        "checked_voxels": checked,
+        "voxel_size_m": size,
+        "station_count": n,
+        "status": status,
+        "cage_type": plan.cage_type,
+        "seconds": round(seconds, 3),
+    }
+    logger.info(
+        "verify: %s cage of %d stations: %s (%d water voxels of %.1f m x %.1f m, %d layers, %.1f s)",
+        plan.cage_type,
+        n,
+        status,
+        checked,
+        size,
+        grid.layer_m,
+        grid.layers,
+        seconds,
+    )
+    if leak is None:
+        message = (
+            f"closed: the {plan.cage_type} cage of {n} stations separates the contaminated area from "
+            f"the map edge and unknown water ({checked:,} water voxels of {size:.1f} m checked)"
+        )
+        return VerifyResult(True, message, None, None, None, **common)
+    to_lonlat = Transformer.from_crs(terrain.crs, "EPSG:4326", always_xy=True)
+    lon, lat = (float(v) for v in to_lonlat.transform(leak.xyz[0], leak.xyz[1]))
+    exit_lon, exit_lat = (float(v) for v in to_lonlat.transform(*leak.exit_xy))
+    station, dist = _nearest_station(plan, leak.xyz[:2])
+    where = (
+        f"near ({lon:.5f}, {lat:.5f}) at {leak.xyz[2]:.1f} m depth, {dist:.0f} m from the station of "
+        f"auv {station.auv_id}"
+    )
+    if status == "leak":
+        message = (
+            f"LEAK: the {plan.cage_type} cage of {n} stations leaks {where}: undetected water joins the "
+            f"contaminated area to {leak.exit_kind} at ({exit_lon:.5f}, {exit_lat:.5f}) "
+            f"({leak.voxel_count:,} leaking voxels of {size:.1f} m)"
+        )
+    else:
+        message = (
+            f"UNRESOLVED: the {plan.cage_type} cage of {n} stations closes only within the voxel size "
+            f"({size:.1f} m): a gap thinner than a voxel {where}; re-check with a smaller voxel size "
+            "or give the stations more overlap"
+        )
+    return VerifyResult(
+        False,
+        message,
+        lon,
+        lat,
+        float(leak.xyz[2]),
+        **common,
+        leak_voxel_count=leak.voxel_count,
+        exit_lon=exit_lon,
+        exit_lat=exit_lat,
+        exit_kind=leak.exit_kind,
+        nearest_auv_id=station.auv_id,
+    )

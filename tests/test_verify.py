@@ -1,0 +1,428 @@
+"""Tests of geocage.verify: independent re-check of written plans.
+
+Every fixture folder is built here by writing plan.geojson, summary.json and
+a GeoTIFF by hand (nothing from the placement code), so the checks prove the
+verifier on geometry whose answer is known.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from pyproj import Transformer
+
+from geocage.terrain import sha256_file
+from geocage.verify import VerifyResult, verify_plan
+
+CRS_EPSG = 32632
+ORIGIN = (500_000.0, 6_200_000.0)  # north-west corner of every synthetic grid
+CELL_M = 50.0
+TO_LONLAT = Transformer.from_crs(CRS_EPSG, 4326, always_xy=True)
+
+
+# ---------------------------------------------------------------- fixture writers
+
+
+def xy(east_m: float, south_m: float) -> tuple[float, float]:
+    """Work-CRS point from offsets east of and south of the grid's NW corner."""
+    return ORIGIN[0] + east_m, ORIGIN[1] - south_m
+
+
+def lonlat(x: float, y: float) -> list[float]:
+    lon, lat = TO_LONLAT.transform(x, y)
+    return [float(lon), float(lat)]
+
+
+def write_tif(path: Path, depth: np.ndarray) -> Path:
+    """Depth raster (positive down, 0 = land, NaN = nodata) in EPSG:32632."""
+    import rasterio
+    from affine import Affine
+
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=depth.shape[1],
+        height=depth.shape[0],
+        count=1,
+        dtype="float32",
+        crs=f"EPSG:{CRS_EPSG}",
+        transform=Affine(CELL_M, 0, ORIGIN[0], 0, -CELL_M, ORIGIN[1]),
+        nodata=np.nan,
+    ) as ds:
+        ds.write(depth.astype("float32"), 1)
+    return path
+
+
+def sphere_station(x: float, y: float, depth_m: float, range_m: float, auv: int, cage="containing"):
+    return {"xyz": (x, y, depth_m), "range_m": range_m, "auv_id": auv, "cage_type": cage}
+
+
+def cone_station(x, y, depth_m, range_m, auv, vehicle_xyz, height_m):
+    out = sphere_station(x, y, depth_m, range_m, auv)
+    out.update(vehicle=vehicle_xyz, height_m=height_m)
+    return out
+
+
+def _feature(geometry: dict, **props) -> dict:
+    return {"type": "Feature", "geometry": geometry, "properties": props}
+
+
+def _ring_coords(points) -> list[list[float]]:
+    return [lonlat(*p) for p in points]
+
+
+def write_plan(
+    folder: Path,
+    tif: Path,
+    stations: list[dict],
+    area: list[tuple[float, float]],
+    *,
+    cage_line: list[tuple[float, float]] | None = None,
+    cage_type: str = "containing",
+    sighting_xyz: tuple[float, float, float] | None = None,
+    nodata: str = "land",
+) -> Path:
+    """Write plan.geojson + summary.json the way CONTRACT.md describes them."""
+    folder.mkdir(parents=True, exist_ok=True)
+    feats = []
+    if sighting_xyz is not None:
+        sx, sy, sd = sighting_xyz
+        feats.append(
+            _feature({"type": "Point", "coordinates": [*lonlat(sx, sy), -sd]}, kind="sighting", index=0)
+        )
+    ring = [*list(area), area[0]]
+    feats.append(_feature({"type": "Polygon", "coordinates": [_ring_coords(ring)]}, kind="contaminated_area"))
+    if cage_line:
+        geom = {"type": "LineString", "coordinates": _ring_coords(cage_line)}
+        feats.append(_feature(geom, kind="cage", cage_type=cage_type))
+    for s in stations:
+        x, y, d = s["xyz"]
+        props = {
+            "kind": "station",
+            "auv_id": s["auv_id"],
+            "depth_m": d,
+            "sensor_range_m": s["range_m"],
+            "eta_s": 100.0,
+            "cage_type": s.get("cage_type", cage_type),
+        }
+        if "vehicle" in s:
+            vx, vy, vd = s["vehicle"]
+            props.update(vehicle=[*lonlat(vx, vy), -vd], sensor_shape="cone", cone_height_m=s["height_m"])
+        else:
+            props["sensor_shape"] = "sphere"
+        feats.append(_feature({"type": "Point", "coordinates": [*lonlat(x, y), -d]}, **props))
+    (folder / "plan.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    summary = {
+        "cage_type": cage_type,
+        "work_crs": f"EPSG:{CRS_EPSG}",
+        "sensor_shape": "cone" if any("vehicle" in s for s in stations) else "sphere",
+        "inputs": {"bathymetry": {"path": str(tif.resolve()), "sha256": sha256_file(tif)}, "coastline": None},
+        "terrain_options": {"values": "depth", "nodata": nodata, "work_crs": None},
+    }
+    (folder / "summary.json").write_text(json.dumps(summary))
+    return folder
+
+
+# ---------------------------------------------------------------- scenarios
+
+
+def ring_scenario(tmp_path: Path, *, count: int = 22, radius_m: float = 700.0, range_m: float = 150.0):
+    """Flat 20 m seabed, 3 km square; a ring of sphere stations around a central sighting."""
+    depth = np.full((60, 60), 20.0)
+    tif = write_tif(tmp_path / "flat.tif", depth)
+    cx, cy = xy(1500.0, 1500.0)
+    angles = np.arange(count) * 2 * math.pi / count
+    stations = [
+        sphere_station(cx + radius_m * math.cos(a), cy + radius_m * math.sin(a), 10.0, range_m, k + 1)
+        for k, a in enumerate(angles)
+    ]
+    area = [(cx + 400 * math.cos(a), cy + 400 * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 32)[:-1]]
+    line = [
+        (cx + radius_m * math.cos(a), cy + radius_m * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 65)
+    ]
+    return tif, stations, area, line, (cx, cy, 10.0)
+
+
+def test_ring_of_spheres_closes(tmp_path):
+    tif, stations, area, line, sighting = ring_scenario(tmp_path)
+    folder = write_plan(tmp_path / "plan", tif, stations, area, cage_line=line, sighting_xyz=sighting)
+    result = verify_plan(folder)
+    assert isinstance(result, VerifyResult)
+    assert result.closed, result.message
+    assert result.status == "closed"
+    assert result.station_count == 22
+    assert result.voxel_size_m <= 150.0 / 3
+    assert result.checked_voxels > 0
+    assert result.leak_lon is None and result.leak_depth_m is None
+
+
+def _distance_m(result: VerifyResult, x: float, y: float) -> float:
+    to_work = Transformer.from_crs(4326, CRS_EPSG, always_xy=True)
+    lx, ly = to_work.transform(result.leak_lon, result.leak_lat)
+    return math.hypot(lx - x, ly - y)
+
+
+def test_ring_without_any_one_station_leaks_there(tmp_path):
+    tif, stations, area, line, sighting = ring_scenario(tmp_path)
+    for k, gone in enumerate(stations):
+        rest = stations[:k] + stations[k + 1 :]
+        folder = write_plan(tmp_path / f"minus{k}", tif, rest, area, cage_line=line, sighting_xyz=sighting)
+        result = verify_plan(folder)
+        assert not result.closed, f"station {k} removed: {result.message}"
+        assert result.status == "leak"
+        assert result.exit_kind == "map edge"
+        assert result.leak_voxel_count > 0
+        assert result.message.startswith("LEAK")
+        # The gap opens where the station was: 200 m between neighbours, 150 m range.
+        assert _distance_m(result, *gone["xyz"][:2]) < 120.0, result.message
+        assert 0.0 <= result.leak_depth_m <= 20.0
+
+
+def test_ring_station_moved_beyond_its_slack_leaks(tmp_path):
+    tif, stations, area, line, sighting = ring_scenario(tmp_path)
+    cx, cy, _ = sighting
+
+    def moved(outward_m: float) -> VerifyResult:
+        x, y, d = stations[5]["xyz"]
+        scale = (math.hypot(x - cx, y - cy) + outward_m) / math.hypot(x - cx, y - cy)
+        shifted = dict(stations[5], xyz=(cx + (x - cx) * scale, cy + (y - cy) * scale, d))
+        folder = write_plan(
+            tmp_path / f"out{outward_m:.0f}",
+            tif,
+            [*stations[:5], shifted, *stations[6:]],
+            area,
+            cage_line=line,
+            sighting_xyz=sighting,
+        )
+        return verify_plan(folder)
+
+    # Neighbours 200 m apart with 150 m balls: a station may drift ~60 m off the
+    # ring before the wall opens (the lenses with its neighbours stay >= 2 voxels thick).
+    assert moved(20.0).closed
+    # 250 m out: a 20 m gap to each neighbour, thinner than a 25 m voxel.
+    near = moved(250.0)
+    assert not near.closed and near.status == "unresolved"
+    assert near.message.startswith("UNRESOLVED")
+    far = moved(400.0)
+    assert not far.closed and far.status == "leak"
+    assert _distance_m(far, *stations[5]["xyz"][:2]) < 150.0
+
+
+def test_ring_spacing_at_the_limit_is_not_claimed_closed(tmp_path):
+    # Chord just over 2 r = 300 m: neighbouring balls miss by 1.5 m, a gap far
+    # thinner than a voxel. Never "closed"; the optimistic re-check calls it unresolved.
+    tif, stations, area, line, sighting = ring_scenario(tmp_path, count=15, radius_m=725.0)
+    chord = 2 * 725.0 * math.sin(math.pi / 15)
+    assert chord > 300.0
+    folder = write_plan(tmp_path / "plan", tif, stations, area, cage_line=line, sighting_xyz=sighting)
+    result = verify_plan(folder)
+    assert not result.closed
+    assert result.status == "unresolved"
+
+
+# Stations 200-210 m apart along the bay's wall; the end ones 20 m off the shore.
+WALL_YS = [520.0, 720.0, 920.0, 1120.0, 1330.0, 1670.0, 1870.0, 2070.0, 2280.0, 2480.0]
+
+
+def bay_scenario(tmp_path: Path, *, unknown_east: bool = False, channel: str | None = None):
+    """A bay open to the east, closed by a wall at x = 2000 m that rests on an island.
+
+    Land: rows 0-9 (north), 50-59 (south), cols 0-9 (west). Island: rows 27-32,
+    cols 38-41. The wall runs from the north shore (y = 500 m) to the island
+    (1350 m) and from the island (1650 m) to the south shore (2500 m).
+    """
+    depth = np.full((60, 80), 20.0)
+    depth[:10, :] = 0.0
+    depth[50:, :] = 0.0
+    depth[:, :10] = 0.0
+    depth[27:33, 38:42] = 0.0
+    if unknown_east:
+        depth[10:50, 70:] = np.nan
+    if channel == "open":  # a one-cell channel from the bay through the west land to the frame
+        depth[30, :10] = 20.0
+    elif channel == "dead_end":
+        depth[30, 2:10] = 20.0
+    tif = write_tif(tmp_path / f"bay-{unknown_east}-{channel}.tif", depth)
+    x = 2000.0
+    ys = WALL_YS
+    walls = [(x, y) for y in ys]
+    area = [xy(700, 800), xy(1700, 800), xy(1700, 2200), xy(700, 2200)]
+    line = [xy(x, 500.0), xy(x, 2500.0)]
+    return tif, walls, area, line
+
+
+def _bay_spheres(walls):
+    return [sphere_station(*xy(ex, sy), 10.0, 150.0, k + 1) for k, (ex, sy) in enumerate(walls)]
+
+
+def test_bay_wall_resting_on_island_closes_and_each_removal_leaks(tmp_path):
+    tif, walls, area, line = bay_scenario(tmp_path)
+    stations = _bay_spheres(walls)
+    result = verify_plan(write_plan(tmp_path / "full", tif, stations, area, cage_line=line))
+    assert result.closed, result.message
+    for k, gone in enumerate(stations):
+        rest = stations[:k] + stations[k + 1 :]
+        res = verify_plan(write_plan(tmp_path / f"minus{k}", tif, rest, area, cage_line=line))
+        assert not res.closed, f"station {k}: {res.message}"
+        assert res.status == "leak"
+        assert _distance_m(res, *gone["xyz"][:2]) < 170.0, res.message
+
+
+def _bay_cones(height_m: float = 300.0, pulled_back: dict[int, float] | None = None):
+    """Cones looking east at their discs on the wall x = 2000 m from vehicles height_m west of it."""
+    pulled_back = pulled_back or {}
+    return [
+        cone_station(
+            *xy(2000.0, y),
+            10.0,
+            150.0,
+            k + 1,
+            (*xy(2000.0 - height_m - pulled_back.get(k, 0.0), y), 10.0),
+            height_m,
+        )
+        for k, y in enumerate(WALL_YS)
+    ]
+
+
+def test_bay_cone_wall_closes_and_each_removal_leaks(tmp_path):
+    tif, _, area, line = bay_scenario(tmp_path)
+    stations = _bay_cones()
+    result = verify_plan(write_plan(tmp_path / "full", tif, stations, area, cage_line=line))
+    assert result.closed, result.message
+    for k in range(len(stations)):
+        rest = stations[:k] + stations[k + 1 :]
+        res = verify_plan(write_plan(tmp_path / f"minus{k}", tif, rest, area, cage_line=line))
+        assert not res.closed, f"cone {k}: {res.message}"
+        assert res.status == "leak"
+        assert _distance_m(res, *stations[k]["xyz"][:2]) < 170.0, res.message
+
+
+def test_cone_pulled_back_from_its_disc_leaks(tmp_path):
+    tif, _, area, line = bay_scenario(tmp_path)
+    # Vehicle 7 backs off 400 m: its 300 m cone ends 400 m short of the wall,
+    # behind its neighbours' apexes, and leaves a 110 m gap in the wall.
+    stations = _bay_cones(pulled_back={7: 400.0})
+    res = verify_plan(write_plan(tmp_path / "far", tif, stations, area, cage_line=line))
+    assert not res.closed
+    assert res.status == "leak"
+    assert _distance_m(res, *stations[7]["xyz"][:2]) < 170.0
+
+
+def test_thin_cone_wall_is_unresolved_at_coarse_voxels_and_closed_at_fine(tmp_path):
+    # Cones 30 m high: the wall of cones is at most 30 m thick and only a few
+    # metres at the disc rims; 25 m voxels cannot prove it, 2.5 m voxels can.
+    tif, _, area, line = bay_scenario(tmp_path)
+    folder = write_plan(tmp_path / "thin", tif, _bay_cones(height_m=30.0), area, cage_line=line)
+    coarse = verify_plan(folder, voxel_size_m=25.0)
+    assert not coarse.closed and coarse.status == "unresolved"
+    fine = verify_plan(folder)
+    assert fine.voxel_size_m <= 30.0 / 4
+    assert fine.closed, fine.message
+
+
+def test_unknown_water_inside_the_cage_is_an_exit(tmp_path):
+    depth = np.full((60, 60), 20.0)
+    depth[29:31, 29:31] = np.nan
+    tif = write_tif(tmp_path / "hole.tif", depth)
+    _, stations, area, line, _sighting = ring_scenario(tmp_path)
+    folder = write_plan(tmp_path / "plan", tif, stations, area, cage_line=line, nodata="unknown")
+    result = verify_plan(folder)
+    assert not result.closed
+    assert result.status == "leak"
+    assert result.exit_kind == "unknown water"
+
+
+def test_unknown_water_outside_a_closed_cage_does_no_harm(tmp_path):
+    tif, walls, area, line = bay_scenario(tmp_path, unknown_east=True)
+    folder = write_plan(tmp_path / "plan", tif, _bay_spheres(walls), area, cage_line=line, nodata="unknown")
+    assert verify_plan(folder).closed
+    leaky = write_plan(
+        tmp_path / "leaky", tif, _bay_spheres(walls)[1:], area, cage_line=line, nodata="unknown"
+    )
+    result = verify_plan(leaky)
+    assert not result.closed
+    assert result.exit_kind in ("unknown water", "map edge")
+
+
+def test_back_door_outside_the_fine_window_is_found(tmp_path):
+    # The wall closes the bay's mouth, but a channel far west of the stations
+    # (outside the fine window, checked in 2-D) reaches the map edge.
+    tif, walls, area, line = bay_scenario(tmp_path, channel="open")
+    result = verify_plan(write_plan(tmp_path / "open", tif, _bay_spheres(walls), area, cage_line=line))
+    assert not result.closed
+    assert result.exit_kind == "map edge"
+    to_work = Transformer.from_crs(4326, CRS_EPSG, always_xy=True)
+    ex, ey = to_work.transform(result.exit_lon, result.exit_lat)
+    assert ex - ORIGIN[0] < CELL_M and abs((ORIGIN[1] - ey) - 30.5 * CELL_M) < CELL_M
+    tif2, walls, area, line = bay_scenario(tmp_path, channel="dead_end")
+    assert verify_plan(write_plan(tmp_path / "dead", tif2, _bay_spheres(walls), area, cage_line=line)).closed
+
+
+def test_diagonal_land_corner_does_not_leak_but_a_side_does(tmp_path):
+    # A basin closed by land except at one cell corner: land is solid and water
+    # joins only across cell sides (as in the grid graph), so the corner is shut.
+    depth = np.zeros((40, 40))
+    depth[5:20, 5:20] = 20.0  # basin
+    depth[20:35, 20:35] = 20.0  # open sea, touching the basin at one corner
+    depth[20:35, 35:] = 20.0  # sea reaches the east frame
+    tif = write_tif(tmp_path / "corner.tif", depth)
+    station = [sphere_station(*xy(300.0, 300.0), 10.0, 100.0, 1)]
+    area = [xy(400, 400), xy(900, 400), xy(900, 900), xy(400, 900)]
+    assert verify_plan(write_plan(tmp_path / "corner", tif, station, area)).closed
+    depth[20, 19] = 20.0  # now the basin and the sea share a cell side
+    tif2 = write_tif(tmp_path / "side.tif", depth)
+    result = verify_plan(write_plan(tmp_path / "side", tif2, station, area))
+    assert not result.closed
+
+
+def test_capturing_sphere_in_shallow_water_closed_by_surface_and_seabed(tmp_path):
+    tif, stations, area, _line, sighting = ring_scenario(tmp_path)
+    capture = [dict(s, cage_type="capturing") for s in stations]
+    folder = write_plan(tmp_path / "cap", tif, capture, area, cage_type="capturing", sighting_xyz=sighting)
+    result = verify_plan(folder)
+    assert result.closed, result.message
+    assert result.cage_type == "capturing"
+    folder = write_plan(
+        tmp_path / "cap-1", tif, capture[1:], area, cage_type="capturing", sighting_xyz=sighting
+    )
+    assert not verify_plan(folder).closed
+
+
+def icosahedron() -> np.ndarray:
+    """The 12 unit vertices of a regular icosahedron."""
+    g = (1 + 5**0.5) / 2
+    v = [(-1, g, 0), (1, g, 0), (-1, -g, 0), (1, -g, 0), (0, -1, g), (0, 1, g)]
+    v += [(0, -1, -g), (0, 1, -g), (g, 0, -1), (g, 0, 1), (-g, 0, -1), (-g, 0, 1)]
+    pts = np.array(v, dtype=float)
+    return pts / np.linalg.norm(pts, axis=1, keepdims=True)
+
+
+def test_capturing_icosahedron_in_deep_water(tmp_path):
+    depth = np.full((80, 80), 1600.0)
+    tif = write_tif(tmp_path / "deep.tif", depth)
+    centre = np.array([*xy(2000.0, 2000.0), 800.0])
+    radius = 600.0
+    unit = icosahedron()
+    # Covering radius of the icosahedron (chord to a face centre), measured.
+    faces = unit[[0, 11, 5]].mean(axis=0)
+    covering = float(np.linalg.norm(faces / np.linalg.norm(faces) - unit[0])) * radius
+    range_m = 1.15 * covering
+    pts = centre + radius * unit
+    stations = [sphere_station(*p, range_m, k + 1, cage="capturing") for k, p in enumerate(pts)]
+    area = [(centre[0] + 30 * math.cos(a), centre[1] + 30 * math.sin(a)) for a in np.linspace(0, 6.2, 24)]
+    cap = {"cage_type": "capturing", "sighting_xyz": tuple(centre)}
+    result = verify_plan(write_plan(tmp_path / "cap", tif, stations, area, **cap))
+    assert result.closed, result.message
+    for k in (0, 4, 8):
+        others = np.delete(pts, k, axis=0)
+        assert np.min(np.linalg.norm(others - pts[k], axis=1)) > range_m  # a hole must open
+        rest = stations[:k] + stations[k + 1 :]
+        res = verify_plan(write_plan(tmp_path / f"cap{k}", tif, rest, area, **cap))
+        assert not res.closed and res.status == "leak", res.message
+        to_work = Transformer.from_crs(4326, CRS_EPSG, always_xy=True)
+        hole = np.array([*to_work.transform(res.leak_lon, res.leak_lat), res.leak_depth_m])
+        assert np.linalg.norm(hole - pts[k]) < 0.5 * range_m, (hole - pts[k], res.message)
