@@ -5,8 +5,10 @@ positive down) and writes EPSG:4326 longitude/latitude. A depth always goes out
 as a negative third coordinate (or altitude, or GPX ``ele``) and, where the
 format has properties, also as ``depth_m`` (positive down). Each writer writes
 a temporary file beside the target and renames it into place, so a reader
-never sees half a file. :func:`geocage.report.write_plan_files` writes the
-whole set of ``plan`` outputs into a folder at once.
+never sees half a file. :func:`write_plan_files` writes the whole set of
+``plan`` outputs into a folder, all or nothing, including ``report.html`` from
+:mod:`geocage.report` (imported inside the function: the report draws on this
+module, not the other way round).
 
 QGroundControl and a fleet
 --------------------------
@@ -35,10 +37,10 @@ import math
 import os
 import secrets
 import shutil
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
@@ -57,6 +59,12 @@ from shapely.geometry.polygon import orient
 
 from geocage.errors import InputError
 from geocage.model import Plan, Station, Transit
+from geocage.terrain import Terrain
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+Figures = Mapping[str, "Figure | bytes"] | None
 
 __all__ = [
     "DEGREE_DECIMALS",
@@ -542,7 +550,8 @@ def qgc_plan(
         The vehicle.
     home : (lon, lat), optional
         Planned home position at the sea surface; default the vehicle's start
-        (the first vertex of its transit).
+        (the first vertex of its transit), which is then not repeated as a
+        waypoint. With an explicit ``home`` the start is the first waypoint.
     hold_s : float
         Hold time at the station, seconds (MAV_CMD_NAV_WAYPOINT param1;
         ArduPilot stores it in 16 bits, so 0 to 65535).
@@ -580,8 +589,8 @@ def qgc_plan(
             msg = f"vehicle {auv_id} has no transit to take a home from; pass home=(lon, lat)"
             raise InputError(msg)
         home = (float(lon[0]), float(lat[0]))
-    if transit is not None and len(route) > 1:  # the start is home, not a waypoint
-        route, lon, lat = route[1:], lon[1:], lat[1:]
+        if len(route) > 1:  # the start is home, not a waypoint
+            route, lon, lat = route[1:], lon[1:], lat[1:]
     items = []
     for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
         last = i == len(route) - 1
@@ -608,25 +617,47 @@ def qgc_plan(
 
 
 def write_qgc_plan(
-    plan: Plan, path: Path | str, *, auv_id: int, home: tuple[float, float] | None = None, **options: float
+    plan: Plan,
+    path: Path | str,
+    *,
+    auv_id: int,
+    home: tuple[float, float] | None = None,
+    hold_s: float = 3600.0,
+    acceptance_radius_m: float = 2.0,
+    tolerance_m: float = 5.0,
 ) -> Path:
-    """Write one vehicle's QGroundControl ``.plan`` (see :func:`qgc_plan` for options).
+    """Write one vehicle's QGroundControl ``.plan`` (options as in :func:`qgc_plan`).
 
     Returns
     -------
     Path
         The written file.
     """
-    doc = qgc_plan(plan, auv_id, home=home, **options)
+    doc = qgc_plan(
+        plan,
+        auv_id,
+        home=home,
+        hold_s=hold_s,
+        acceptance_radius_m=acceptance_radius_m,
+        tolerance_m=tolerance_m,
+    )
     out = write_atomic(path, json.dumps(doc, indent=4, allow_nan=False) + "\n")
     logger.info("wrote %s: %d waypoints for vehicle %d", out, len(doc["mission"]["items"]), auv_id)
     return out
 
 
 def write_qgc_plans(
-    plan: Plan, out_dir: Path | str, *, home: tuple[float, float] | None = None, **options: float
+    plan: Plan,
+    out_dir: Path | str,
+    *,
+    home: tuple[float, float] | None = None,
+    hold_s: float = 3600.0,
+    acceptance_radius_m: float = 2.0,
+    tolerance_m: float = 5.0,
 ) -> list[Path]:
     """Write ``mission-auv<K>.plan`` for every vehicle with a station into ``out_dir``.
+
+    Options as in :func:`qgc_plan`; ``home`` applies to every vehicle.
 
     Returns
     -------
@@ -635,7 +666,15 @@ def write_qgc_plans(
     """
     out_dir = Path(out_dir)
     return [
-        write_qgc_plan(plan, out_dir / qgc_plan_name(k), auv_id=k, home=home, **options)
+        write_qgc_plan(
+            plan,
+            out_dir / qgc_plan_name(k),
+            auv_id=k,
+            home=home,
+            hold_s=hold_s,
+            acceptance_radius_m=acceptance_radius_m,
+            tolerance_m=tolerance_m,
+        )
         for k in _auv_ids(plan)
     ]
 
@@ -754,7 +793,7 @@ def check_outputs_free(out_dir: Path | str, *, overwrite: bool = False) -> None:
         raise InputError(msg)
 
 
-def _write_set(plan: Plan, terrain: Any, folder: Path, figures: Any) -> list[str]:
+def _write_set(plan: Plan, terrain: Terrain, folder: Path, figures: Figures) -> list[str]:
     from geocage.report import write_report  # report draws on export; import it late
 
     write_geojson(plan, folder / "plan.geojson")
@@ -791,7 +830,7 @@ def _move_into(staging: Path, out_dir: Path, names: list[str], stale: list[Path]
 
 
 def write_plan_files(
-    plan: Plan, terrain: Any, out_dir: Path | str, *, overwrite: bool = False, figures: Any = None
+    plan: Plan, terrain: Terrain, out_dir: Path | str, *, overwrite: bool = False, figures: Figures = None
 ) -> list[Path]:
     """Write every ``plan`` output into ``out_dir``, all or nothing.
 

@@ -27,6 +27,7 @@ import math
 import re
 from collections.abc import Mapping
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import folium
@@ -634,8 +635,8 @@ def report_html(
 
 
 def write_report(
-    plan: Plan, terrain: Terrain, path, *, figures: Mapping[str, MplFigure | bytes] | None = None
-):
+    plan: Plan, terrain: Terrain, path: Path | str, *, figures: Mapping[str, MplFigure | bytes] | None = None
+) -> Path:
     """Write ``report.html`` (see :func:`report_html`); returns the path."""
     text = report_html(plan, terrain, figures=figures)
     out = export.write_atomic(path, text)

@@ -289,6 +289,7 @@ def test_qgc_items_follow_the_route_and_hold_at_the_station(containing):
 def test_qgc_home_option_and_errors(containing):
     doc = export.qgc_plan(containing, 2, home=(10.9, 56.0))
     assert doc["mission"]["plannedHomePosition"] == [56.0, 10.9, 0]
+    assert len(doc["mission"]["items"]) == len(export.route_xyz_m(containing, 2))  # start kept
     with pytest.raises(InputError, match="hold_s 70000"):
         export.qgc_plan(containing, 2, hold_s=70000)
     with pytest.raises(InputError, match=r"vehicle 9 has no station.*\[1, 2, 3, 4, 5, 6\]"):
