@@ -64,8 +64,15 @@ def _fractional_rc(terrain: Terrain, x_m: np.ndarray, y_m: np.ndarray) -> np.nda
     return np.column_stack([np.atleast_1d(row), np.atleast_1d(col)]).astype(float)
 
 
-def _locate(terrain: Terrain, rc: np.ndarray, allowed: np.ndarray, what: str, fix: str) -> tuple[int, int]:
-    """Cell of a fractional (row, col) point; InputError when outside ``allowed``."""
+def _locate(
+    terrain: Terrain, rc: np.ndarray, allowed: np.ndarray, what: str, fix: str, *, snap: bool = False
+) -> tuple[int, int]:
+    """Cell of a fractional (row, col) point; InputError when outside ``allowed``.
+
+    With ``snap`` a point in a disallowed cell takes the nearest allowed cell
+    of its 3 x 3 block: a station on a wall that ends at the shore lies where
+    the bilinear seabed is still water although its own cell is land.
+    """
     x_m, y_m = terrain.transform @ (rc[1], rc[0])
     where = f"{what} ({x_m:.1f}, {y_m:.1f}) m in {terrain.crs.to_string()}"
     if not np.all(np.isfinite(rc)):
@@ -79,6 +86,15 @@ def _locate(terrain: Terrain, rc: np.ndarray, allowed: np.ndarray, what: str, fi
             f"(x {left:.0f}..{right:.0f}, y {bottom:.0f}..{top:.0f}); {fix}"
         )
         raise InputError(msg)
+    if not allowed[row, col] and snap:
+        near = [
+            (math.hypot(r + 0.5 - rc[0], c + 0.5 - rc[1]), r, c)
+            for r in range(row - 1, row + 2)
+            for c in range(col - 1, col + 2)
+            if terrain.contains(r, c) and allowed[r, c]
+        ]
+        if near:
+            return min(near)[1:]
     if not allowed[row, col]:
         kind = "land" if terrain.land[row, col] else "water of unknown depth"
         msg = f"{where} lies on {kind} (cell row {row}, col {col}) in {terrain.source}; {fix}"
@@ -378,7 +394,9 @@ def transit_routes(
     start_cells = [
         _locate(terrain, p, terrain.water, f"vehicle {i} start", fix) for i, p in enumerate(start_rc)
     ]
-    target_cells = [_locate(terrain, p, terrain.water, f"target {j}", fix) for j, p in enumerate(target_rc)]
+    target_cells = [
+        _locate(terrain, p, terrain.water, f"target {j}", fix, snap=True) for j, p in enumerate(target_rc)
+    ]
     graph = kernels.centre_graph(terrain.water)
     grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
     n_v, n_t = len(starts), len(targets)
