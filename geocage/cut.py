@@ -299,7 +299,7 @@ def _check_feasible(terrain: Terrain, source: np.ndarray, sinks: np.ndarray) -> 
     touching = source & sinks
     if not touching.any():
         return
-    where = [
+    edges = [
         name
         for name, edge in (
             ("north", source[0, :]),
@@ -309,11 +309,12 @@ def _check_feasible(terrain: Terrain, source: np.ndarray, sinks: np.ndarray) -> 
         )
         if edge.any()
     ]
+    where = [f"{' and '.join(edges)} edge{'s' if len(edges) > 1 else ''} of the map"] if edges else []
     if np.any(source & terrain.unknown):
-        where.append("unknown water (no data)")
+        where.append("unknown water (cells with no data)")
     msg = (
-        f"the contaminated set already reaches the {' and '.join(where)} "
-        f"(0 m away, {int(touching.sum())} cells) in {terrain.source}; no wall can contain it: "
+        f"the contaminated set already reaches the {' and '.join(where)}: 0 m away "
+        f"({int(touching.sum())} cells) in {terrain.source}, so no wall can contain it; "
         "use a larger raster around the sighting or deploy earlier"
     )
     raise InfeasibleError(msg)
@@ -339,20 +340,26 @@ def _closed_basin(terrain: Terrain, basins: np.ndarray, neighbourhood: int) -> C
 
 
 def _line_field(terrain: Terrain, inside: np.ndarray) -> np.ndarray:
-    """Smoothed inside indicator, clamped so its 0.5 contour follows the cut."""
+    """Smoothed inside indicator whose 0.5 contour follows the cut (see the module notes)."""
     land = terrain.land
     wet = ~land
     d_in = ndimage.distance_transform_edt(~(inside & wet))
     d_out = ndimage.distance_transform_edt(~(~inside & wet))
-    field = np.where(wet, inside.astype(float), d_out / np.maximum(d_in + d_out, 1e-12))
-    field = ndimage.gaussian_filter(field, _SMOOTHING_CELLS, mode="nearest")
-    hi, lo = 0.5 + _CLAMP, 0.5 - _CLAMP
-    up = (wet & inside) | (land & (d_in < d_out))
-    down = (wet & ~inside) | (land & (d_in > d_out))
-    tie = land & (d_in == d_out)
-    field = np.where(up, np.maximum(field, hi), field)
-    field = np.where(down, np.minimum(field, lo), field)
-    return np.where(tie, np.clip(field, 0.5 - _CLAMP / 2, 0.5 + _CLAMP / 2), field)
+    side = np.where(wet, inside, d_in < d_out)  # land joins the side of its nearest water
+    sharp = side.astype(float)
+    smooth = ndimage.gaussian_filter(sharp, _SMOOTHING_CELLS, mode="nearest")
+    smooth = np.where(side, np.maximum(smooth, 0.5 + _CLAMP), np.minimum(smooth, 0.5 - _CLAMP))
+    # Features one cell thin would vanish under the blur: keep them sharp. The thickness of a
+    # cell's side is the largest distance to the other side within its 3 x 3 neighbourhood.
+    depth_in = np.where(side, ndimage.distance_transform_edt(side), 0.0)
+    depth_out = np.where(side, 0.0, ndimage.distance_transform_edt(~side))
+    thickness = np.where(
+        side, ndimage.grey_dilation(depth_in, size=3), ndimage.grey_dilation(depth_out, size=3)
+    )
+    weight = np.clip(thickness - 1.0, 0.0, 1.0)
+    field = weight * smooth + (1.0 - weight) * sharp
+    # Land as far from water inside as outside: just above 0.5, so the line crosses it there.
+    return np.where(land & (d_in == d_out), 0.5 + _CLAMP / 5, field)
 
 
 def _to_world(terrain: Terrain, points: np.ndarray) -> np.ndarray:
@@ -383,13 +390,13 @@ def _land_near(terrain: Terrain, bounds: tuple[float, float, float, float]):
     from rasterio.features import shapes
 
     inv = ~terrain.transform
-    cols, rows = inv * (np.array(bounds[0::2]), np.array(bounds[1::2]))
+    cols, rows = inv @ (np.array(bounds[0::2]), np.array(bounds[1::2]))
     r0, r1 = max(int(np.floor(rows.min())) - 1, 0), min(int(np.ceil(rows.max())) + 1, terrain.shape[0])
     c0, c1 = max(int(np.floor(cols.min())) - 1, 0), min(int(np.ceil(cols.max())) + 1, terrain.shape[1])
     land = terrain.land[r0:r1, c0:c1]
     if not land.any():
         return Polygon()
-    transform = terrain.transform * Affine.translation(c0, r0)
+    transform = terrain.transform @ Affine.translation(c0, r0)
     geoms = [
         shape(geom)
         for geom, _ in shapes(land.astype(np.uint8), mask=land, connectivity=8, transform=transform)
@@ -457,7 +464,7 @@ def _nearest_depth(terrain: Terrain, xy: np.ndarray) -> np.ndarray:
     if not known.any():
         return np.zeros(len(xy))
     idx = ndimage.distance_transform_edt(~known, return_distances=False, return_indices=True)
-    col, row = ~terrain.transform * (xy[:, 0], xy[:, 1])
+    col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
     r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
     c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
     filled = np.where(terrain.land, 0.0, np.nan_to_num(terrain.depth_m, nan=0.0))

@@ -1,0 +1,373 @@
+"""Tests for geocage.cut: the containing cage (min cut), its lines and its errors."""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import networkx as nx
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from rasterio.features import rasterize
+from scipy import ndimage
+from scipy.sparse import coo_array
+from scipy.sparse.csgraph import connected_components
+
+from geocage.cut import Cage, min_cut, solve_cage
+from geocage.errors import InfeasibleError, InputError
+from geocage.grid import build_grid_graph, family_lengths_m, sink_mask
+from geocage.terrain import make_terrain, read_terrain
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def disc(shape, centre, radius):
+    """Cells whose centre lies within ``radius`` cells of ``centre`` (row, col)."""
+    rows, cols = np.mgrid[: shape[0], : shape[1]] + 0.5
+    return (rows - centre[0]) ** 2 + (cols - centre[1]) ** 2 < radius**2
+
+
+def assert_encloses(terrain, cage: Cage, contaminated):
+    """The cage region holds every contaminated cell centre and lines + land seal them in."""
+    x, y = terrain.cell_centres()
+    assert shapely.contains(cage.region, shapely.points(x[contaminated], y[contaminated])).all()
+    sinks = sink_mask(terrain)
+    assert not shapely.contains(cage.region, shapely.points(x[sinks], y[sinks])).any()
+    barrier = terrain.land.copy()
+    if not cage.lines.is_empty:
+        barrier |= rasterize(
+            list(cage.lines.geoms), out_shape=terrain.shape, transform=terrain.transform, all_touched=True
+        ).astype(bool)
+    labels, _ = ndimage.label(~barrier)  # 4-connected flood through water and unknown
+    seeds = np.unique(labels[contaminated & ~barrier])
+    reached = np.isin(labels, seeds[seeds > 0])
+    assert not np.any(reached & sinks), "the entity escapes past the cage lines"
+
+
+def endpoints_on_land(terrain, cage: Cage) -> int:
+    """Number of line ends that lie on land (the cage rests there); asserts no loose end."""
+    land = terrain.land
+    on_land = 0
+    for part in cage.lines.geoms:
+        if part.is_closed:
+            continue
+        for x, y in (part.coords[0], part.coords[-1]):
+            r, c = terrain.rowcol(x, y)
+            near = land[max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2]
+            frame = not (0 < r < terrain.shape[0] - 1 and 0 < c < terrain.shape[1] - 1)
+            assert near.any() or frame, f"line end ({x:.1f}, {y:.1f}) is neither on land nor on the frame"
+            on_land += int(near.any())
+    return on_land
+
+
+# --------------------------------------------------------------------------
+# Hand-checkable cases
+# --------------------------------------------------------------------------
+
+
+def strait_terrain(depth_m=10.0):
+    """A bay (west) closed by land except a one-cell strait at (10, 15); open sea east."""
+    depth = np.full((21, 30), depth_m)
+    depth[:, 15] = 0.0
+    depth[10, 15] = depth_m  # the strait
+    depth[0, :16] = depth[-1, :16] = depth[:, 0] = 0.0
+    return make_terrain(depth, cell_size_m=50.0)
+
+
+@pytest.mark.parametrize("neighbourhood", [4, 8, 16])
+def test_bay_closed_by_a_one_cell_strait_is_cut_at_the_strait(neighbourhood):
+    terrain = strait_terrain()
+    contaminated = disc(terrain.shape, (10.5, 7.5), 4) & terrain.water
+    cage = solve_cage(terrain, contaminated, neighbourhood=neighbourhood)
+    bay = np.zeros(terrain.shape, bool)
+    bay[1:20, 1:15] = True
+    sea = np.zeros(terrain.shape, bool)
+    sea[:, 16:] = True
+    assert cage.inside[bay].all()
+    assert not cage.inside[sea].any()
+    # Hand-computed: the edges into the strait cell that do not pass over land.
+    _, w = family_lengths_m(neighbourhood, 50.0)
+    if neighbourhood == 4:
+        expected = w[0] * 10.0
+    elif neighbourhood == 8:
+        expected = (w[0] + 2 * w[2]) * 10.0
+    else:
+        expected = (w[0] + 2 * w[2] + 2 * w[4]) * 10.0
+    assert cage.cut_value_m2 == pytest.approx(expected)
+    # One wall across the strait, resting on the land either side of it.
+    assert len(cage.lines.geoms) == 1
+    (line,) = cage.lines.geoms
+    left = terrain.bounds[0]
+    xs = np.asarray(line.coords)[:, 0]
+    assert np.all(np.abs(xs - (left + 15.5 * 50.0)) <= 50.0)
+    assert 50.0 <= cage.length_m <= 1.5 * 50.0
+    assert endpoints_on_land(terrain, cage) == 2
+    assert 0.5 * 10.0 * 50.0 <= cage.wall_area_m2 <= 10.0 * 50.0 * 1.5
+    assert_encloses(terrain, cage, contaminated)
+
+
+def island_terrain(with_island: bool):
+    depth = np.full((60, 60), 10.0)
+    if with_island:
+        depth[10:50, 34:41] = 0.0
+    return make_terrain(depth, cell_size_m=10.0)
+
+
+def test_an_island_beside_the_contaminated_set_shortens_the_wall():
+    contaminated = disc((60, 60), (30, 25), 8)
+    open_sea = solve_cage(island_terrain(False), contaminated)
+    terrain = island_terrain(True)
+    cage = solve_cage(terrain, contaminated)
+    # Hand-checked: leave the disc (r = 8) at ±90° and run straight to the island shore
+    # (9 cells from the centre): r π + 2 × 9 instead of 2 π r.
+    ratio = (8 * math.pi + 2 * 9) / (2 * math.pi * 8)
+    assert cage.wall_area_m2 / open_sea.wall_area_m2 == pytest.approx(ratio, rel=0.03)
+    assert cage.cut_value_m2 / open_sea.cut_value_m2 == pytest.approx(ratio, rel=0.05)
+    # The wall leaves the island and comes back to it: one line, both ends on the island.
+    assert len(cage.lines.geoms) == 1
+    assert endpoints_on_land(terrain, cage) == 2
+    touching = ndimage.binary_dilation(terrain.land) & cage.inside
+    assert touching.sum() >= 10  # the inside region reaches the island's shore
+    assert_encloses(terrain, cage, contaminated)
+    # Without the island the wall is one closed ring, hugging the disc.
+    assert len(open_sea.lines.geoms) == 1 and open_sea.lines.geoms[0].is_closed
+
+
+@pytest.mark.parametrize("neighbourhood", [4, 8, 16])
+def test_flat_seabed_disc_wall_area(neighbourhood, capsys):
+    depth_m, cell_m, radius = 20.0, 10.0, 15
+    terrain = make_terrain(np.full((60, 60), depth_m), cell_size_m=cell_m)
+    contaminated = disc(terrain.shape, (30, 30), radius)
+    cage = solve_cage(terrain, contaminated, neighbourhood=neighbourhood)
+    exact = 2 * math.pi * radius * cell_m * depth_m
+    with capsys.disabled():
+        print(
+            f"\n  disc r={radius} cells, {neighbourhood:2d}-neighbourhood: cut/2πrD = "
+            f"{cage.cut_value_m2 / exact:.4f}, wall/2πrD = {cage.wall_area_m2 / exact:.4f}, "
+            f"length/2πr = {cage.length_m / (2 * math.pi * radius * cell_m):.4f}"
+        )
+    if neighbourhood == 4:  # the paper's graph measures L1 length: 8 r D
+        assert cage.cut_value_m2 == pytest.approx(8 * radius * cell_m * depth_m, rel=0.01)
+    else:
+        assert cage.cut_value_m2 == pytest.approx(exact, rel=0.03)
+    if neighbourhood == 16:  # the default
+        assert cage.wall_area_m2 == pytest.approx(exact, rel=0.03)
+    assert cage.wall_area_m2 == pytest.approx(depth_m * cage.length_m, rel=1e-6)
+    assert_encloses(terrain, cage, contaminated)
+
+
+def test_default_is_the_16_neighbourhood_and_backends_agree():
+    terrain = island_terrain(True)
+    contaminated = disc((60, 60), (30, 25), 8)
+    cages = {b: solve_cage(terrain, contaminated, backend=b) for b in ("ortools", "pymaxflow", "scipy")}
+    assert {c.neighbourhood for c in cages.values()} == {16}
+    values = [c.cut_value_m2 for c in cages.values()]
+    assert max(values) - min(values) <= 1e-6 * max(values)
+
+
+# --------------------------------------------------------------------------
+# Closed basins, infeasible cases and bad input
+# --------------------------------------------------------------------------
+
+
+def test_closed_basin_returns_an_empty_cage_and_logs(caplog):
+    depth = np.zeros((20, 20))
+    depth[5:15, 5:15] = 8.0  # a lake
+    depth[:, 17:] = 30.0  # the open sea, beyond land
+    terrain = make_terrain(depth)
+    contaminated = disc(terrain.shape, (10, 10), 3)
+    with caplog.at_level(logging.INFO, logger="geocage.cut"):
+        cage = solve_cage(terrain, contaminated)
+    assert cage.closed_basin
+    assert cage.lines.is_empty and cage.wall_area_m2 == 0.0 and cage.length_m == 0.0
+    assert cage.cut_value_m2 == 0.0
+    np.testing.assert_array_equal(cage.inside, depth == 8.0)
+    assert "reaches no escape" in caplog.text
+
+
+@pytest.mark.parametrize(
+    ("where", "cell"), [("north", (0, 10)), ("south", (19, 10)), ("west", (10, 0)), ("east", (10, 19))]
+)
+def test_touching_the_map_edge_is_infeasible(where, cell):
+    terrain = make_terrain(np.full((20, 20), 10.0))
+    contaminated = np.zeros(terrain.shape, bool)
+    contaminated[cell] = True
+    with pytest.raises(InfeasibleError, match=rf"reaches the {where} edge.*0 m.*larger raster"):
+        solve_cage(terrain, contaminated)
+
+
+def test_touching_unknown_water_is_infeasible():
+    unknown = np.zeros((20, 20), bool)
+    unknown[8:12, 8:12] = True
+    terrain = make_terrain(np.full((20, 20), 10.0), unknown=unknown)
+    contaminated = disc(terrain.shape, (10, 10), 4) & ~unknown
+    # Next to unknown water but not on it: a wall around the unknown patch... is impossible, the
+    # entity is already there; adjacent is still containable by walling the unknown patch in.
+    cage = solve_cage(terrain, contaminated)
+    assert not cage.inside[unknown].any()
+    assert_encloses(terrain, cage, contaminated)
+    with pytest.raises(InfeasibleError, match=r"unknown water.*0 m.*deploy earlier"):
+        solve_cage(terrain, disc(terrain.shape, (10, 10), 4))
+
+
+def test_bad_masks_are_input_errors():
+    terrain = island_terrain(True)
+    with pytest.raises(InputError, match="empty"):
+        solve_cage(terrain, np.zeros(terrain.shape, bool))
+    with pytest.raises(InputError, match=r"shape \(5, 5\)"):
+        solve_cage(terrain, np.ones((5, 5), bool))
+    with pytest.raises(InputError, match="land cells"):
+        solve_cage(terrain, disc(terrain.shape, (30, 38), 3))
+    with pytest.raises(InputError, match="backend 'bk' is not known"):
+        solve_cage(terrain, disc(terrain.shape, (30, 20), 3), backend="bk")
+    with pytest.raises(InputError, match="neighbourhood"):
+        solve_cage(terrain, disc(terrain.shape, (30, 20), 3), neighbourhood=6)
+
+
+# --------------------------------------------------------------------------
+# Invariants on random terrains
+# --------------------------------------------------------------------------
+
+
+@st.composite
+def random_cases(draw):
+    """Small random terrains (depths, land blobs, some unknown cells) and sources."""
+    size = draw(st.integers(8, 20))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    depth = ndimage.gaussian_filter(rng.uniform(0.2, 60.0, (size, size)), draw(st.sampled_from([0, 1])))
+    blobs = ndimage.gaussian_filter(rng.normal(size=(size, size)), 1.2)
+    depth[blobs > draw(st.floats(0.1, 0.6))] = 0.0
+    unknown = (rng.random((size, size)) < 0.03) & (depth > 0)
+    terrain = make_terrain(depth, cell_size_m=draw(st.sampled_from([1.0, 25.0])), unknown=unknown)
+    seeds = np.zeros(terrain.shape, bool)
+    seeds[tuple(rng.integers(2, size - 2, (2, draw(st.integers(1, 3)))))] = True
+    grow = draw(st.integers(0, 2))  # (iterations=0 would mean "until nothing changes")
+    grown = ndimage.binary_dilation(seeds, iterations=grow) if grow else seeds
+    source = grown & terrain.water & ~sink_mask(terrain)
+    assume(source.any())
+    return terrain, source, draw(st.sampled_from([4, 8, 16]))
+
+
+def networkx_cut_value(graph, source):
+    g = nx.DiGraph()
+    for t, h, c in zip(graph.tail.tolist(), graph.head.tolist(), graph.capacity_m2.tolist(), strict=True):
+        g.add_edge(t, h, capacity=c)
+        g.add_edge(h, t, capacity=c)
+    for v in np.flatnonzero(source.ravel()).tolist():
+        g.add_edge("s", v)  # no capacity: infinite
+    for v in np.flatnonzero(graph.sink.ravel()).tolist():
+        g.add_edge(v, "t")
+    g.add_nodes_from(["s", "t"])
+    return nx.minimum_cut_value(g, "s", "t")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(random_cases())
+def test_min_cut_invariants_on_random_terrains(case):
+    terrain, source, neighbourhood = case
+    graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
+    cut = min_cut(graph, source)
+    # The cut value is the sum of the capacities of the cut edges, and equals the max flow.
+    assert cut.cut_value_m2 == pytest.approx(graph.capacity_m2[cut.cut_edges].sum())
+    assert cut.cut_value_m2 == pytest.approx(cut.flow_m2, rel=1e-9, abs=1e-9 + cut.rounding_bound_m2)
+    inside = cut.inside.ravel()
+    assert np.all(inside[graph.tail[cut.cut_edges]] != inside[graph.head[cut.cut_edges]])
+    assert inside[source.ravel()].all() and not inside[graph.sink.ravel()].any()
+    # Removing the cut edges disconnects every source from every sink.
+    keep = np.ones(graph.edge_count, bool)
+    keep[cut.cut_edges] = False
+    n = graph.node_count
+    adj = coo_array((np.ones(keep.sum()), (graph.tail[keep], graph.head[keep])), shape=(n, n))
+    _, labels = connected_components(adj, directed=False)
+    assert not np.intersect1d(labels[source.ravel()], labels[graph.sink.ravel()]).size
+    # The same value as networkx and as the other back ends.
+    reference = networkx_cut_value(graph, source)
+    assert cut.cut_value_m2 == pytest.approx(reference, rel=1e-7, abs=1e-7 + cut.rounding_bound_m2)
+    for backend in ("pymaxflow", "scipy"):
+        other = min_cut(graph, source, backend=backend)
+        assert other.cut_value_m2 == pytest.approx(reference, rel=1e-6, abs=1e-6 + other.rounding_bound_m2)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(random_cases())
+def test_cage_lines_enclose_on_random_terrains(case):
+    terrain, source, neighbourhood = case
+    cage = solve_cage(terrain, source, neighbourhood=neighbourhood)
+    assert_encloses(terrain, cage, source)
+    assert cage.lines.is_empty == cage.closed_basin or cage.cut_value_m2 == 0.0
+    assert cage.wall_area_m2 >= 0.0
+    if not cage.closed_basin:
+        endpoints_on_land(terrain, cage)
+        over_land = shapely.intersection(cage.lines, land_polygons(terrain)).length
+        assert over_land <= 1e-6 * max(cage.length_m, 1.0)
+
+
+def land_polygons(terrain):
+    from rasterio.features import shapes
+
+    geoms = [
+        shapely.geometry.shape(g)
+        for g, _ in shapes(terrain.land.astype("uint8"), mask=terrain.land, transform=terrain.transform)
+    ]
+    return shapely.union_all(geoms) if geoms else shapely.Polygon()
+
+
+# --------------------------------------------------------------------------
+# Real regions
+# --------------------------------------------------------------------------
+
+REGIONS = [
+    # region, coastline, disc centre (work CRS, m), radius (m)
+    ("kattegat_danish_straits", "land.shp", (590_500.0, 6_190_500.0), 5_000.0),  # beside Samsø
+    ("firth_of_lorn_scotland", "land.shp", (704_000.0, 6_265_000.0), 1_000.0),  # unknown water around
+    ("medes_islands_catalonia", None, (518_800.0, 4_654_800.0), 120.0),  # 10 m cells, the islets
+    ("sandy_strait_queensland", "land.shp", (495_000.0, 7_175_000.0), 1_000.0),  # among islands
+]
+
+
+@pytest.mark.parametrize(("region", "coastline", "centre", "radius_m"), REGIONS)
+def test_real_region_cage(region, coastline, centre, radius_m, capsys):
+    folder = DATA / region
+    if not (folder / "bathymetry.tif").exists():
+        pytest.skip(f"{folder} is missing")
+    terrain = read_terrain(folder / "bathymetry.tif", None if coastline is None else folder / coastline)
+    x, y = terrain.cell_centres()
+    contaminated = ((x - centre[0]) ** 2 + (y - centre[1]) ** 2 < radius_m**2) & terrain.water
+    assert contaminated.sum() >= 20
+    cage = solve_cage(terrain, contaminated)
+    with capsys.disabled():
+        print(
+            f"\n  {region}: {contaminated.sum()} contaminated cells, {cage.inside.sum()} inside, "
+            f"cut {cage.cut_value_m2:.4g} m2, wall {cage.wall_area_m2:.4g} m2, "
+            f"{cage.length_m:.0f} m of line in {len(cage.lines.geoms)} parts"
+        )
+    assert not cage.closed_basin
+    assert_encloses(terrain, cage, contaminated)
+    assert endpoints_on_land(terrain, cage) >= 2  # the cage rests on islands or the coast
+    assert cage.inside.sum() > contaminated.sum()
+    assert cage.wall_area_m2 == pytest.approx(cage.cut_value_m2, rel=0.25)
+    assert cage.crs == terrain.crs
+
+
+def test_one_cell_features_keep_a_wall_of_about_their_size():
+    depth_m, cell_m = 10.0, 5.0
+    terrain = make_terrain(np.full((15, 15), depth_m), cell_size_m=cell_m)
+    single = np.zeros(terrain.shape, bool)
+    single[7, 7] = True
+    cage = solve_cage(terrain, single)
+    # Between the diamond through the side midpoints (2.83 δ) and the cell square (4 δ).
+    assert 2.8 * cell_m <= cage.length_m <= 4.0 * cell_m
+    assert cage.wall_area_m2 == pytest.approx(depth_m * cage.length_m, rel=1e-6)
+    assert_encloses(terrain, cage, single)
+    # A one-cell patch of unknown water inside the contaminated set is walled off the same way.
+    unknown = single.copy()
+    terrain = make_terrain(np.full((15, 15), depth_m), cell_size_m=cell_m, unknown=unknown)
+    ring = disc(terrain.shape, (7.5, 7.5), 5) & ~unknown
+    cage = solve_cage(terrain, ring)
+    hole = [g for g in cage.lines.geoms if g.length < 6 * cell_m]
+    assert len(hole) == 1 and 2.8 * cell_m <= hole[0].length <= 4.0 * cell_m
+    assert_encloses(terrain, cage, ring)
