@@ -482,14 +482,29 @@ def flood(
 
 
 def seed_side(
-    grid: VoxelGrid, terrain: Terrain, open_: np.ndarray, seed_fine: np.ndarray, seed_coarse: np.ndarray
-) -> np.ndarray:
-    """Open voxels joined to a seed (through the fine window or around it in 2-D)."""
+    grid: VoxelGrid,
+    terrain: Terrain,
+    open_: np.ndarray,
+    exit_fine: np.ndarray,
+    seed_fine: np.ndarray,
+    seed_coarse: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Open voxels joined to a seed, and the seed voxels whose component holds an exit.
+
+    Joined through the fine window or around it in 2-D, as in :func:`flood`.
+    """
     j = _join(grid, terrain, open_)
-    nodes = np.flatnonzero(np.isin(j.comp, j.comp[_seed_nodes(j, seed_fine & open_, seed_coarse)]))
-    lut = np.zeros(j.count + 1, dtype=bool)
-    lut[nodes[(nodes > 0) & (nodes <= j.count)]] = True
-    return lut[j.labels] & open_
+    seeds = _seed_nodes(j, seed_fine & open_, seed_coarse)
+    coarse_exit = j.passable & (terrain.unknown | _frame_cells(terrain.shape))
+    exits = np.concatenate(
+        [np.unique(j.labels[exit_fine & open_]), j.count + np.unique(j.coarse[coarse_exit])]
+    )
+    side = np.zeros(j.count + 1, dtype=bool)
+    spill = np.zeros(j.count + 1, dtype=bool)
+    for lut, comps in ((side, j.comp[seeds]), (spill, np.intersect1d(j.comp[seeds], j.comp[exits]))):
+        nodes = np.flatnonzero(np.isin(j.comp, comps))
+        lut[nodes[(nodes > 0) & (nodes <= j.count)]] = True
+    return side[j.labels] & open_, spill[j.labels] & seed_fine & open_
 
 
 # ---------------------------------------------------------------- where a leak passes

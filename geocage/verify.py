@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 from pyproj import CRS, Transformer
+from scipy import ndimage
 from shapely.geometry import shape
 from shapely.geometry.base import BaseGeometry
 
@@ -45,14 +46,17 @@ from geocage import _verify_kernels as vk
 from geocage.errors import InputError
 from geocage.terrain import Terrain, read_terrain, sha256_file
 
-__all__ = ["DEFAULT_MAX_VOXELS", "VOXELS_PER_RANGE", "VerifyResult", "verify_plan"]
+__all__ = ["AREA_TOLERANCE_M", "DEFAULT_MAX_VOXELS", "VOXELS_PER_RANGE", "VerifyResult", "verify_plan"]
 
 logger = logging.getLogger(__name__)
 
 VOXELS_PER_RANGE = 4
 """Default horizontal voxel size is at most the smallest sensor range (or cone height) / this."""
-DEFAULT_MAX_VOXELS = 60_000_000
-"""Largest fine window (voxels); about 10 bytes each."""
+DEFAULT_MAX_VOXELS = 25_000_000
+"""Largest fine window (voxels): about 40 bytes each at the peak, so about 1 GB."""
+AREA_TOLERANCE_M = 0.2
+"""plan.geojson stores 1e-6 degree (about 0.1 m): an area that ends on a voxel side
+may poke that far past it; overlaps thinner than this do not make a voxel a seed."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +91,10 @@ class VerifyResult:
         The exit nearest the leak.
     exit_kind : str or None
         "map edge" or "unknown water".
+    leak_kind : str or None
+        "hole" (a gap in the cage), "spill" (the contaminated area itself
+        reaches past the wall, where no sensor covers it) or "around" (the
+        water gets out without passing the stations).
     nearest_auv_id : int or None
         The station nearest the leak.
     seconds : float
@@ -107,6 +115,7 @@ class VerifyResult:
     exit_lon: float | None = None
     exit_lat: float | None = None
     exit_kind: str | None = None
+    leak_kind: str | None = None
     nearest_auv_id: int | None = None
     seconds: float = 0.0
 
@@ -328,6 +337,13 @@ def _window_cells(terrain: Terrain, sensors: tuple[_Sensor, ...]) -> tuple[int, 
     return r0, r1, c0, c1
 
 
+def _voxel_count(terrain: Terrain, cells: tuple[int, int, int, int], sub: int) -> int:
+    """Voxels of the fine window with ``sub`` voxels per cell side."""
+    r0, r1, c0, c1 = cells
+    deepest = vk.max_depth_estimate_m(terrain, cells)
+    return (sub * (r1 - r0)) * (sub * (c1 - c0)) * max(1, math.ceil(deepest * sub / terrain.cell_size_m))
+
+
 def _choose_sub(
     terrain: Terrain,
     cells: tuple[int, int, int, int],
@@ -343,26 +359,21 @@ def _choose_sub(
         msg = f"voxel_size_m = {voxel_size_m} must be > 0"
         raise InputError(msg)
     sub = max(1, math.ceil(cell / min(target, cell) - 1e-9))
-    r0, r1, c0, c1 = cells
-    deepest = vk.max_depth_estimate_m(terrain, cells)
-
-    def count(n: int) -> int:
-        return (n * (r1 - r0)) * (n * (c1 - c0)) * max(1, math.ceil(deepest * n / cell))
-
-    if count(sub) > max_voxels and voxel_size_m is not None:
+    count = _voxel_count(terrain, cells, sub)
+    if count > max_voxels and voxel_size_m is not None:
         msg = (
-            f"voxel_size_m = {voxel_size_m} needs {count(sub):,} voxels (limit {max_voxels:,}); "
+            f"voxel_size_m = {voxel_size_m} needs {count:,} voxels (limit {max_voxels:,}); "
             "give a larger voxel size or a larger max_voxels"
         )
         raise InputError(msg)
     wanted = sub
-    while sub > 1 and count(sub) > max_voxels:
+    while sub > 1 and _voxel_count(terrain, cells, sub) > max_voxels:
         sub -= 1
     if sub != wanted:
         logger.warning(
             "verify: voxels of %.1f m would need %s voxels; using %.1f m (a coarser, more cautious check)",
             cell / wanted,
-            f"{count(wanted):,}",
+            f"{count:,}",
             cell / sub,
         )
     return sub
@@ -389,8 +400,16 @@ def _rasterize(geom: BaseGeometry, out_shape: tuple[int, int], transform) -> np.
 
 
 def _seeds(grid: vk.VoxelGrid, terrain: Terrain, plan: _PlanGeometry) -> tuple[np.ndarray, np.ndarray]:
-    """Fine and coarse seed masks: water under the contaminated area (capturing: near the sighting)."""
-    columns = _rasterize(plan.area, grid.shape[1:], grid.transform)
+    """Fine and coarse seed masks: water under the contaminated area (capturing: near the sighting).
+
+    A voxel column is a seed if the area's interior overlaps it; one the area
+    only touches along its side is not (the touching points belong to the
+    neighbour, which is a seed or covered). The area is shrunk by
+    :data:`AREA_TOLERANCE_M` so that rasterising with ``all_touched`` gives
+    that despite the rounding of plan.geojson's coordinates.
+    """
+    area = plan.area.buffer(-AREA_TOLERANCE_M)
+    columns = _rasterize(area, grid.shape[1:], grid.transform)
     fine = columns[None] & ((grid.kind != vk.KIND_SOLID)[None])
     fine = np.broadcast_to(fine, grid.shape).copy()
     if plan.cage_type == "capturing" and plan.sighting_xyz is not None:
@@ -403,7 +422,7 @@ def _seeds(grid: vk.VoxelGrid, terrain: Terrain, plan: _PlanGeometry) -> tuple[n
         x, y, z = grid.centre_xyz(k, j, i)
         half = 0.5 * math.sqrt(2 * grid.size_m**2 + grid.layer_m**2)
         fine &= (x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2 <= (reach + half) ** 2
-    coarse = _rasterize(plan.area, terrain.shape, terrain.transform) & ~terrain.land
+    coarse = _rasterize(area, terrain.shape, terrain.transform) & ~terrain.land
     return fine, coarse
 
 
@@ -416,6 +435,7 @@ class _Leak:
     exit_xy: tuple[float, float]
     exit_kind: str
     voxel_count: int
+    how: str  # "hole" | "spill" | "around"
 
 
 def _flood(grid, terrain, water, sensed, seeds) -> vk.Flood:
@@ -447,38 +467,54 @@ def _centres(grid: vk.VoxelGrid, flat: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, z])
 
 
+def _exits(grid, terrain, flood: vk.Flood, mask: np.ndarray, water: np.ndarray):
+    """x, y and is-unknown of every exit (fine column or coarse cell) joined to the leak."""
+    xs, ys, kinds = [], [], []
+    fine_exit = mask & (vk.unknown_voxels(grid) | (grid.frame[None] & water))
+    if fine_exit.any():
+        j, i = np.nonzero(fine_exit.any(axis=0))
+        x, y, _ = grid.centre_xyz(np.zeros_like(j), j, i)
+        xs.append(x)
+        ys.append(y)
+        kinds.append(grid.kind[j, i] == vk.KIND_UNKNOWN)
+    lut = np.zeros(int(flood.coarse.max()) + 1, dtype=bool)
+    lut[flood.leaking_coarse] = True
+    coarse_exit = flood.coarse_exit & lut[flood.coarse]
+    if coarse_exit.any():
+        r, c = np.nonzero(coarse_exit)
+        x, y = terrain.transform @ (c + 0.5, r + 0.5)
+        xs.append(np.asarray(x))
+        ys.append(np.asarray(y))
+        kinds.append(terrain.unknown[r, c])
+    return tuple(np.concatenate(a) for a in (xs, ys, kinds))
+
+
+def _where_it_passes(grid, terrain, plan, mask, water, seeds) -> tuple[tuple[int, int, int] | None, str]:
+    """The voxel where the leak passes the cage and how: "hole", "spill" or "around"."""
+    band = _band(grid, plan)
+    if band is None:
+        return None, "around"
+    exits = vk.unknown_voxels(grid) | (grid.frame[None] & water)
+    inside, spill = vk.seed_side(grid, terrain, mask & ~band, exits, seeds[0], seeds[1])
+    if spill.any():  # seeds beyond the cage: the area itself reaches past the wall
+        dist = ndimage.distance_transform_edt(~band[0])
+        k, j, i = np.nonzero(spill)
+        best = int(np.argmin(dist[j, i]))
+        return (int(k[best]), int(j[best]), int(i[best])), "spill"
+    stations = np.array([s.station_xyz for s in plan.sensors])
+    hole = vk.crossing(mask, band, inside, lambda flat: _centres(grid, flat), stations)
+    return hole, "hole" if hole is not None else "around"
+
+
 def _locate_leak(grid, terrain, plan: _PlanGeometry, flood: vk.Flood, water, seeds) -> _Leak:
     lut = np.zeros(int(flood.labels.max()) + 1, dtype=bool)
     lut[flood.leaking_fine] = True
     mask = lut[flood.labels]
     count = int(mask.sum())
-    exits_x, exits_y, kinds = [], [], []
-    fine_exit = mask & (vk.unknown_voxels(grid) | (grid.frame[None] & water))
-    if fine_exit.any():
-        cols = fine_exit.any(axis=0)
-        j, i = np.nonzero(cols)
-        x, y, _ = grid.centre_xyz(np.zeros_like(j), j, i)
-        exits_x.append(x)
-        exits_y.append(y)
-        kinds.append(grid.kind[j, i] == vk.KIND_UNKNOWN)
-    lut_c = np.zeros(int(flood.coarse.max()) + 1, dtype=bool)
-    lut_c[flood.leaking_coarse] = True
-    coarse_exit = flood.coarse_exit & lut_c[flood.coarse]
-    if coarse_exit.any():
-        r, c = np.nonzero(coarse_exit)
-        x, y = terrain.transform @ (c + 0.5, r + 0.5)
-        exits_x.append(np.asarray(x))
-        exits_y.append(np.asarray(y))
-        kinds.append(terrain.unknown[r, c])
-    ex, ey, unknown = (np.concatenate(a) for a in (exits_x, exits_y, kinds))
-    band = _band(grid, plan) if count else None
-    hole = None
-    if band is not None:
-        inside = vk.seed_side(grid, terrain, mask & ~band, seeds[0], seeds[1])
-        stations = np.array([s.station_xyz for s in plan.sensors])
-        hole = vk.crossing(mask, band, inside, lambda flat: _centres(grid, flat), stations)
-    if hole is not None:
-        x, y, z = grid.centre_xyz(*(np.array(v) for v in hole))
+    ex, ey, unknown = _exits(grid, terrain, flood, mask, water)
+    voxel, how = _where_it_passes(grid, terrain, plan, mask, water, seeds) if count else (None, "around")
+    if voxel is not None:
+        x, y, z = grid.centre_xyz(*(np.array(v) for v in voxel))
         where = (float(x), float(y), float(z))
         nearest = int(np.argmin((ex - where[0]) ** 2 + (ey - where[1]) ** 2))
     else:  # no hole in the cage: the water gets out another way; report where it leaves
@@ -486,7 +522,7 @@ def _locate_leak(grid, terrain, plan: _PlanGeometry, flood: vk.Flood, water, see
         nearest = int(np.argmin((ex - centre.x) ** 2 + (ey - centre.y) ** 2))
         where = (float(ex[nearest]), float(ey[nearest]), 0.0)
     kind = "unknown water" if unknown[nearest] else "map edge"
-    return _Leak(where, (float(ex[nearest]), float(ey[nearest])), kind, count)
+    return _Leak(where, (float(ex[nearest]), float(ey[nearest])), kind, count, how)
 
 
 def _nearest_station(plan: _PlanGeometry, xy: tuple[float, float]) -> tuple[_Sensor, float]:
@@ -500,6 +536,7 @@ def verify_plan(
     *,
     voxel_size_m: float | None = None,
     max_voxels: int = DEFAULT_MAX_VOXELS,
+    refine: bool = True,
 ) -> VerifyResult:
     """Re-check that a written plan's cage closes, from its files and terrain alone.
 
@@ -514,6 +551,10 @@ def verify_plan(
     max_voxels : int
         Largest fine window. A default voxel size is coarsened to fit (with a
         warning); an explicit one that does not fit is an error.
+    refine : bool
+        If the check is unresolved (it closes only within the voxel size),
+        halve the voxels and check again while the window fits in
+        ``max_voxels``.
 
     Returns
     -------
@@ -540,22 +581,33 @@ def verify_plan(
     terrain = _read_plan_terrain(summary, folder / "summary.json")
     plan = _parse_plan(doc, summary, terrain, folder / "plan.geojson")
     cells = _window_cells(terrain, plan.sensors)
-    grid = vk.build_grid(terrain, cells, _choose_sub(terrain, cells, plan.sensors, voxel_size_m, max_voxels))
+    sub = _choose_sub(terrain, cells, plan.sensors, voxel_size_m, max_voxels)
+    while True:
+        grid, checked, status, leak = _check(terrain, plan, cells, sub, folder)
+        finer = 2 * sub
+        if status != "unresolved" or not refine or _voxel_count(terrain, cells, finer) > max_voxels:
+            break
+        logger.info("verify: unresolved at %.1f m voxels; refining to %.1f m", grid.size_m, grid.size_m / 2)
+        sub = finer
+    return _result(plan, grid, checked, status, leak, terrain, time.perf_counter() - started)
+
+
+def _check(terrain: Terrain, plan: _PlanGeometry, cells, sub: int, folder: Path):
+    """One pass at ``sub`` voxels per cell: (grid, water voxels, status, leak or None)."""
+    grid = vk.build_grid(terrain, cells, sub)
     water = vk.water_voxels(grid)
     seeds = _seeds(grid, terrain, plan)
     if not seeds[0].any() and not (seeds[1] & ~_inside(terrain, cells)).any():
         msg = f"{folder / 'plan.geojson'}: the contaminated area covers no water of {terrain.source}"
         raise InputError(msg)
     flood = _flood(grid, terrain, water, _sensed(grid, plan.sensors, optimistic=False), seeds)
-    status = "closed"
-    leak = None
-    if flood.leaking_fine.size or flood.leaking_coarse.size:
-        leak = _locate_leak(grid, terrain, plan, flood, water, seeds)
-        del flood
-        optimistic = _flood(grid, terrain, water, _sensed(grid, plan.sensors, optimistic=True), seeds)
-        real = optimistic.leaking_fine.size or optimistic.leaking_coarse.size
-        status = "leak" if real else "unresolved"
-    return _result(plan, grid, int(water.sum()), status, leak, terrain, time.perf_counter() - started)
+    if not (flood.leaking_fine.size or flood.leaking_coarse.size):
+        return grid, int(water.sum()), "closed", None
+    leak = _locate_leak(grid, terrain, plan, flood, water, seeds)
+    del flood
+    optimistic = _flood(grid, terrain, water, _sensed(grid, plan.sensors, optimistic=True), seeds)
+    real = optimistic.leaking_fine.size or optimistic.leaking_coarse.size
+    return grid, int(water.sum()), "leak" if real else "unresolved", leak
 
 
 def _inside(terrain: Terrain, cells: tuple[int, int, int, int]) -> np.ndarray:
@@ -597,21 +649,26 @@ def _result(plan, grid, checked: int, status: str, leak: _Leak | None, terrain, 
     lon, lat = (float(v) for v in to_lonlat.transform(leak.xyz[0], leak.xyz[1]))
     exit_lon, exit_lat = (float(v) for v in to_lonlat.transform(*leak.exit_xy))
     station, dist = _nearest_station(plan, leak.xyz[:2])
-    where = (
+    near = (
         f"near ({lon:.5f}, {lat:.5f}) at {leak.xyz[2]:.1f} m depth, {dist:.0f} m from the station of "
         f"auv {station.auv_id}"
     )
+    out = f"{leak.exit_kind} at ({exit_lon:.5f}, {exit_lat:.5f})"
+    what = {
+        "hole": f"has a gap {near}",
+        "spill": f"does not hold the contaminated area, which reaches past the wall {near}",
+        "around": f"is bypassed: the contaminated area reaches {out} without passing the stations",
+    }[leak.how]
+    cage = f"the {plan.cage_type} cage of {n} stations"
     if status == "leak":
         message = (
-            f"LEAK: the {plan.cage_type} cage of {n} stations leaks {where}: undetected water joins the "
-            f"contaminated area to {leak.exit_kind} at ({exit_lon:.5f}, {exit_lat:.5f}) "
+            f"LEAK: {cage} {what}; undetected water joins the contaminated area to {out} "
             f"({leak.voxel_count:,} leaking voxels of {size:.1f} m)"
         )
     else:
         message = (
-            f"UNRESOLVED: the {plan.cage_type} cage of {n} stations closes only within the voxel size "
-            f"({size:.1f} m): a gap thinner than a voxel {where}; re-check with a smaller voxel size "
-            "or give the stations more overlap"
+            f"UNRESOLVED: {cage} closes only within the voxel size ({size:.1f} m): at that size it "
+            f"{what}; re-check with a smaller voxel size or give the stations more overlap"
         )
     return VerifyResult(
         False,
@@ -624,5 +681,6 @@ def _result(plan, grid, checked: int, status: str, leak: _Leak | None, terrain, 
         exit_lon=exit_lon,
         exit_lat=exit_lat,
         exit_kind=leak.exit_kind,
+        leak_kind=leak.how,
         nearest_auv_id=station.auv_id,
     )

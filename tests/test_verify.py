@@ -12,8 +12,12 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pyproj import Transformer
 
+from geocage.errors import InputError
 from geocage.terrain import sha256_file
 from geocage.verify import VerifyResult, verify_plan
 
@@ -186,7 +190,7 @@ def test_ring_station_moved_beyond_its_slack_leaks(tmp_path):
     tif, stations, area, line, sighting = ring_scenario(tmp_path)
     cx, cy, _ = sighting
 
-    def moved(outward_m: float) -> VerifyResult:
+    def moved(outward_m: float, **options) -> VerifyResult:
         x, y, d = stations[5]["xyz"]
         scale = (math.hypot(x - cx, y - cy) + outward_m) / math.hypot(x - cx, y - cy)
         shifted = dict(stations[5], xyz=(cx + (x - cx) * scale, cy + (y - cy) * scale, d))
@@ -198,16 +202,20 @@ def test_ring_station_moved_beyond_its_slack_leaks(tmp_path):
             cage_line=line,
             sighting_xyz=sighting,
         )
-        return verify_plan(folder)
+        return verify_plan(folder, **options)
 
     # Neighbours 200 m apart with 150 m balls: a station may drift ~60 m off the
     # ring before the wall opens (the lenses with its neighbours stay >= 2 voxels thick).
     assert moved(20.0).closed
-    # 250 m out: a 20 m gap to each neighbour, thinner than a 25 m voxel.
-    near = moved(250.0)
+    # 250 m out: a 20 m gap to each neighbour, thinner than a 25 m voxel ...
+    near = moved(250.0, refine=False)
     assert not near.closed and near.status == "unresolved"
     assert near.message.startswith("UNRESOLVED")
-    far = moved(400.0)
+    # ... which finer voxels resolve into a leak.
+    refined = moved(250.0)
+    assert not refined.closed and refined.status == "leak"
+    assert refined.voxel_size_m < near.voxel_size_m
+    far = moved(400.0, refine=False)
     assert not far.closed and far.status == "leak"
     assert _distance_m(far, *stations[5]["xyz"][:2]) < 150.0
 
@@ -219,9 +227,13 @@ def test_ring_spacing_at_the_limit_is_not_claimed_closed(tmp_path):
     chord = 2 * 725.0 * math.sin(math.pi / 15)
     assert chord > 300.0
     folder = write_plan(tmp_path / "plan", tif, stations, area, cage_line=line, sighting_xyz=sighting)
-    result = verify_plan(folder)
+    result = verify_plan(folder, refine=False)
     assert not result.closed
     assert result.status == "unresolved"
+    # Refining stops at the voxel budget, still unresolved, never closed.
+    refined = verify_plan(folder, max_voxels=200_000)
+    assert not refined.closed and refined.status == "unresolved"
+    assert refined.voxel_size_m < result.voxel_size_m
 
 
 # Stations 200-210 m apart along the bay's wall; the end ones 20 m off the shore.
@@ -317,11 +329,11 @@ def test_thin_cone_wall_is_unresolved_at_coarse_voxels_and_closed_at_fine(tmp_pa
     # metres at the disc rims; 25 m voxels cannot prove it, 2.5 m voxels can.
     tif, _, area, line = bay_scenario(tmp_path)
     folder = write_plan(tmp_path / "thin", tif, _bay_cones(height_m=30.0), area, cage_line=line)
-    coarse = verify_plan(folder, voxel_size_m=25.0)
+    coarse = verify_plan(folder, voxel_size_m=25.0, refine=False)
     assert not coarse.closed and coarse.status == "unresolved"
-    fine = verify_plan(folder)
-    assert fine.voxel_size_m <= 30.0 / 4
+    fine = verify_plan(folder, voxel_size_m=25.0)
     assert fine.closed, fine.message
+    assert fine.voxel_size_m < 25.0
 
 
 def test_unknown_water_inside_the_cage_is_an_exit(tmp_path):
@@ -426,3 +438,180 @@ def test_capturing_icosahedron_in_deep_water(tmp_path):
         to_work = Transformer.from_crs(4326, CRS_EPSG, always_xy=True)
         hole = np.array([*to_work.transform(res.leak_lon, res.leak_lat), res.leak_depth_m])
         assert np.linalg.norm(hole - pts[k]) < 0.5 * range_m, (hole - pts[k], res.message)
+
+
+# ---------------------------------------------------------------- bad input
+
+
+@pytest.fixture
+def ring_plan(tmp_path) -> Path:
+    tif, stations, area, line, sighting = ring_scenario(tmp_path)
+    return write_plan(tmp_path / "plan", tif, stations, area, cage_line=line, sighting_xyz=sighting)
+
+
+def _rewrite(folder: Path, name: str, edit) -> None:
+    path = folder / name
+    path.write_text(json.dumps(edit(json.loads(path.read_text()))))
+
+
+def test_missing_folder_and_files(tmp_path, ring_plan):
+    with pytest.raises(
+        InputError, match=r"plan folder .* does not exist; give a folder written by geocage plan"
+    ):
+        verify_plan(tmp_path / "nowhere")
+    (ring_plan / "plan.geojson").unlink()
+    with pytest.raises(
+        InputError, match=r"plan\.geojson does not exist; give a folder written by geocage plan"
+    ):
+        verify_plan(ring_plan)
+    (ring_plan / "summary.json").unlink()
+    with pytest.raises(InputError, match=r"summary\.json does not exist"):
+        verify_plan(ring_plan)
+
+
+def test_broken_json_names_the_file(ring_plan):
+    (ring_plan / "plan.geojson").write_text("{not json")
+    with pytest.raises(InputError, match=r"plan\.geojson is not valid JSON .*re-run geocage plan"):
+        verify_plan(ring_plan)
+
+
+def test_plan_without_stations(ring_plan):
+    def drop(doc):
+        doc["features"] = [f for f in doc["features"] if f["properties"]["kind"] != "station"]
+        return doc
+
+    _rewrite(ring_plan, "plan.geojson", drop)
+    with pytest.raises(InputError, match=r"plan\.geojson has no station features of the containing cage"):
+        verify_plan(ring_plan)
+
+
+def test_plan_without_contaminated_area(ring_plan):
+    def drop(doc):
+        doc["features"] = [f for f in doc["features"] if f["properties"]["kind"] != "contaminated_area"]
+        return doc
+
+    _rewrite(ring_plan, "plan.geojson", drop)
+    with pytest.raises(InputError, match=r"no contaminated_area feature"):
+        verify_plan(ring_plan)
+
+
+def test_changed_or_missing_terrain(ring_plan):
+    tif = Path(json.loads((ring_plan / "summary.json").read_text())["inputs"]["bathymetry"]["path"])
+    write_tif(tif, np.full((60, 60), 25.0))
+    with pytest.raises(
+        InputError, match=r"bathymetry file .*flat\.tif has changed since the plan was written"
+    ):
+        verify_plan(ring_plan)
+    tif.unlink()
+    with pytest.raises(
+        InputError, match=r"bathymetry file .*flat\.tif named in .* does not exist; restore it"
+    ):
+        verify_plan(ring_plan)
+
+
+def test_summary_without_inputs_or_with_other_crs(ring_plan):
+    original = json.loads((ring_plan / "summary.json").read_text())
+    _rewrite(ring_plan, "summary.json", lambda d: {k: v for k, v in d.items() if k != "inputs"})
+    with pytest.raises(InputError, match=r"inputs\.bathymetry is missing"):
+        verify_plan(ring_plan)
+    _rewrite(ring_plan, "summary.json", lambda d: {**original, "work_crs": "EPSG:32633"})
+    with pytest.raises(InputError, match=r"work_crs is EPSG:32633 but the terrain reads as EPSG:32632"):
+        verify_plan(ring_plan)
+
+
+def test_cone_without_vehicle(ring_plan):
+    def conify(doc):
+        for f in doc["features"]:
+            if f["properties"]["kind"] == "station":
+                f["properties"]["sensor_shape"] = "cone"
+        return doc
+
+    _rewrite(ring_plan, "plan.geojson", conify)
+    with pytest.raises(
+        InputError, match=r"station feature 0 \(auv_id 1\): a cone sensor needs property vehicle"
+    ):
+        verify_plan(ring_plan)
+
+
+def test_contaminated_area_on_land(tmp_path):
+    depth = np.full((60, 60), 20.0)
+    depth[:20, :20] = 0.0
+    tif = write_tif(tmp_path / "land.tif", depth)
+    stations = [sphere_station(*xy(1500.0, 1500.0), 10.0, 150.0, 1)]
+    area = [xy(100, 100), xy(400, 100), xy(400, 400), xy(100, 400)]
+    with pytest.raises(InputError, match=r"the contaminated area covers no water"):
+        verify_plan(write_plan(tmp_path / "plan", tif, stations, area))
+
+
+def test_voxel_size_beyond_the_budget(ring_plan):
+    with pytest.raises(InputError, match=r"voxel_size_m = 1.0 needs .* voxels \(limit 1,000\)"):
+        verify_plan(ring_plan, voxel_size_m=1.0, max_voxels=1000)
+
+
+# ---------------------------------------------------------------- CLI and JSON
+
+
+def test_cli_exit_codes_and_json(ring_plan, tmp_path):
+    from click.testing import CliRunner
+
+    from geocage.cli import cli
+
+    runner = CliRunner()
+    ok = runner.invoke(cli, ["verify", str(ring_plan)])
+    assert ok.exit_code == 0, ok.output
+    assert ok.stdout.startswith("closed:")
+    as_json = runner.invoke(cli, ["verify", str(ring_plan), "--json"])
+    assert as_json.exit_code == 0
+    doc = json.loads(as_json.stdout)
+    assert doc["closed"] is True and doc["status"] == "closed" and doc["station_count"] == 22
+
+    def drop_one(d):
+        d["features"] = [f for f in d["features"] if f["properties"].get("auv_id") != 3]
+        return d
+
+    _rewrite(ring_plan, "plan.geojson", drop_one)
+    leak = runner.invoke(cli, ["verify", str(ring_plan), "--json"])
+    assert leak.exit_code == 1
+    doc = json.loads(leak.stdout)
+    assert doc["closed"] is False and doc["leak_kind"] == "hole" and doc["exit_kind"] == "map edge"
+    bad = runner.invoke(cli, ["verify", str(tmp_path / "nowhere")])
+    assert bad.exit_code == 2
+    assert "does not exist" in bad.output
+
+
+def test_result_to_dict_is_json_ready(ring_plan):
+    result = verify_plan(ring_plan)
+    doc = result.to_dict()
+    assert json.loads(json.dumps(doc)) == doc
+    assert set(doc) >= {"closed", "message", "leak_lon", "leak_lat", "leak_depth_m", "checked_voxels"}
+    assert set(doc) >= {"voxel_size_m", "station_count"}
+
+
+# ---------------------------------------------------------------- property
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(count=st.integers(min_value=12, max_value=30), station_depth_m=st.floats(2.0, 18.0))
+def test_closed_only_if_the_balls_really_overlap(tmp_path, count, station_depth_m):
+    """Soundness on rings: "closed" implies every pair of neighbouring balls seals surface to seabed.
+
+    Two balls of radius r whose centres are c apart meet in a circle of radius
+    sqrt(r^2 - c^2/4) around their midpoint; the ring is closed from surface
+    (0 m) to seabed (20 m) only if that radius reaches both.
+    """
+    base = tmp_path / f"{count}-{station_depth_m:.3f}"
+    base.mkdir(exist_ok=True)
+    tif, stations, area, line, _ = ring_scenario(base, count=count)
+    stations = [dict(s, xyz=(*s["xyz"][:2], station_depth_m)) for s in stations]
+    folder = write_plan(base / "plan", tif, stations, area, cage_line=line)
+    result = verify_plan(folder, max_voxels=3_000_000)
+    chord = 2 * 700.0 * math.sin(math.pi / count)
+    reach = max(station_depth_m, 20.0 - station_depth_m)
+    sealed = chord < 300.0 and 150.0**2 - chord**2 / 4 >= reach**2
+    if result.closed:
+        assert sealed
+    thickness = 2 * math.sqrt(max(150.0**2 - chord**2 / 4 - reach**2, 0.0))
+    if thickness > 100.0:  # four voxels of 25 m: must be proved closed
+        assert result.closed, result.message
+    if not sealed:
+        assert result.status in ("leak", "unresolved")
