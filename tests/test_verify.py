@@ -240,6 +240,19 @@ def test_ring_spacing_at_the_limit_is_not_claimed_closed(tmp_path):
 WALL_YS = [520.0, 720.0, 920.0, 1120.0, 1330.0, 1670.0, 1870.0, 2070.0, 2280.0, 2480.0]
 
 
+def test_contaminated_area_reaching_past_the_wall_is_a_spill(tmp_path):
+    tif, stations, _, line, sighting = ring_scenario(tmp_path)
+    cx, cy, _ = sighting
+    big = [(cx + 900 * math.cos(a), cy + 900 * math.sin(a)) for a in np.linspace(0, 2 * math.pi, 32)[:-1]]
+    result = verify_plan(write_plan(tmp_path / "big", tif, stations, big, cage_line=line))
+    assert not result.closed and result.status == "leak" and result.leak_kind == "spill"
+    assert "does not hold the contaminated area" in result.message
+    # The reported place lies in the area beyond the wall (ring 700 m, balls 150 m).
+    to_work = Transformer.from_crs(4326, CRS_EPSG, always_xy=True)
+    lx, ly = to_work.transform(result.leak_lon, result.leak_lat)
+    assert 700.0 < math.hypot(lx - cx, ly - cy) <= 900.0
+
+
 def bay_scenario(tmp_path: Path, *, unknown_east: bool = False, channel: str | None = None):
     """A bay open to the east, closed by a wall at x = 2000 m that rests on an island.
 
@@ -366,7 +379,8 @@ def test_back_door_outside_the_fine_window_is_found(tmp_path):
     tif, walls, area, line = bay_scenario(tmp_path, channel="open")
     result = verify_plan(write_plan(tmp_path / "open", tif, _bay_spheres(walls), area, cage_line=line))
     assert not result.closed
-    assert result.exit_kind == "map edge"
+    assert result.exit_kind == "map edge" and result.leak_kind == "around"
+    assert "bypassed" in result.message
     to_work = Transformer.from_crs(4326, CRS_EPSG, always_xy=True)
     ex, ey = to_work.transform(result.exit_lon, result.exit_lat)
     assert ex - ORIGIN[0] < CELL_M and abs((ORIGIN[1] - ey) - 30.5 * CELL_M) < CELL_M
@@ -615,3 +629,83 @@ def test_closed_only_if_the_balls_really_overlap(tmp_path, count, station_depth_
         assert result.closed, result.message
     if not sealed:
         assert result.status in ("leak", "unresolved")
+
+
+# ---------------------------------------------------------------- real regions
+
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL_SCENARIOS = ("kattegat", "firth_of_lorn", "medes", "sandy_strait")
+_REAL_PLANS: dict[str, Path] = {}
+
+
+def real_plan(name: str, base: Path) -> Path:
+    """Plan pipelines/<name>.toml with the project's planner and write its files (once a session)."""
+    from conftest import region_paths
+
+    from geocage.errors import GeocageError
+
+    region_paths(name)
+    if name not in _REAL_PLANS:
+        planner = pytest.importorskip("geocage.planner")
+        export = pytest.importorskip("geocage.export")
+        from geocage.config import load_config
+
+        cfg = load_config(ROOT / "pipelines" / f"{name}.toml")
+        try:
+            result = planner.plan_scenario(cfg)
+        except GeocageError as exc:
+            pytest.skip(f"the planner cannot plan {name}: {exc}")
+        out = base / name
+        export.write_plan_files(result.plan, result.terrain, out, figures=result.figures)
+        _REAL_PLANS[name] = out
+    return _REAL_PLANS[name]
+
+
+def _stations_of(folder: Path) -> tuple[dict, list[dict]]:
+    doc = json.loads((folder / "plan.geojson").read_text())
+    cage = json.loads((folder / "summary.json").read_text())["cage_type"]
+    stations = [
+        f
+        for f in doc["features"]
+        if f["properties"]["kind"] == "station" and f["properties"].get("cage_type", cage) == cage
+    ]
+    return doc, stations
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REAL_SCENARIOS)
+def test_real_plan_verifies_consistently_with_its_summary(name, tmp_path_factory):
+    folder = real_plan(name, tmp_path_factory.getbasetemp())
+    summary = json.loads((folder / "summary.json").read_text())
+    _, stations = _stations_of(folder)
+    result = verify_plan(folder)
+    assert result.station_count == len(stations)
+    assert result.cage_type == summary["cage_type"]
+    assert result.checked_voxels > 0
+    if summary.get("reachable"):
+        # The planner says the cage closes before the entity can reach it: no real leak.
+        assert result.status != "leak", result.message
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REAL_SCENARIOS)
+def test_real_plan_without_one_station_leaks_there(name, tmp_path_factory):
+    folder = real_plan(name, tmp_path_factory.getbasetemp())
+    doc, stations = _stations_of(folder)
+    to_work = Transformer.from_crs(
+        4326, json.loads((folder / "summary.json").read_text())["work_crs"], always_xy=True
+    )
+    for gone in (stations[0], stations[len(stations) // 2]):
+        out = tmp_path_factory.mktemp(f"{name}-minus")
+        for item in folder.iterdir():
+            if item.is_file():
+                (out / item.name).write_bytes(item.read_bytes())
+        kept = [f for f in doc["features"] if f is not gone]
+        (out / "plan.geojson").write_text(json.dumps(dict(doc, features=kept)))
+        result = verify_plan(out)
+        assert not result.closed, result.message
+        assert result.status == "leak" and result.leak_kind == "hole", result.message
+        gx, gy = to_work.transform(*gone["geometry"]["coordinates"][:2])
+        lx, ly = to_work.transform(result.leak_lon, result.leak_lat)
+        assert math.hypot(lx - gx, ly - gy) < 2 * gone["properties"]["sensor_range_m"], result.message
