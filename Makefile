@@ -44,7 +44,7 @@ $(OUT)/sample-sim/timeline.json: pipelines/sample.toml $(OUT)/sample-data/salish
 demo: $(OUT)/sample/plan.geojson $(OUT)/sample-sim/timeline.json
 	$(GEOCAGE) verify $(OUT)/sample
 	@echo
-	@echo "Outputs: $(OUT)/sample/ (report.html, plan.geojson, plan.kml, mission.plan, routes.gpx, summary.json)"
+	@echo "Outputs: $(OUT)/sample/ (report.html, plan.geojson, plan.kml, mission-auv<K>.plan, routes.gpx, summary.json)"
 	@echo "Simulation: $(OUT)/sample-sim/timeline.json"
 
 lint: $(STAMP)

@@ -113,7 +113,7 @@ _set_option = click.option(
     "out_dir",
     required=True,
     type=click.Path(file_okay=False, path_type=Path),
-    help="Folder for plan.geojson, plan.kml, mission.plan, routes.gpx, report.html, summary.json.",
+    help="Folder for plan.geojson, plan.kml, mission-auv<K>.plan, routes.gpx, report.html, summary.json.",
 )
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @_set_option
