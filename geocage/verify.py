@@ -409,6 +409,7 @@ def _seeds(grid: vk.VoxelGrid, terrain: Terrain, plan: _PlanGeometry) -> tuple[n
     that despite the rounding of plan.geojson's coordinates.
     """
     area = plan.area.buffer(-AREA_TOLERANCE_M)
+    area = plan.area if area.is_empty else area
     columns = _rasterize(area, grid.shape[1:], grid.transform)
     fine = columns[None] & ((grid.kind != vk.KIND_SOLID)[None])
     fine = np.broadcast_to(fine, grid.shape).copy()
@@ -617,9 +618,30 @@ def _inside(terrain: Terrain, cells: tuple[int, int, int, int]) -> np.ndarray:
     return mask
 
 
+def _leak_message(cage: str, status: str, leak: _Leak, lonlat, exit_lonlat, station, dist_m, size_m) -> str:
+    near = (
+        f"near ({lonlat[0]:.5f}, {lonlat[1]:.5f}) at {leak.xyz[2]:.1f} m depth, {dist_m:.0f} m from the "
+        f"station of auv {station.auv_id}"
+    )
+    out = f"{leak.exit_kind} at ({exit_lonlat[0]:.5f}, {exit_lonlat[1]:.5f})"
+    what = {
+        "hole": f"has a gap {near}",
+        "spill": f"does not hold the contaminated area, which reaches past the wall {near}",
+        "around": f"is bypassed: the contaminated area reaches {out} without passing the stations",
+    }[leak.how]
+    if status == "leak":
+        return (
+            f"LEAK: {cage} {what}; undetected water joins the contaminated area to {out} "
+            f"({leak.voxel_count:,} leaking voxels of {size_m:.1f} m)"
+        )
+    return (
+        f"UNRESOLVED: {cage} closes only within the voxel size ({size_m:.1f} m): at that size it "
+        f"{what}; re-check with a smaller voxel size or give the stations more overlap"
+    )
+
+
 def _result(plan, grid, checked: int, status: str, leak: _Leak | None, terrain, seconds: float):
-    n = len(plan.sensors)
-    size = grid.size_m
+    n, size = len(plan.sensors), grid.size_m
     common = {
         "checked_voxels": checked,
         "voxel_size_m": size,
@@ -630,46 +652,20 @@ def _result(plan, grid, checked: int, status: str, leak: _Leak | None, terrain, 
     }
     logger.info(
         "verify: %s cage of %d stations: %s (%d water voxels of %.1f m x %.1f m, %d layers, %.1f s)",
-        plan.cage_type,
-        n,
-        status,
-        checked,
-        size,
-        grid.layer_m,
-        grid.layers,
-        seconds,
+        *(plan.cage_type, n, status, checked, size, grid.layer_m, grid.layers, seconds),
     )
+    cage = f"the {plan.cage_type} cage of {n} stations"
     if leak is None:
         message = (
-            f"closed: the {plan.cage_type} cage of {n} stations separates the contaminated area from "
-            f"the map edge and unknown water ({checked:,} water voxels of {size:.1f} m checked)"
+            f"closed: {cage} separates the contaminated area from the map edge and unknown water "
+            f"({checked:,} water voxels of {size:.1f} m checked)"
         )
         return VerifyResult(True, message, None, None, None, **common)
     to_lonlat = Transformer.from_crs(terrain.crs, "EPSG:4326", always_xy=True)
     lon, lat = (float(v) for v in to_lonlat.transform(leak.xyz[0], leak.xyz[1]))
     exit_lon, exit_lat = (float(v) for v in to_lonlat.transform(*leak.exit_xy))
     station, dist = _nearest_station(plan, leak.xyz[:2])
-    near = (
-        f"near ({lon:.5f}, {lat:.5f}) at {leak.xyz[2]:.1f} m depth, {dist:.0f} m from the station of "
-        f"auv {station.auv_id}"
-    )
-    out = f"{leak.exit_kind} at ({exit_lon:.5f}, {exit_lat:.5f})"
-    what = {
-        "hole": f"has a gap {near}",
-        "spill": f"does not hold the contaminated area, which reaches past the wall {near}",
-        "around": f"is bypassed: the contaminated area reaches {out} without passing the stations",
-    }[leak.how]
-    cage = f"the {plan.cage_type} cage of {n} stations"
-    if status == "leak":
-        message = (
-            f"LEAK: {cage} {what}; undetected water joins the contaminated area to {out} "
-            f"({leak.voxel_count:,} leaking voxels of {size:.1f} m)"
-        )
-    else:
-        message = (
-            f"UNRESOLVED: {cage} closes only within the voxel size ({size:.1f} m): at that size it "
-            f"{what}; re-check with a smaller voxel size or give the stations more overlap"
-        )
+    message = _leak_message(cage, status, leak, (lon, lat), (exit_lon, exit_lat), station, dist, size)
     return VerifyResult(
         False,
         message,
