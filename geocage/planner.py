@@ -22,6 +22,12 @@ in ``T``. The smallest feasible ``T`` therefore has the smallest wall. The
 search scans ``T`` geometrically from the deployment time until a cage is
 feasible or the contaminated set reaches the map edge, then bisects between
 the last infeasible and the first feasible design time.
+
+The source set also holds the *entity-first region*: the cells around the
+sighting that the entity reaches before any vehicle could
+(:func:`entity_first_region`). No wall can stand there, so every holding
+cage encloses it; adding it keeps the min cut from choosing a cheap wall the
+fleet could never man in time (a narrow strait 100 km away, say).
 """
 
 from __future__ import annotations
@@ -43,7 +49,13 @@ from geocage.cover import WallCover, cover_wall
 from geocage.cut import Cage, solve_cage
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Plan, Sighting, Sphere, Station, Transit
-from geocage.reach import contaminated_mask, contaminated_polygon, entity_arrival_s, transit_routes
+from geocage.reach import (
+    contaminated_mask,
+    contaminated_polygon,
+    entity_arrival_s,
+    fleet_arrival_s,
+    transit_routes,
+)
 from geocage.terrain import Terrain, read_terrain
 
 __all__ = [
@@ -170,8 +182,34 @@ def _wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> floa
     return float(np.min(arrival_s[r, c]))
 
 
-def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float) -> CagePhase:
+def entity_first_region(scn: Scenario, arrival_s: np.ndarray) -> np.ndarray:
+    """Cells the entity can reach before any vehicle, connected to the sighting.
+
+    A wall point needs a vehicle there before the entity, so no wall can
+    cross a cell the entity reaches first. If such cells form a connected
+    region around the sighting, every cage must enclose all of it: the min
+    cut takes it as part of its source set, which keeps the cut away from
+    walls the fleet could never man in time.
+    """
+    from scipy import ndimage
+
+    fleet_s = fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=scn.config.fleet.speed_m_s)
+    first = np.isfinite(arrival_s) & (arrival_s < scn.deploy_s + fleet_s)
+    labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
+    s0 = scn.sightings[0]
+    label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]
+    region = labels == label if label else np.zeros_like(first)
+    logger.info("entity-first region around the sighting: %d cells", int(region.sum()))
+    return region
+
+
+def evaluate_containing(
+    scn: Scenario, arrival_s: np.ndarray, design_s: float, *, must_enclose: np.ndarray | None = None
+) -> CagePhase:
     """Build, cover, assign and time the containing cage for one design time.
+
+    ``must_enclose`` (optional) are cells added to the contaminated set as
+    sources of the cut (see :func:`entity_first_region`).
 
     Raises
     ------
@@ -182,8 +220,9 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float) -
     cfg = scn.config
     terrain = scn.terrain
     mask = contaminated_mask(arrival_s, design_s)
+    if must_enclose is not None:
+        mask = mask | must_enclose
     cage: Cage = solve_cage(terrain, mask, neighbourhood=cfg.cage.neighbourhood)
-    polygon = contaminated_polygon(terrain, arrival_s, design_s)
     if getattr(cage, "closed_basin", False) or cage.lines.is_empty:
         empty = np.zeros((0, 3))
         return CagePhase(
@@ -220,6 +259,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float) -
     close_s = scn.deploy_s + assignment.bottleneck_eta_s
     wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
     margin = wall_arrival - close_s
+    polygon = contaminated_polygon(terrain, arrival_s, close_s)  # where the entity may be at closing
     transits = tuple(
         Transit(
             auv_id=int(v) + 1,
@@ -269,6 +309,7 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
     arrival = entity_arrival_s(
         scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
     )
+    dominance = entity_first_region(scn, arrival)
     trace: list[dict[str, Any]] = []
     best_bad: CagePhase | None = None
     last_bad_t: float | None = None
@@ -276,7 +317,7 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
     t = max(scn.deploy_s, 60.0)
     found: CagePhase | None = None
     for _ in range(_SCAN_STEPS):
-        phase, note = _try(scn, arrival, t, trace)
+        phase, note = _try(scn, arrival, t, trace, dominance)
         if phase is not None and phase.reachable:
             found = phase
             break
@@ -294,7 +335,7 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
     lo, hi = last_bad_t, found.design_s
     for _ in range(_BISECT_STEPS if lo is not None else 0):
         mid = 0.5 * (lo + hi)
-        phase, _note = _try(scn, arrival, mid, trace)
+        phase, _note = _try(scn, arrival, mid, trace, dominance)
         if phase is not None and phase.reachable:
             found, hi = phase, mid
         else:
@@ -302,9 +343,9 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
     return found, trace, "found"
 
 
-def _try(scn: Scenario, arrival: np.ndarray, t: float, trace: list[dict[str, Any]]):
+def _try(scn: Scenario, arrival: np.ndarray, t: float, trace: list[dict[str, Any]], dominance: np.ndarray):
     try:
-        phase = evaluate_containing(scn, arrival, t)
+        phase = evaluate_containing(scn, arrival, t, must_enclose=dominance)
     except InfeasibleError as exc:
         text = str(exc)
         note = "edge" if ("edge" in text or "unknown" in text) else "fleet"

@@ -65,13 +65,23 @@ def _fractional_rc(terrain: Terrain, x_m: np.ndarray, y_m: np.ndarray) -> np.nda
 
 
 def _locate(
-    terrain: Terrain, rc: np.ndarray, allowed: np.ndarray, what: str, fix: str, *, snap: bool = False
+    terrain: Terrain,
+    rc: np.ndarray,
+    allowed: np.ndarray,
+    what: str,
+    fix: str,
+    *,
+    snap: bool = False,
+    prefer: np.ndarray | None = None,
 ) -> tuple[int, int]:
     """Cell of a fractional (row, col) point; InputError when outside ``allowed``.
 
     With ``snap`` a point in a disallowed cell takes the nearest allowed cell
     of its 3 x 3 block: a station on a wall that ends at the shore lies where
     the bilinear seabed is still water although its own cell is land.
+    Cells where ``prefer`` is True (reachable by some vehicle) come first, so
+    a station at a corner between two land cells is reached from the side
+    the vehicles are on.
     """
     x_m, y_m = terrain.transform @ (rc[1], rc[0])
     where = f"{what} ({x_m:.1f}, {y_m:.1f}) m in {terrain.crs.to_string()}"
@@ -86,15 +96,16 @@ def _locate(
             f"(x {left:.0f}..{right:.0f}, y {bottom:.0f}..{top:.0f}); {fix}"
         )
         raise InputError(msg)
-    if not allowed[row, col] and snap:
+    misplaced = not allowed[row, col] or (prefer is not None and not prefer[row, col])
+    if snap and misplaced:
         near = [
-            (math.hypot(r + 0.5 - rc[0], c + 0.5 - rc[1]), r, c)
+            (prefer is not None and not prefer[r, c], math.hypot(r + 0.5 - rc[0], c + 0.5 - rc[1]), r, c)
             for r in range(row - 1, row + 2)
             for c in range(col - 1, col + 2)
             if terrain.contains(r, c) and allowed[r, c]
         ]
-        if near:
-            return min(near)[1:]
+        if near and (not allowed[row, col] or not min(near)[0]):
+            return min(near)[2:]
     if not allowed[row, col]:
         kind = "land" if terrain.land[row, col] else "water of unknown depth"
         msg = f"{where} lies on {kind} (cell row {row}, col {col}) in {terrain.source}; {fix}"
@@ -394,10 +405,14 @@ def transit_routes(
     start_cells = [
         _locate(terrain, p, terrain.water, f"vehicle {i} start", fix) for i, p in enumerate(start_rc)
     ]
-    target_cells = [
-        _locate(terrain, p, terrain.water, f"target {j}", fix, snap=True) for j, p in enumerate(target_rc)
-    ]
     graph = kernels.centre_graph(terrain.water)
+    _, label = csgraph.connected_components(graph, directed=False)
+    start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
+    reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
+    target_cells = [
+        _locate(terrain, p, terrain.water, f"target {j}", fix, snap=True, prefer=reachable)
+        for j, p in enumerate(target_rc)
+    ]
     grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
     n_v, n_t = len(starts), len(targets)
     pairs = []
@@ -502,3 +517,24 @@ def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.nda
         keep = vertex | clipped | np.r_[clipped[1:], False] | np.r_[False, clipped[:-1]]
         out.append(np.column_stack([pts[keep], z[keep]]))
     return out
+
+
+def fleet_arrival_s(terrain: Terrain, starts_xyz_m: np.ndarray, *, speed_m_s: float) -> np.ndarray:
+    """Earliest time (s after leaving) at which *any* vehicle can be at each water cell.
+
+    One multi-source Dijkstra on the same 16-neighbour graph of water-cell
+    centres as :func:`transit_routes` (horizontal distance only, so it never
+    exceeds the time of a real transit by more than the depth change); inf
+    where no vehicle can go. The planner compares it with the entity's
+    arrival field: a wall cannot stand where the entity arrives first.
+    """
+    speed = _check_speed(speed_m_s, "vehicle")
+    starts = _check_points(starts_xyz_m, "start")
+    rc = _fractional_rc(terrain, starts[:, 0], starts[:, 1])
+    fix = "give a point in known (surveyed) water"
+    cells = [_locate(terrain, p, terrain.water, f"vehicle {i} start", fix) for i, p in enumerate(rc)]
+    graph = kernels.centre_graph(terrain.water)
+    n_cols = terrain.shape[1]
+    idx = np.unique([r * n_cols + c for r, c in cells])
+    dist = csgraph.dijkstra(graph, directed=True, indices=idx, min_only=True)
+    return (np.asarray(dist, dtype=float) * terrain.cell_size_m / speed).reshape(terrain.shape)
