@@ -226,24 +226,12 @@ def evaluate_containing(
     if getattr(cage, "closed_basin", False) or cage.lines.is_empty:
         empty = np.zeros((0, 3))
         return CagePhase(
-            "containing",
-            design_s,
-            cage.lines,
-            0.0,
-            0.0,
-            empty,
-            empty,
-            np.zeros(0, int),
-            np.zeros(0),
-            (),
-            scn.deploy_s,
-            math.inf,
-            math.inf,
-            True,
-            polygon,
-            0.0,
-            extra={"closed_basin": True},
-        )
+            cage_type="containing", design_s=design_s, cage_lines=cage.lines, wall_area_m2=0.0,
+            cage_length_m=0.0, stations_xyz_m=empty, vehicle_xyz_m=empty, station_vehicle=np.zeros(0, int),
+            etas_s=np.zeros(0), transits=(), close_s=scn.deploy_s, wall_arrival_s=math.inf, margin_s=math.inf,
+            reachable=True, contaminated=contaminated_polygon(terrain, arrival_s, design_s),
+            auv_lower_bound=0.0, extra={"closed_basin": True},
+        )  # fmt: skip
     cover: WallCover = cover_wall(
         terrain,
         cage.lines,
