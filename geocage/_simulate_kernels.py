@@ -285,7 +285,7 @@ def crop_terrain(terrain: Terrain, rows: tuple[int, int], cols: tuple[int, int])
         water=terrain.water[win],
         land=terrain.land[win],
         unknown=terrain.unknown[win],
-        transform=terrain.transform * Affine.translation(c0, r0),
+        transform=terrain.transform @ Affine.translation(c0, r0),
         crs=terrain.crs,
         cell_size_m=terrain.cell_size_m,
         source=f"{terrain.source} [rows {r0}:{r1}, cols {c0}:{c1}]",

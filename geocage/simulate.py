@@ -195,7 +195,7 @@ def prepare_simulation(cfg: ScenarioConfig) -> SimulationSetup:
     arrival = entity_arrival_s(
         scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
     )
-    cage = _cage_of(scn.terrain, first, arrival, cfg.cage.neighbourhood)
+    cage = _cage_of(scn, first, arrival)
     duration, step = cfg.simulate.duration_s, cfg.simulate.step_s
     scheduled = tuple(
         (t, i)
@@ -216,16 +216,29 @@ def prepare_simulation(cfg: ScenarioConfig) -> SimulationSetup:
     )
 
 
-def _cage_of(
-    terrain: Terrain, phase: CagePhase | None, arrival_s: np.ndarray, neighbourhood: int
-) -> Cage | None:
-    """The min cut behind a containing phase (re-solved if the phase does not carry it)."""
+def _cage_of(scn: Scenario, phase: CagePhase | None, arrival_s: np.ndarray) -> Cage | None:
+    """The min cut behind a containing phase.
+
+    Taken from ``phase.extra["cage"]`` when the planner keeps it, else solved
+    again exactly as the planner did (contaminated set at the design time
+    plus the entity-first region); a mismatch with the phase's wall is logged.
+    """
     if phase is None or phase.cage_type != "containing":
         return None
     cage = phase.extra.get("cage")
     if isinstance(cage, Cage):
         return cage
-    return solve_cage(terrain, contaminated_mask(arrival_s, phase.design_s), neighbourhood=neighbourhood)
+    from geocage import planner
+
+    mask = contaminated_mask(arrival_s, phase.design_s)
+    if hasattr(planner, "entity_first_region"):
+        mask = mask | planner.entity_first_region(scn, arrival_s)
+    cage = solve_cage(scn.terrain, mask, neighbourhood=scn.config.cage.neighbourhood)
+    if not math.isclose(cage.length_m, phase.cage_length_m, rel_tol=1e-6, abs_tol=1e-3):
+        logger.warning(
+            "re-solved cage line %.1f m differs from the planned %.1f m", cage.length_m, phase.cage_length_m
+        )
+    return cage
 
 
 def run_simulation(cfg: ScenarioConfig, *, seed: int = 0) -> SimulationResult:
@@ -533,9 +546,11 @@ class _Run:
         """The last vehicle of a reachable cage arrives: the entity must be inside."""
         a = self.active
         a.closed = True
-        inside = (
-            self._inside_containing(p0) if a.kind == "containing" else self._inside_sphere(p0, a.radius0_m)
-        )
+        if a.kind == "containing":
+            inside = self._inside_containing(p0)
+        else:  # inside the hull, or already within a sensor ball (then captured this step)
+            near = np.linalg.norm(a.sensors_xyz - p0[None, :], axis=1).min(initial=math.inf)
+            inside = self._inside_sphere(p0, a.radius0_m) or near <= self.r_s * (1 + _RANGE_TOL)
         self._event(a.close_s, "cage_closed", phase=a.index, cage_type=a.kind, stations=len(a.sensors_xyz))
         if not inside:
             self._violate(
@@ -637,7 +652,7 @@ class _Run:
             return
         a = self.active
         p = self.cfg.simulate.detection_probability
-        if a is None or p <= 0 or (a.kind == "capturing" and a.reachable):
+        if a is None or p <= 0 or not len(a.sensors_xyz) or (a.kind == "capturing" and a.reachable):
             return
         sensors = np.where((a.arrive_s <= t)[:, None], a.sensors_xyz, self.veh[i, a.station_vehicle])
         dist = sk.segment_point_distance(p0, p1, sensors)
@@ -658,8 +673,9 @@ class _Run:
             return "keep (capture in progress)"
         depart = float(self.s.times_s[i])
         veh_now = self.veh[i].copy()
+        number = sum(1 for ev in self.events if ev["event"] == "sighting") - 1
         sighting = Sighting(
-            float(q[0]), float(q[1]), float(q[2]), self.t0 + timedelta(seconds=t_sight), len(self.phases)
+            float(q[0]), float(q[1]), float(q[2]), self.t0 + timedelta(seconds=t_sight), number
         )
         cap = _plan_capture(self.s, sighting, t_sight, depart, veh_now)
         if cap is not None and cap[0].reachable:
@@ -1086,7 +1102,7 @@ def _plan_containing(setup: SimulationSetup, s: Sighting, t_sight: float, depart
     if phase is None or not phase.reachable or len(phase.stations_xyz_m) == 0:
         return None
     arrival = entity_arrival_s(sub, (s.x_m, s.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread)
-    cage = _cage_of(sub, phase, arrival, cfg.cage.neighbourhood)
+    cage = _cage_of(scn, phase, arrival)
     volume = float(np.nansum(np.where(cage.inside & sub.water, sub.depth_m, 0.0)) * sub.cell_size_m**2)
     if within is not None and volume >= within.volume_m3:
         return None

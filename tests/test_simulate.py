@@ -1,0 +1,365 @@
+"""Tests of geocage.simulate: seeded runs on synthetic bays and the four real regions.
+
+Every run is checked for the invariants the simulation promises (the entity
+stays in water and within its top speed, vehicles within fleet speed, no
+guarantee is violated on a correct plan) and the guarantee checks are shown
+to fire on a deliberately broken cage.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rasterio
+import shapely
+from pyproj import Transformer
+from rasterio.transform import from_origin
+from shapely.geometry import Point
+
+from geocage import _simulate_kernels as sk
+from geocage.config import load_config
+from geocage.errors import InputError
+from geocage.simulate import (
+    OUTCOMES,
+    SimulationResult,
+    prepare_simulation,
+    run_simulation,
+    simulate_prepared,
+    thin_steps,
+    write_simulation,
+)
+from geocage.terrain import make_terrain
+
+ROOT = Path(__file__).resolve().parents[1]
+X0, Y0 = 500_000.0, 6_200_000.0
+T0 = "2026-06-01T08:00:00Z"
+
+
+# --------------------------------------------------------------------------- synthetic scenarios
+
+
+def _write_scenario(folder: Path, depth: np.ndarray, cell_m: float, sight_rc, starts_rc, **keys) -> Path:
+    """A GeoTIFF (elevation, EPSG:32632) and a scenario TOML around it; returns the TOML path."""
+    folder.mkdir(parents=True, exist_ok=True)
+    rows, cols = depth.shape
+    with rasterio.open(
+        folder / "bathy.tif", "w", driver="GTiff", height=rows, width=cols, count=1, dtype="float32",
+        crs="EPSG:32632", transform=from_origin(X0, Y0, cell_m, cell_m), nodata=-9999.0,
+    ) as ds:  # fmt: skip
+        ds.write((-depth).astype("float32"), 1)
+    tf = Transformer.from_crs(32632, 4326, always_xy=True)
+
+    def lonlat(r: float, c: float) -> tuple[float, float]:
+        return tf.transform(X0 + (c + 0.5) * cell_m, Y0 - (r + 0.5) * cell_m)
+
+    sightings = [(*sight_rc, 0)] if not isinstance(sight_rc[0], tuple) else list(sight_rc)
+    items = []
+    for r, c, minute in sightings:
+        lon, lat = lonlat(r, c)
+        items.append(
+            f'{{ lon = {lon}, lat = {lat}, depth_m = 5.0, time = "2026-06-01T08:{minute:02d}:00Z" }}'
+        )
+    starts = ", ".join(
+        f"{{ lon = {a!r}, lat = {b!r}, depth_m = 0.0 }}" for a, b in (lonlat(*rc) for rc in starts_rc)
+    )
+    text = f"""name = "{folder.name}"
+[terrain]
+bathymetry = "bathy.tif"
+values = "elevation"
+[entity]
+sightings = [ {", ".join(items)} ]
+speed_m_s = {keys.get("entity_speed", 0.5)}
+[fleet]
+speed_m_s = {keys.get("fleet_speed", 2.0)}
+deploy_time = "2026-06-01T08:02:00Z"
+starts = [ {starts} ]
+[sensor]
+shape = "sphere"
+range_m = {keys.get("range_m", 150.0)}
+[simulate]
+duration_s = {keys.get("duration_s", 3600.0)}
+step_s = 30.0
+detection_probability = {keys.get("detection", 0.2)}
+"""
+    path = folder / "scenario.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _bay_depth() -> np.ndarray:
+    """60 x 60 cells of 50 m: 20 m of water, a coast on the west, a peninsula and an island."""
+    depth = np.full((60, 60), 20.0)
+    depth[:, :6] = -5.0
+    depth[24:34, 6:20] = -3.0
+    depth[8:12, 40:46] = -2.0
+    return depth
+
+
+@pytest.fixture(scope="module")
+def bay_config(tmp_path_factory) -> Path:
+    rng = np.random.default_rng(7)
+    rows, cols = rng.integers(40, 50, 10), rng.integers(30, 42, 10)
+    starts = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True)]
+    sightings = ((30, 32, 0), (40, 33, 15))  # the second one is a scheduled observation at 900 s
+    return _write_scenario(tmp_path_factory.mktemp("bay"), _bay_depth(), 50.0, sightings, starts)
+
+
+@pytest.fixture(scope="module")
+def bay(bay_config):
+    return prepare_simulation(load_config(bay_config))
+
+
+def _with(setup, **simulate):
+    """The same prepared scenario with other [simulate] settings (no re-planning)."""
+    cfg = setup.config
+    return replace(setup, config=replace(cfg, simulate=replace(cfg.simulate, **simulate)))
+
+
+def _xy_speed_ok(result: SimulationResult, speed_m_s: float) -> bool:
+    step = np.linalg.norm(np.diff(result.entity_xyz_m, axis=0), axis=1)
+    dt = np.diff(result.times_s)
+    return bool(np.all(step <= speed_m_s * dt * (1 + 1e-9) + 1e-9))
+
+
+def _violations(result: SimulationResult) -> list[dict]:
+    return [e for e in result.events if e["event"] == "guarantee_violated"]
+
+
+# --------------------------------------------------------------------------- invariants on the bay
+
+
+@pytest.mark.parametrize("model", ["random_walk", "straight", "adversary"])
+def test_runs_keep_the_physics_and_the_guarantees(bay, model):
+    setup = _with(bay, entity_model=model)
+    cfg = setup.config
+    water = setup.water
+    for seed in range(4):
+        result = simulate_prepared(setup, seed=seed)
+        assert result.outcome in OUTCOMES
+        assert _violations(result) == [], result.message
+        assert result.outcome != "escaped" or any(e["event"] == "escaped" for e in result.events)
+        # the entity moves at most at its top speed and never touches land
+        assert _xy_speed_ok(result, cfg.entity.speed_m_s)
+        for p0, p1 in zip(result.entity_xyz_m[:-1], result.entity_xyz_m[1:], strict=True):
+            assert water.clear(p0[:2], p1[:2])
+        # vehicles move at most at fleet speed
+        dv = np.linalg.norm(np.diff(result.vehicles_xyz_m, axis=0), axis=2)
+        assert np.all(dv <= cfg.fleet.speed_m_s * np.diff(result.times_s)[:, None] * (1 + 1e-6) + 1e-6)
+        # events in time order, each with the contract's keys
+        ts = [e["t_s"] for e in result.events]
+        assert ts == sorted(ts)
+        assert all({"t_s", "time", "event"} <= set(e) for e in result.events)
+
+
+def test_after_closing_the_entity_is_inside_or_seen_crossing(bay):
+    """Independent re-check of the containing guarantee on the track (first cage only)."""
+    setup = replace(_with(bay, detection_probability=0.0, entity_model="adversary"), scheduled=())
+    region = setup.first_cage.region
+    for seed in range(3):
+        result = simulate_prepared(setup, seed=seed)
+        closed = [e["t_s"] for e in result.events if e["event"] == "cage_closed" and e["phase"] == 1]
+        assert closed, "the first cage must close in this bay"
+        breach = [e["t_s"] for e in result.events if e.get("source") == "breach"]
+        end = breach[0] if breach else math.inf
+        for t, p in zip(result.times_s, result.entity_xyz_m, strict=True):
+            if closed[0] <= t < end:
+                assert shapely.contains_xy(region, p[0], p[1])
+        # the adversary runs for the exit once the cage is closed: it must be seen at the wall
+        assert breach, "the adversary should reach the wall within the hour"
+        ev = next(e for e in result.events if e.get("source") == "breach")
+        assert ev["distance_m"] <= setup.config.sensor.range_m * (1 + 1e-6)
+
+
+def test_captures_are_within_sensor_range(bay):
+    setup = _with(bay, detection_probability=0.5)
+    captured = 0
+    r_s = setup.config.sensor.range_m
+    for seed in range(5):
+        result = simulate_prepared(setup, seed=seed, replan_containing=False)
+        assert _violations(result) == []
+        if result.outcome == "captured":
+            captured += 1
+            ev = next(e for e in result.events if e["event"] == "captured")
+            assert ev["distance_m"] <= r_s * (1 + 1e-6)
+            planned = [e for e in result.events if e["event"] == "capture_planned"]
+            assert planned and planned[-1]["reachable"] is True
+            # independent: at the last step some vehicle is within range (plus one step of motion)
+            slack = (
+                setup.config.entity.speed_m_s + setup.config.fleet.speed_m_s
+            ) * setup.config.simulate.step_s
+            d = np.linalg.norm(result.vehicles_xyz_m[-1] - result.entity_xyz_m[-1], axis=1).min()
+            assert d <= r_s + slack
+    assert captured >= 1
+
+
+def test_scheduled_sighting_is_the_true_position(bay):
+    setup = _with(bay, detection_probability=0.0)
+    result = simulate_prepared(setup, seed=2)
+    ev = next(e for e in result.events if e["event"] == "sighting" and e["source"] == "scheduled")
+    assert ev["t_s"] == pytest.approx(900.0)
+    step = next(s for s in result.steps if s["t_s"] == ev["t_s"])
+    assert [ev["lon"], ev["lat"]] == pytest.approx(step["entity"][:2], abs=1e-6)
+    cfg_s = setup.config.entity.sightings[1]
+    assert abs(ev["lon"] - cfg_s.lon) + abs(ev["lat"] - cfg_s.lat) > 1e-6
+
+
+def test_same_seed_same_run(bay):
+    a = simulate_prepared(bay, seed=11)
+    b = simulate_prepared(bay, seed=11)
+    assert a.events == b.events
+    np.testing.assert_array_equal(a.entity_xyz_m, b.entity_xyz_m)
+    c = simulate_prepared(bay, seed=12)
+    assert not np.array_equal(a.entity_xyz_m, c.entity_xyz_m)
+
+
+# --------------------------------------------------------------------------- the checks can fail
+
+
+def test_a_leaky_cage_is_reported_as_a_violation(bay):
+    """A cage whose inside region is far smaller than its wall: the entity leaves it unseen."""
+    s0 = bay.scenario.sightings[0]
+    tiny = Point(s0.x_m, s0.y_m).buffer(60.0)
+    broken = replace(bay.first_cage, region=tiny, lines=shapely.MultiLineString([tiny.exterior]))
+    setup = replace(_with(bay, detection_probability=0.0), first_cage=broken)
+    result = simulate_prepared(setup, seed=0, replan_containing=False)
+    bad = _violations(result)
+    assert bad and bad[0]["check"] in ("inside_at_close", "left_cage_unseen")
+    assert result.outcome == "escaped"
+    assert "guarantee violated" in result.message
+
+
+def test_an_entity_faster_than_planned_breaks_the_bound(bay):
+    cfg = bay.config
+    fast = replace(bay, config=replace(cfg, entity=replace(cfg.entity, speed_m_s=5.0)))
+    result = simulate_prepared(_with(fast, entity_model="straight"), seed=1)
+    assert [e["check"] for e in _violations(result)][:1] == ["contaminated_bound"]
+    assert result.outcome == "escaped"
+
+
+# --------------------------------------------------------------------------- not containable
+
+
+def test_a_too_slow_fleet_is_not_containable(tmp_path):
+    depth = np.full((30, 30), 15.0)
+    path = _write_scenario(tmp_path / "slow", depth, 50.0, (15, 15), [(2, 2), (3, 3), (4, 4), (5, 5)],
+                           fleet_speed=0.05, duration_s=1800.0)  # fmt: skip
+    result = run_simulation(load_config(path), seed=0)
+    assert result.outcome == "not_containable"
+    assert "fleet speed" in result.message or "no containing cage" in result.message
+    assert not any(e["event"] == "captured" for e in result.events)
+    assert _violations(result) == []
+
+
+# --------------------------------------------------------------------------- files
+
+
+def test_write_simulation_files_and_overwrite(bay, tmp_path):
+    result = simulate_prepared(bay, seed=3)
+    out = tmp_path / "run"
+    written = write_simulation(result, out)
+    assert (out / "timeline.json") in written and (out / "summary.json").is_file()
+    assert (out / "phase-1" / "plan.geojson").is_file()
+    assert len(list(out.glob("phase-*"))) == len(result.phases)
+    timeline = json.loads((out / "timeline.json").read_text())
+    assert timeline["outcome"] == result.outcome and timeline["seed"] == 3
+    assert timeline["events"][0]["event"] == "sighting" and timeline["events"][0]["time"] == T0
+    step = timeline["steps"][0]
+    assert set(step) == {"t_s", "entity", "vehicles"} and len(step["entity"]) == 3
+    assert len(step["vehicles"]) == len(bay.config.fleet.starts)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["outcome"] == result.outcome and summary["guarantee_violations"] == 0
+    with pytest.raises(InputError, match="exists; pass --overwrite"):
+        write_simulation(result, out)
+    write_simulation(result, out, overwrite=True)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_thin_steps_keeps_events_and_the_end():
+    steps = [{"t_s": float(t), "entity": [0, 0, 0], "vehicles": []} for t in range(5000)]
+    events = [{"t_s": 1234.5, "event": "sighting"}]
+    thin = thin_steps(steps, events, limit=500)
+    times = [s["t_s"] for s in thin]
+    assert len(thin) <= 502 and times[-1] == 4999.0 and 1235.0 in times
+    assert thin_steps(steps[:10], events) == steps[:10]
+
+
+def test_result_rejects_unknown_outcomes(bay):
+    result = simulate_prepared(bay, seed=0)
+    with pytest.raises(InputError, match="outcome"):
+        replace(result, outcome="won")
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+def test_straight_run_reflects_off_land_and_never_enters_it():
+    depth = np.full((20, 20), 10.0)
+    depth[:, 10] = 0.0  # a land wall down the middle
+    terrain = make_terrain(depth, cell_size_m=10.0, origin_xy_m=(X0, Y0))
+    wm = sk.WaterMap(terrain)
+    st = sk.EntityState(np.array([X0 + 55.0, Y0 - 105.0, 2.0]), heading_rad=0.0)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        before = st.xyz.copy()
+        sk.move_entity(wm, st, rng, 7.0, "straight")
+        assert wm.clear(before[:2], st.xyz[:2])
+        assert st.xyz[0] < X0 + 100.0  # stays west of the wall
+        assert np.linalg.norm(st.xyz - before) <= 7.0 + 1e-9
+
+
+def test_next_hop_field_leads_to_the_target_around_land():
+    depth = np.full((15, 15), 10.0)
+    depth[2:13, 7] = 0.0
+    terrain = make_terrain(depth, cell_size_m=10.0, origin_xy_m=(X0, Y0))
+    wm = sk.WaterMap(terrain)
+    target = np.zeros((15, 15), bool)
+    target[7, 13] = True
+    hop = sk.next_hop_field(wm, target)
+    cell, rows = 7 * 15 + 1, []
+    while hop[cell] >= 0 and len(rows) < 100:
+        cell = int(hop[cell])
+        rows.append(cell // 15)
+        assert terrain.water.flat[cell]
+    assert cell == 7 * 15 + 13
+    assert min(rows) <= 1 or max(rows) >= 13  # it went round the wall
+
+
+# --------------------------------------------------------------------------- real regions
+
+REAL = {
+    "medes": (
+        "medes.toml",
+        ['entity.sightings=[{lon=3.2230,lat=42.0440,depth_m=5.0,time="2026-08-01T10:00:00Z"}]'],
+    ),
+    "sandy_strait": ("sandy_strait.toml", []),
+    "firth_of_lorn": (
+        "firth_of_lorn.toml",
+        [
+            'entity.sightings=[{lon=-5.65,lat=56.40,depth_m=20.0,time="2026-07-10T06:00:00Z"},'
+            '{lon=-5.652,lat=56.401,depth_m=20.0,time="2026-07-10T07:30:00Z"}]'
+        ],
+    ),
+    "kattegat": ("kattegat.toml", ["fleet.speed_m_s=10.0"]),
+}
+
+
+@pytest.mark.parametrize("region", sorted(REAL))
+def test_real_region_runs(region):
+    from conftest import region_paths
+
+    region_paths(region)  # skips without ../shared/data
+    name, overrides = REAL[region]
+    cfg = load_config(ROOT / "pipelines" / name, overrides=[*overrides, "simulate.duration_s=3600"])
+    setup = prepare_simulation(cfg)
+    for model, seed in (("random_walk", 0), ("straight", 1), ("adversary", 2)):
+        result = simulate_prepared(_with(setup, entity_model=model), seed=seed, replan_containing=False)
+        assert result.outcome in OUTCOMES
+        assert _violations(result) == [], result.message
+        assert _xy_speed_ok(result, cfg.entity.speed_m_s)
+        if setup.first is None or not setup.first.reachable:
+            assert result.outcome in ("not_containable", "captured", "contained", "escaped")
