@@ -21,7 +21,9 @@ map edge also separates ``C(T)``, so the min-cut wall area is non-decreasing
 in ``T``. The smallest feasible ``T`` therefore has the smallest wall. The
 search scans ``T`` geometrically from the deployment time until a cage is
 feasible or the contaminated set reaches the map edge, then bisects between
-the last infeasible and the first feasible design time.
+the last infeasible and the first feasible design time; a design time whose
+contaminated set still fits in an evaluated cage has that cage's verdict and
+is skipped.
 
 The source set also holds the *entity-first region*: the cells around the
 sighting that the entity reaches before any vehicle could
@@ -203,43 +205,45 @@ def entity_first_region(scn: Scenario, arrival_s: np.ndarray) -> np.ndarray:
     return region
 
 
-def evaluate_containing(
+def cut_containing(
     scn: Scenario, arrival_s: np.ndarray, design_s: float, *, must_enclose: np.ndarray | None = None
-) -> CagePhase:
-    """Build, cover, assign and time the containing cage for one design time.
-
-    ``must_enclose`` (optional) are cells added to the contaminated set as
-    sources of the cut (see :func:`entity_first_region`).
+) -> Cage:
+    """The min-cut cage around the contaminated set at ``design_s`` (plus ``must_enclose``).
 
     Raises
     ------
     InfeasibleError
-        The contaminated set touches the map edge or unknown water, or the
-        fleet is too small for the wall.
+        The contaminated set touches the map edge or unknown water.
     """
-    cfg = scn.config
-    terrain = scn.terrain
     mask = contaminated_mask(arrival_s, design_s)
     if must_enclose is not None:
         mask = mask | must_enclose
-    cage: Cage = solve_cage(terrain, mask, neighbourhood=cfg.cage.neighbourhood)
-    if getattr(cage, "closed_basin", False) or cage.lines.is_empty:
+    return solve_cage(scn.terrain, mask, neighbourhood=scn.config.cage.neighbourhood)
+
+
+def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, cage: Cage) -> CagePhase:
+    """Cover, assign and time the containing cage ``cage`` designed for ``design_s``.
+
+    Raises
+    ------
+    InfeasibleError
+        The fleet is too small for the wall or cannot reach a station.
+    """
+    cfg = scn.config
+    terrain = scn.terrain
+    if cage.closed_basin or cage.lines.is_empty:
         empty = np.zeros((0, 3))
         return CagePhase(
             cage_type="containing", design_s=design_s, cage_lines=cage.lines, wall_area_m2=0.0,
             cage_length_m=0.0, stations_xyz_m=empty, vehicle_xyz_m=empty, station_vehicle=np.zeros(0, int),
             etas_s=np.zeros(0), transits=(), close_s=scn.deploy_s, wall_arrival_s=math.inf, margin_s=math.inf,
             reachable=True, contaminated=contaminated_polygon(terrain, arrival_s, design_s),
-            auv_lower_bound=0.0, extra={"closed_basin": True},
+            auv_lower_bound=0.0, extra={"closed_basin": True, "inside": cage.inside},
         )  # fmt: skip
     cover: WallCover = cover_wall(
-        terrain,
-        cage.lines,
-        shape=cfg.sensor.shape,
-        range_m=cfg.sensor.range_m,
-        cone_height_m=cfg.sensor.cone_height_m,
-        max_stations=len(cfg.fleet.starts),
-    )
+        terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
+        cone_height_m=cfg.sensor.cone_height_m, max_stations=len(cfg.fleet.starts),
+    )  # fmt: skip
     routes = transit_routes(
         terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True
     )
@@ -247,36 +251,26 @@ def evaluate_containing(
     close_s = scn.deploy_s + assignment.bottleneck_eta_s
     wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
     margin = wall_arrival - close_s
-    polygon = contaminated_polygon(terrain, arrival_s, close_s)  # where the entity may be at closing
+    reachable = bool(margin >= cfg.cage.margin_s)
+    # where the entity may be at closing; a holding cage keeps it inside the wall's region
+    polygon = contaminated_polygon(terrain, arrival_s, close_s)
+    if reachable:
+        polygon = polygon.intersection(cage.region)
     transits = tuple(
-        Transit(
-            auv_id=int(v) + 1,
-            path_xyz_m=routes.path_xyz_m(int(v), j),
-            length_m=float(routes.length_m[v, j]),
-            eta_s=float(routes.eta_s[v, j]),
-        )
+        Transit(auv_id=int(v) + 1, path_xyz_m=routes.path_xyz_m(int(v), j),
+                length_m=float(routes.length_m[v, j]), eta_s=float(routes.eta_s[v, j]))
         for j, v in enumerate(assignment.station_vehicle)
-    )
+    )  # fmt: skip
     etas = np.array([routes.eta_s[v, j] for j, v in enumerate(assignment.station_vehicle)])
     return CagePhase(
-        "containing",
-        design_s,
-        cage.lines,
-        float(cage.wall_area_m2),
-        float(cage.length_m),
-        np.asarray(cover.stations_xyz_m),
-        np.asarray(cover.vehicle_xyz_m),
-        np.asarray(assignment.station_vehicle),
-        etas,
-        transits,
-        close_s,
-        wall_arrival,
-        margin,
-        bool(margin >= cfg.cage.margin_s),
-        polygon,
-        float(cover.lower_bound),
-        extra={"cover_gap": float(cover.gap), "cover_method": cover.method},
-    )
+        cage_type="containing", design_s=design_s, cage_lines=cage.lines,
+        wall_area_m2=float(cage.wall_area_m2), cage_length_m=float(cage.length_m),
+        stations_xyz_m=np.asarray(cover.stations_xyz_m),
+        vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(assignment.station_vehicle),
+        etas_s=etas, transits=transits, close_s=close_s, wall_arrival_s=wall_arrival, margin_s=margin,
+        reachable=reachable, contaminated=polygon, auv_lower_bound=float(cover.lower_bound),
+        extra={"cover_gap": float(cover.gap), "cover_method": cover.method, "inside": cage.inside},
+    )  # fmt: skip
 
 
 def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
@@ -291,6 +285,14 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
         Every evaluated design time with its figures, for the summary.
     why : str
         Why the search stopped (for messages).
+
+    Notes
+    -----
+    A cage designed for ``T`` stays optimal for every later ``T'`` whose
+    contaminated set still lies inside it (its cut separates the larger set
+    too, and no cut of the larger set is cheaper), so its verdict is the
+    same: the scan jumps straight to the time the entity could first leave
+    the current cage, and the bisection skips design times that do not.
     """
     cfg = scn.config
     s0 = scn.sightings[0]
@@ -298,67 +300,84 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
         scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
     )
     dominance = entity_first_region(scn, arrival)
-    trace: list[dict[str, Any]] = []
-    best_bad: CagePhase | None = None
-    last_bad_t: float | None = None
-    why = "scan finished"
+    search = _Search(scn, arrival, dominance)
     t = max(scn.deploy_s, 60.0)
-    found: CagePhase | None = None
     for _ in range(_SCAN_STEPS):
-        phase, note = _try(scn, arrival, t, trace, dominance)
+        phase, escape_s = search.evaluate(t)
         if phase is not None and phase.reachable:
-            found = phase
+            return search.bisect(phase), search.trace, "found"
+        if search.stopped or not math.isfinite(escape_s):
             break
-        if phase is not None:
-            best_bad = phase if best_bad is None or phase.margin_s > best_bad.margin_s else best_bad
-            last_bad_t = t
-        elif note == "edge":
-            why = trace[-1]["note"]
-            break
-        else:
-            last_bad_t = t
-        t *= _SCAN_FACTOR
-    if found is None:
-        return best_bad, trace, why
-    lo, hi = last_bad_t, found.design_s
-    for _ in range(_BISECT_STEPS if lo is not None else 0):
-        mid = 0.5 * (lo + hi)
-        phase, _note = _try(scn, arrival, mid, trace, dominance)
-        if phase is not None and phase.reachable:
-            found, hi = phase, mid
-        else:
-            lo = mid
-    return found, trace, "found"
+        t = max(t * _SCAN_FACTOR, escape_s + 1.0)
+    return search.best_bad, search.trace, search.why
 
 
-def _try(scn: Scenario, arrival: np.ndarray, t: float, trace: list[dict[str, Any]], dominance: np.ndarray):
-    try:
-        phase = evaluate_containing(scn, arrival, t, must_enclose=dominance)
-    except InfeasibleError as exc:
-        text = str(exc)
-        note = "edge" if ("edge" in text or "unknown" in text) else "fleet"
-        trace.append({"design_s": t, "feasible": False, "note": text})
+class _Search:
+    """Evaluations of design times with the cage reuse described in :func:`search_containing_cage`."""
+
+    def __init__(self, scn: Scenario, arrival: np.ndarray, dominance: np.ndarray) -> None:
+        self.scn, self.arrival, self.dominance = scn, arrival, dominance
+        self.trace: list[dict[str, Any]] = []
+        self.best_bad: CagePhase | None = None
+        self.last_bad: tuple[float, float] | None = None  # (design time, escape time of its cage)
+        self.stopped = False
+        self.why = "scan finished without a reachable cage"
+
+    def escape_s(self, inside: np.ndarray) -> float:
+        """Earliest time the entity can be outside ``inside``."""
+        outside = self.arrival[~inside]
+        return float(outside.min()) if outside.size else math.inf
+
+    def evaluate(self, t: float) -> tuple[CagePhase | None, float]:
+        try:
+            cage = cut_containing(self.scn, self.arrival, t, must_enclose=self.dominance)
+        except InfeasibleError as exc:
+            self._note(t, str(exc))
+            self.stopped, self.why = True, str(exc)
+            return None, math.inf
+        escape = self.escape_s(cage.inside)
+        try:
+            phase = evaluate_containing(self.scn, self.arrival, t, cage)
+        except InfeasibleError as exc:
+            self._note(t, str(exc), wall_area_m2=float(cage.wall_area_m2))
+            self.last_bad = (t, escape)
+            return None, escape
+        self._record(t, phase)
+        if not phase.reachable:
+            self.last_bad = (t, escape)
+            if self.best_bad is None or phase.margin_s > self.best_bad.margin_s:
+                self.best_bad = phase
+        return phase, escape
+
+    def bisect(self, found: CagePhase) -> CagePhase:
+        """Move ``found`` to the earliest feasible design time after the last infeasible one."""
+        for _ in range(_BISECT_STEPS):
+            if self.last_bad is None:
+                break
+            lo, lo_escape = self.last_bad
+            mid = 0.5 * (lo + found.design_s)
+            if mid <= lo_escape:  # the contaminated set is still inside the infeasible cage
+                mid = lo_escape + 1.0
+                if mid >= found.design_s:
+                    break
+            phase, _ = self.evaluate(mid)
+            if phase is not None and phase.reachable:
+                found = phase
+        return found
+
+    def _note(self, t: float, text: str, **extra: float) -> None:
+        self.trace.append({"design_s": t, "feasible": False, "note": text, **extra})
         logger.info("design time %.0f s: %s", t, text)
-        return None, note
-    trace.append(
-        {
-            "design_s": t,
-            "feasible": phase.reachable,
-            "wall_area_m2": phase.wall_area_m2,
-            "stations": len(phase.stations_xyz_m),
-            "close_s": phase.close_s,
-            "margin_s": phase.margin_s,
-        }
-    )
-    logger.info(
-        "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
-        t,
-        phase.wall_area_m2,
-        len(phase.stations_xyz_m),
-        phase.close_s,
-        phase.margin_s,
-    )
-    return phase, "ok"
+
+    def _record(self, t: float, phase: CagePhase) -> None:
+        self.trace.append({
+            "design_s": t, "feasible": phase.reachable, "wall_area_m2": phase.wall_area_m2,
+            "stations": len(phase.stations_xyz_m), "close_s": phase.close_s, "margin_s": phase.margin_s,
+        })  # fmt: skip
+        logger.info(
+            "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
+            t, phase.wall_area_m2, len(phase.stations_xyz_m), phase.close_s, phase.margin_s,
+        )  # fmt: skip
 
 
 def plan_scenario(cfg: ScenarioConfig) -> PlanResult:
