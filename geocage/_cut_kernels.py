@@ -4,15 +4,17 @@ The grid graph is reduced before any solver sees it: every source cell is
 merged into one terminal S, every sink cell into T, and only the non-land
 cells of the water bodies that hold a source remain as inner vertices. Edges
 between an inner vertex and a terminal become terminal capacities (summed);
-edges S–T are a constant every cut pays.
+edges S–T are a constant every cut pays. The reduction takes the edges in
+chunks (one edge family at a time) and the solvers consume and free the
+chunks as they copy them, so a 2000 x 2000 grid fits in 4 GB.
 
 Back ends (all exact; measured in bench/bench_cut.py):
 
 ``ortools``
     OR-tools ``SimpleMaxFlow`` (push-relabel with global relabelling), int64
-    capacities. The fastest on these graphs, 3–6× faster than
+    capacities. The fastest on these graphs: 3–6× faster than
     Boykov–Kolmogorov with the 16-neighbourhood, whose long augmenting paths
-    (sources in the middle, sinks on the frame) are its worst case.
+    (sources in the middle, sinks on a distant frame) are its worst case.
 ``pymaxflow``
     PyMaxflow's Boykov–Kolmogorov, float capacities.
 ``scipy``
@@ -23,34 +25,66 @@ Integer back ends scale capacities by ``s`` and round. For any cut K the
 rounded cost differs from the true one by at most ``|K| / (2 s)``, so the cut
 they return costs at most ``(|K*| + |K_opt|) / (2 s)`` more than the true
 minimum; :func:`solve_reduced` returns ``s`` so the caller can state the
-bound (scipy keeps 2**28 for the source capacity, OR-tools 2**50).
-Capacities above twice the source capacity are clipped there: such an edge
-is never in a minimal cut (the cut around the sources is cheaper), so the
-clip changes nothing.
+bound (scipy scales the source capacity to 2**28 for its int32, OR-tools to
+2**50). Capacities above twice the source capacity are clipped there: such
+an edge is never in a minimal cut (the cut around the sources is cheaper),
+so the clip changes nothing.
 """
 
 from __future__ import annotations
 
 import importlib.util
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
+_CHUNK = 4_000_000
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Reduced:
-    """A max-flow problem on inner vertices 0..m-1 plus terminals S = m, T = m + 1."""
+    """A max-flow problem on inner vertices 0..m-1 plus terminals S = m, T = m + 1.
+
+    ``chunks`` holds (tail, head, capacity_m2) arrays of inner–inner edges; a
+    solver pops them as it copies them.
+    """
 
     m: int
-    tail: np.ndarray
-    head: np.ndarray
-    capacity_m2: np.ndarray
+    cells: np.ndarray  # flat cell index of each inner vertex
     source_m2: np.ndarray
     sink_m2: np.ndarray
-    direct_m2: float
-    cells: np.ndarray  # flat cell index of each inner vertex
+    direct_m2: float = 0.0
+    edge_count: int = 0
+    min_capacity_m2: float = float("inf")
+    chunks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+class Reducer:
+    """Builds a :class:`Reduced` problem from edge chunks."""
+
+    def __init__(self, source: np.ndarray, inner: np.ndarray) -> None:
+        self.m = int(inner.sum())
+        self.code = np.full(source.size, self.m + 1, dtype=np.int32)  # sink by default
+        self.code[source] = self.m
+        cells = np.flatnonzero(inner)
+        self.code[cells] = np.arange(self.m, dtype=np.int32)
+        self.problem = Reduced(self.m, cells, np.zeros(self.m), np.zeros(self.m), chunks=[])
+
+    def add(self, tail: np.ndarray, head: np.ndarray, capacity_m2: np.ndarray) -> None:
+        """Add undirected edges (flat cell indices, capacities > 0)."""
+        m, p = self.m, self.problem
+        a, b = self.code[tail], self.code[head]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        inner = hi < m
+        p.chunks.append((a[inner], b[inner], capacity_m2[inner]))
+        p.edge_count += int(capacity_m2.size)
+        if capacity_m2.size:
+            p.min_capacity_m2 = min(p.min_capacity_m2, float(capacity_m2.min()))
+        for terminal, acc in ((m, p.source_m2), (m + 1, p.sink_m2)):
+            sel = (lo < m) & (hi == terminal)
+            acc += np.bincount(lo[sel], weights=capacity_m2[sel], minlength=m)
+        p.direct_m2 += float(capacity_m2[(lo == m) & (hi == m + 1)].sum())
 
 
 def reduce_problem(
@@ -65,24 +99,14 @@ def reduce_problem(
     source : ndarray of bool, flat
         Source cells.
     inner : ndarray of bool, flat
-        Cells kept as inner vertices (neither source nor sink). Every other
-        cell that is not a source is treated as a sink.
+        Cells kept as inner vertices (not sources). Every other cell that is
+        not a source is treated as a sink.
     """
-    n = source.size
-    m = int(inner.sum())
-    code = np.full(n, m + 1, dtype=np.int32)  # sink by default
-    code[source] = m
-    cells = np.flatnonzero(inner)
-    code[cells] = np.arange(m, dtype=np.int32)
-    a, b = code[tail], code[head]
-    keep = (a < m) & (b < m)
-    term_s = ((a == m) & (b < m)) | ((b == m) & (a < m))
-    term_t = ((a == m + 1) & (b < m)) | ((b == m + 1) & (a < m))
-    other = np.minimum(a, b)
-    source_m2 = np.bincount(other[term_s], weights=capacity_m2[term_s], minlength=m)
-    sink_m2 = np.bincount(other[term_t], weights=capacity_m2[term_t], minlength=m)
-    direct = float(capacity_m2[((a == m) & (b == m + 1)) | ((a == m + 1) & (b == m))].sum())
-    return Reduced(m, a[keep], b[keep], capacity_m2[keep], source_m2, sink_m2, direct, cells)
+    reducer = Reducer(source, inner & ~source)
+    for start in range(0, max(tail.size, 1), _CHUNK):
+        stop = start + _CHUNK
+        reducer.add(tail[start:stop], head[start:stop], capacity_m2[start:stop])
+    return reducer.problem
 
 
 def available_backend(name: str) -> str:
@@ -96,7 +120,7 @@ def available_backend(name: str) -> str:
 
 
 def solve_reduced(problem: Reduced, backend: str) -> tuple[np.ndarray, float, float]:
-    """Solve a reduced problem.
+    """Solve a reduced problem, consuming its edge chunks.
 
     Returns
     -------
@@ -109,6 +133,7 @@ def solve_reduced(problem: Reduced, backend: str) -> tuple[np.ndarray, float, fl
         for a float back end.
     """
     if problem.m == 0 or not np.any(problem.source_m2 > 0):
+        problem.chunks.clear()
         return np.zeros(problem.m, dtype=bool), 0.0, float("inf")
     if backend == "pymaxflow":
         return _solve_pymaxflow(problem)
@@ -117,37 +142,43 @@ def solve_reduced(problem: Reduced, backend: str) -> tuple[np.ndarray, float, fl
     return _solve_scipy(problem)
 
 
-def _scaled(problem: Reduced, total_int: float, dtype) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """Scale factor and rounded capacities (n-links, source and sink t-links)."""
-    source_total = float(problem.source_m2.sum())
-    scale = total_int / source_total
-    limit = 2.0 * total_int
-
-    def q(values: np.ndarray) -> np.ndarray:
-        return np.minimum(np.rint(values * scale), limit).astype(dtype)
-
-    return scale, q(problem.capacity_m2), q(problem.source_m2), q(problem.sink_m2)
+def _quantize(values: np.ndarray, scale: float, limit: float, dtype) -> np.ndarray:
+    """round(values * scale), clipped at ``limit``, with one temporary."""
+    out = np.multiply(values, scale)
+    np.rint(out, out=out)
+    np.minimum(out, limit, out=out)
+    return out.astype(dtype)
 
 
-def _arcs(problem: Reduced, cap, src, snk):
-    """Directed arcs (both directions of every n-link, then t-links)."""
+def _terminal_arcs(problem: Reduced, scale: float, limit: float, dtype):
     m = problem.m
-    s_nodes = np.flatnonzero(src > 0).astype(np.int32)
-    t_nodes = np.flatnonzero(snk > 0).astype(np.int32)
-    tails = np.concatenate([problem.tail, problem.head, np.full(s_nodes.size, m, np.int32), t_nodes])
-    heads = np.concatenate([problem.head, problem.tail, s_nodes, np.full(t_nodes.size, m + 1, np.int32)])
-    caps = np.concatenate([cap, cap, src[s_nodes], snk[t_nodes]])
+    s_nodes = np.flatnonzero(problem.source_m2 > 0).astype(np.int32)
+    t_nodes = np.flatnonzero(problem.sink_m2 > 0).astype(np.int32)
+    tails = np.concatenate([np.full(s_nodes.size, m, np.int32), t_nodes])
+    heads = np.concatenate([s_nodes, np.full(t_nodes.size, m + 1, np.int32)])
+    caps = np.concatenate(
+        [
+            _quantize(problem.source_m2[s_nodes], scale, limit, dtype),
+            _quantize(problem.sink_m2[t_nodes], scale, limit, dtype),
+        ]
+    )
     return tails, heads, caps
 
 
 def _solve_ortools(problem: Reduced) -> tuple[np.ndarray, float, float]:
     from ortools.graph.python import max_flow
 
-    scale, cap, src, snk = _scaled(problem, 2.0**50, np.int64)
-    tails, heads, caps = _arcs(problem, cap, src, snk)
+    total = 2.0**50
+    scale = total / float(problem.source_m2.sum())
     solver = max_flow.SimpleMaxFlow()
-    solver.add_arcs_with_capacity(tails, heads, caps)
-    del tails, heads, caps
+    while problem.chunks:
+        tail, head, capacity = problem.chunks.pop()
+        cap = _quantize(capacity, scale, 2 * total, np.int64)
+        del capacity
+        solver.add_arcs_with_capacity(tail, head, cap)
+        solver.add_arcs_with_capacity(head, tail, cap)
+        del tail, head, cap
+    solver.add_arcs_with_capacity(*_terminal_arcs(problem, scale, 2 * total, np.int64))
     status = solver.solve(problem.m, problem.m + 1)
     if status != solver.OPTIMAL:  # pragma: no cover - overflow is excluded by the scaling
         msg = f"OR-tools max flow ended with status {status}"
@@ -160,9 +191,13 @@ def _solve_ortools(problem: Reduced) -> tuple[np.ndarray, float, float]:
 def _solve_pymaxflow(problem: Reduced) -> tuple[np.ndarray, float, float]:
     import maxflow
 
-    graph = maxflow.GraphFloat(problem.m, problem.tail.size)
+    edges = sum(c[0].size for c in problem.chunks)
+    graph = maxflow.GraphFloat(problem.m, edges)
     nodes = graph.add_grid_nodes((problem.m,))
-    graph.add_edges(problem.tail, problem.head, problem.capacity_m2, problem.capacity_m2)
+    while problem.chunks:
+        tail, head, capacity = problem.chunks.pop()
+        graph.add_edges(tail, head, capacity, capacity)
+        del tail, head, capacity
     graph.add_grid_tedges(nodes, problem.source_m2, problem.sink_m2)
     flow = graph.maxflow()
     return ~graph.get_grid_segments(nodes), float(flow), float("inf")
@@ -172,10 +207,24 @@ def _solve_scipy(problem: Reduced) -> tuple[np.ndarray, float, float]:
     import scipy.sparse as sp
     from scipy.sparse.csgraph import breadth_first_order, maximum_flow
 
-    scale, cap, src, snk = _scaled(problem, 2.0**28, np.int32)
-    tails, heads, caps = _arcs(problem, cap, src, snk)
+    total = 2.0**28
+    scale = total / float(problem.source_m2.sum())
+    tails, heads, caps = [], [], []
+    while problem.chunks:
+        tail, head, capacity = problem.chunks.pop()
+        cap = _quantize(capacity, scale, 2 * total, np.int32)
+        tails += [tail, head]
+        heads += [head, tail]
+        caps += [cap, cap]
+    t_tails, t_heads, t_caps = _terminal_arcs(problem, scale, 2 * total, np.int32)
     size = problem.m + 2
-    matrix = sp.csr_array((caps, (tails, heads)), shape=(size, size))
+    matrix = sp.csr_array(
+        (
+            np.concatenate([*caps, t_caps]),
+            (np.concatenate([*tails, t_tails]), np.concatenate([*heads, t_heads])),
+        ),
+        shape=(size, size),
+    )
     matrix.sum_duplicates()
     result = maximum_flow(matrix, problem.m, problem.m + 1, method="dinic")
     residual = (matrix - result.flow).tocsr()

@@ -54,9 +54,16 @@ from pyproj import CRS
 from scipy import ndimage
 from shapely.geometry import MultiLineString, MultiPolygon, Polygon, box, shape
 
-from geocage._cut_kernels import BACKENDS, available_backend, reduce_problem, solve_reduced
+from geocage._cut_kernels import (
+    BACKENDS,
+    Reduced,
+    Reducer,
+    available_backend,
+    reduce_problem,
+    solve_reduced,
+)
 from geocage.errors import InfeasibleError, InputError
-from geocage.grid import GridGraph, build_grid_graph, sink_mask
+from geocage.grid import GridGraph, family_lengths_m, iter_grid_edges, sink_mask
 from geocage.terrain import Terrain
 
 __all__ = ["Cage", "GraphCut", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
@@ -173,35 +180,71 @@ def min_cut(
     InputError
         Unknown back end, or sources on sinks.
     """
-    if backend not in BACKENDS:
-        msg = f"max-flow backend {backend!r} is not known; use one of {', '.join(BACKENDS)}"
-        raise InputError(msg)
-    name = available_backend(backend)
+    name = _backend(backend)
     src = np.asarray(source, dtype=bool).ravel()
     if np.any(src & graph.sink.ravel()):
         msg = "min cut: source cells overlap the sinks"
         raise InputError(msg)
-    keep = (~src & ~graph.sink.ravel()) if inner is None else np.asarray(inner, bool).ravel() & ~src
+    keep = ~graph.sink.ravel() if inner is None else np.asarray(inner, bool).ravel() & ~graph.sink.ravel()
     problem = reduce_problem(graph.tail, graph.head, graph.capacity_m2, src, keep)
-    side, flow_m2, scale = solve_reduced(problem, name)
-    inside = src.copy()
-    inside[problem.cells[side]] = True
+    inside, flow_m2, scale = _solve(problem, src, name)
     cut_edges = np.flatnonzero(inside[graph.tail] != inside[graph.head])
-    capacities = graph.capacity_m2[cut_edges]
-    value = float(capacities.sum())
-    bound = 0.0
-    if np.isfinite(scale) and cut_edges.size:
-        # |K_opt| <= min(all edges, c_opt / c_min) and c_opt <= value.
-        k_opt = min(float(graph.edge_count), value / float(graph.capacity_m2.min()))
-        bound = (cut_edges.size + k_opt) / (2.0 * scale)
+    value = float(graph.capacity_m2[cut_edges].sum())
     return GraphCut(
         inside=inside.reshape(graph.shape),
         cut_edges=cut_edges,
         cut_value_m2=value,
-        flow_m2=flow_m2 + problem.direct_m2,
-        rounding_bound_m2=bound,
+        flow_m2=flow_m2,
+        rounding_bound_m2=_rounding_bound(value, cut_edges.size, problem, scale),
         backend=name,
     )
+
+
+def _backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        msg = f"max-flow backend {backend!r} is not known; use one of {', '.join(BACKENDS)}"
+        raise InputError(msg)
+    return available_backend(backend)
+
+
+def _solve(problem: Reduced, source: np.ndarray, backend: str) -> tuple[np.ndarray, float, float]:
+    """Flat inside mask, flow (m², with the S–T constant) and scale of a reduced problem."""
+    side, flow_m2, scale = solve_reduced(problem, backend)
+    inside = source.copy()
+    inside[problem.cells[side]] = True
+    return inside, flow_m2 + problem.direct_m2, scale
+
+
+def _rounding_bound(value: float, cut_count: int, problem: Reduced, scale: float) -> float:
+    """(|K*| + |K_opt|) / (2 s), with |K_opt| <= min(all edges, c_opt / c_min) and c_opt <= value."""
+    if not np.isfinite(scale) or cut_count == 0:
+        return 0.0
+    k_opt = min(float(problem.edge_count), value / problem.min_capacity_m2)
+    return (cut_count + k_opt) / (2.0 * scale)
+
+
+def _cut_terrain(
+    terrain: Terrain, source: np.ndarray, inner: np.ndarray, neighbourhood: int, backend: str
+) -> tuple[np.ndarray, float, float, str]:
+    """Min cut streamed from the terrain, never holding the whole graph (large grids).
+
+    Returns the inside mask, the cut value (m²), the rounding bound (m²) and the back end.
+    """
+    name = _backend(backend)
+    src = source.ravel()
+    reducer = Reducer(src, inner.ravel() & ~src)
+    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
+        reducer.add(tail, head, capacity)
+    problem = reducer.problem
+    del reducer
+    inside, _, scale = _solve(problem, src, name)
+    value, count = 0.0, 0
+    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
+        crossing = inside[tail] != inside[head]
+        value += float(capacity[crossing].sum())
+        count += int(crossing.sum())
+    bound = _rounding_bound(value, count, problem, scale)
+    return inside.reshape(terrain.shape), value, bound, name
 
 
 def solve_cage(
@@ -233,46 +276,51 @@ def solve_cage(
     Raises
     ------
     InputError
-        Empty mask, wrong shape, or contaminated cells on land.
+        Empty mask, wrong shape, contaminated cells on land, unknown
+        neighbourhood or back end.
     InfeasibleError
         The contaminated set already touches the map frame or unknown water.
 
     Notes
     -----
     Algorithm 2 of Özkahraman & Ögren on the graph of
-    :func:`geocage.grid.build_grid_graph`.
+    :func:`geocage.grid.build_grid_graph`, streamed family by family.
     """
+    family_lengths_m(neighbourhood, terrain.cell_size_m)  # validates the neighbourhood
+    _backend(backend)
     source = _check_contaminated(terrain, contaminated)
     sinks = sink_mask(terrain)
     _check_feasible(terrain, source, sinks)
     labels, _ = ndimage.label(~terrain.land)
     basins = np.isin(labels, np.unique(labels[source]))
+    del labels
     if not np.any(basins & sinks):
         return _closed_basin(terrain, basins, neighbourhood)
-    graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
-    cut = min_cut(graph, source, inner=basins & ~sinks, backend=backend)
-    region, lines = trace_cage(terrain, cut.inside)
+    inside, value, bound, name = _cut_terrain(terrain, source, basins & ~sinks, neighbourhood, backend)
+    region, lines = trace_cage(terrain, inside)
     area_m2, length_m = measure_wall(terrain, lines)
     logger.info(
-        "cage (%d-neighbourhood, %s): %d cells inside, cut %.4g m2, wall %.4g m2 over %.1f m of line",
+        "cage (%d-neighbourhood, %s): %d cells inside, cut %.4g m2 (rounding <= %.2g m2), "
+        "wall %.4g m2 over %.1f m of line",
         neighbourhood,
-        cut.backend,
-        int(cut.inside.sum()),
-        cut.cut_value_m2,
+        name,
+        int(inside.sum()),
+        value,
+        bound,
         area_m2,
         length_m,
     )
     return Cage(
-        inside=cut.inside,
+        inside=inside,
         lines=lines,
         region=region,
         wall_area_m2=area_m2,
         length_m=length_m,
-        cut_value_m2=cut.cut_value_m2,
+        cut_value_m2=value,
         neighbourhood=neighbourhood,
         crs=terrain.crs,
         transform=terrain.transform,
-        backend=cut.backend,
+        backend=name,
     )
 
 

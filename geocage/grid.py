@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,7 +62,15 @@ import numpy as np
 from geocage.errors import InputError
 from geocage.terrain import Terrain
 
-__all__ = ["NEIGHBOURHOODS", "GridGraph", "build_grid_graph", "sink_mask", "to_networkx"]
+__all__ = [
+    "NEIGHBOURHOODS",
+    "GridGraph",
+    "build_grid_graph",
+    "family_lengths_m",
+    "iter_grid_edges",
+    "sink_mask",
+    "to_networkx",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -224,6 +233,50 @@ def _blocked(land: np.ndarray, dr: int, dc: int) -> np.ndarray | None:
     return cell(1, 0) | cell(1, dc)  # (2, ±1): crosses (1, 0) and (1, ±1)
 
 
+def iter_grid_edges(
+    terrain: Terrain, *, neighbourhood: int = 16
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """Yield the edges of the grid graph one family at a time.
+
+    The same edges as :func:`build_grid_graph`, without holding them all:
+    :mod:`geocage.cut` streams them into the max-flow solver on large grids.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    neighbourhood : {4, 8, 16}
+
+    Yields
+    ------
+    family : int
+        Row of the family in the offsets of :func:`family_lengths_m`.
+    tail, head : ndarray of int32 (int64 on grids over 2**31 cells)
+        Flat cell indices.
+    capacity_m2 : ndarray of float64
+        Wall area (m²) charged when a cut crosses the edge; always > 0.
+    """
+    offsets, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
+    rows, cols = terrain.shape
+    n = rows * cols
+    itype = np.int32 if n < 2**31 - 1 else np.int64
+    land = terrain.land
+    unknown = terrain.unknown
+    depth = np.where(land | unknown, 0.0, np.nan_to_num(terrain.depth_m, nan=0.0))
+    index = np.arange(n, dtype=itype).reshape(rows, cols)
+    for k, (dr, dc) in enumerate(offsets):
+        rt, rh = _slices(rows, int(dr))
+        ct, ch = _slices(cols, int(dc))
+        da, db = depth[rt, ct], depth[rh, ch]
+        ua, ub = unknown[rt, ct], unknown[rh, ch]
+        # An unknown end takes the other end's depth; unknown-unknown stays 0.
+        mean = np.where(ua, db, np.where(ub, da, 0.5 * (da + db)))
+        keep = ~(land[rt, ct] | land[rh, ch]) & (mean > 0)
+        blocked = _blocked(land, int(dr), int(dc))
+        if blocked is not None:
+            keep &= ~blocked
+        yield k, index[rt, ct][keep], index[rh, ch][keep], lengths[k] * mean[keep]
+
+
 def build_grid_graph(terrain: Terrain, *, neighbourhood: int = 16) -> GridGraph:
     """Build the wall-area grid graph of a terrain.
 
@@ -246,29 +299,13 @@ def build_grid_graph(terrain: Terrain, *, neighbourhood: int = 16) -> GridGraph:
         Unknown neighbourhood.
     """
     offsets, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
-    rows, cols = terrain.shape
-    n = rows * cols
-    itype = np.int32 if n < 2**31 - 1 else np.int64
-    land = terrain.land
-    unknown = terrain.unknown
-    depth = np.where(land | unknown, 0.0, np.nan_to_num(terrain.depth_m, nan=0.0))
-    index = np.arange(n, dtype=itype).reshape(rows, cols)
-    parts: list[tuple[np.ndarray, ...]] = []
-    for k, (dr, dc) in enumerate(offsets):
-        rt, rh = _slices(rows, int(dr))
-        ct, ch = _slices(cols, int(dc))
-        da, db = depth[rt, ct], depth[rh, ch]
-        ua, ub = unknown[rt, ct], unknown[rh, ch]
-        # An unknown end takes the other end's depth; unknown-unknown stays 0.
-        mean = np.where(ua, db, np.where(ub, da, 0.5 * (da + db)))
-        keep = ~(land[rt, ct] | land[rh, ch]) & (mean > 0)
-        blocked = _blocked(land, int(dr), int(dc))
-        if blocked is not None:
-            keep &= ~blocked
-        tail = index[rt, ct][keep]
-        parts.append((tail, index[rh, ch][keep], np.full(tail.shape, k, np.int8), lengths[k] * mean[keep]))
+    parts = [
+        (tail, head, np.full(tail.shape, k, np.int8), capacity)
+        for k, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood)
+    ]
     tail, head, family, capacity = (np.concatenate(p) for p in zip(*parts, strict=True))
     del parts
+    rows, cols = terrain.shape
     logger.info("grid graph: %d x %d cells, %d-neighbourhood, %d edges", rows, cols, neighbourhood, tail.size)
     return GridGraph(
         shape=(rows, cols),
