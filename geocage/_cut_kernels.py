@@ -40,6 +40,10 @@ import numpy as np
 
 BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
 _CHUNK = 4_000_000
+# Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
+# stores two arcs per edge, each with a reverse arc, and keeps its input arrays.
+ORTOOLS_BYTES_PER_EDGE = 130
+ORTOOLS_BUDGET_BYTES = 3.0e9
 
 
 @dataclass(slots=True)
@@ -109,14 +113,24 @@ def reduce_problem(
     return reducer.problem
 
 
-def available_backend(name: str) -> str:
-    """Resolve ``auto`` to the best installed back end."""
+def available_backend(name: str, edge_count: int = 0) -> str:
+    """Resolve ``auto`` to the best installed back end for a problem size.
+
+    OR-tools is the fastest, but above ``ORTOOLS_BUDGET_BYTES`` of estimated
+    memory PyMaxflow (half the memory per edge) takes over when installed.
+    """
     if name != "auto":
         return name
-    for candidate, module in (("ortools", "ortools"), ("pymaxflow", "maxflow")):
-        if importlib.util.find_spec(module) is not None:
-            return candidate
-    return "scipy"
+    has_ortools = importlib.util.find_spec("ortools") is not None
+    has_bk = importlib.util.find_spec("maxflow") is not None
+    if has_ortools and (edge_count * ORTOOLS_BYTES_PER_EDGE <= ORTOOLS_BUDGET_BYTES or not has_bk):
+        return "ortools"
+    return "pymaxflow" if has_bk else "scipy"
+
+
+def inner_edge_count(problem: Reduced) -> int:
+    """Number of inner–inner edges still held in the chunks."""
+    return sum(chunk[0].size for chunk in problem.chunks)
 
 
 def solve_reduced(problem: Reduced, backend: str) -> tuple[np.ndarray, float, float]:
@@ -191,8 +205,7 @@ def _solve_ortools(problem: Reduced) -> tuple[np.ndarray, float, float]:
 def _solve_pymaxflow(problem: Reduced) -> tuple[np.ndarray, float, float]:
     import maxflow
 
-    edges = sum(c[0].size for c in problem.chunks)
-    graph = maxflow.GraphFloat(problem.m, edges)
+    graph = maxflow.GraphFloat(problem.m, inner_edge_count(problem))
     nodes = graph.add_grid_nodes((problem.m,))
     while problem.chunks:
         tail, head, capacity = problem.chunks.pop()

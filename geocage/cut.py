@@ -59,6 +59,7 @@ from geocage._cut_kernels import (
     Reduced,
     Reducer,
     available_backend,
+    inner_edge_count,
     reduce_problem,
     solve_reduced,
 )
@@ -180,14 +181,14 @@ def min_cut(
     InputError
         Unknown back end, or sources on sinks.
     """
-    name = _backend(backend)
+    _check_backend(backend)
     src = np.asarray(source, dtype=bool).ravel()
     if np.any(src & graph.sink.ravel()):
         msg = "min cut: source cells overlap the sinks"
         raise InputError(msg)
     keep = ~graph.sink.ravel() if inner is None else np.asarray(inner, bool).ravel() & ~graph.sink.ravel()
     problem = reduce_problem(graph.tail, graph.head, graph.capacity_m2, src, keep)
-    inside, flow_m2, scale = _solve(problem, src, name)
+    inside, flow_m2, scale, name = _solve(problem, src, backend)
     cut_edges = np.flatnonzero(inside[graph.tail] != inside[graph.head])
     value = float(graph.capacity_m2[cut_edges].sum())
     return GraphCut(
@@ -200,19 +201,19 @@ def min_cut(
     )
 
 
-def _backend(backend: str) -> str:
+def _check_backend(backend: str) -> None:
     if backend not in BACKENDS:
         msg = f"max-flow backend {backend!r} is not known; use one of {', '.join(BACKENDS)}"
         raise InputError(msg)
-    return available_backend(backend)
 
 
-def _solve(problem: Reduced, source: np.ndarray, backend: str) -> tuple[np.ndarray, float, float]:
-    """Flat inside mask, flow (m², with the S–T constant) and scale of a reduced problem."""
-    side, flow_m2, scale = solve_reduced(problem, backend)
+def _solve(problem: Reduced, source: np.ndarray, backend: str) -> tuple[np.ndarray, float, float, str]:
+    """Flat inside mask, flow (m², with the S–T constant), scale and back end of a reduced problem."""
+    name = available_backend(backend, inner_edge_count(problem))
+    side, flow_m2, scale = solve_reduced(problem, name)
     inside = source.copy()
     inside[problem.cells[side]] = True
-    return inside, flow_m2 + problem.direct_m2, scale
+    return inside, flow_m2 + problem.direct_m2, scale, name
 
 
 def _rounding_bound(value: float, cut_count: int, problem: Reduced, scale: float) -> float:
@@ -230,14 +231,13 @@ def _cut_terrain(
 
     Returns the inside mask, the cut value (m²), the rounding bound (m²) and the back end.
     """
-    name = _backend(backend)
     src = source.ravel()
     reducer = Reducer(src, inner.ravel() & ~src)
     for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
         reducer.add(tail, head, capacity)
     problem = reducer.problem
     del reducer
-    inside, _, scale = _solve(problem, src, name)
+    inside, _, scale, name = _solve(problem, src, backend)
     value, count = 0.0, 0
     for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
         crossing = inside[tail] != inside[head]
@@ -287,7 +287,7 @@ def solve_cage(
     :func:`geocage.grid.build_grid_graph`, streamed family by family.
     """
     family_lengths_m(neighbourhood, terrain.cell_size_m)  # validates the neighbourhood
-    _backend(backend)
+    _check_backend(backend)
     source = _check_contaminated(terrain, contaminated)
     sinks = sink_mask(terrain)
     _check_feasible(terrain, source, sinks)

@@ -299,6 +299,9 @@ def test_cage_lines_enclose_on_random_terrains(case):
     cage = solve_cage(terrain, source, neighbourhood=neighbourhood)
     assert_encloses(terrain, cage, source)
     assert cage.lines.is_empty == cage.closed_basin or cage.cut_value_m2 == 0.0
+    # The streamed solve finds the cut of the whole graph.
+    graph_cut = min_cut(build_grid_graph(terrain, neighbourhood=neighbourhood), source)
+    assert cage.cut_value_m2 == pytest.approx(graph_cut.cut_value_m2, rel=1e-9, abs=1e-9)
     assert cage.wall_area_m2 >= 0.0
     if not cage.closed_basin:
         endpoints_on_land(terrain, cage)
