@@ -9,11 +9,16 @@ vectors in an ``(n, 3)`` float64 array; nothing here validates input.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import OptimizeResult, linprog, minimize
+from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.distance import pdist
+
+from geocage.errors import InfeasibleError
+from geocage.terrain import Terrain
 
 _GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
@@ -118,19 +123,62 @@ def coulomb_energy_grad(flat: np.ndarray, n: int) -> tuple[float, np.ndarray]:
     return 0.5 * float(inv.sum()), grad_x.ravel()
 
 
+def lbfgs(
+    fun: object, x0: np.ndarray, *, memory: int = 20, gtol: float = 1e-10, max_iter: int = 20_000
+) -> tuple[np.ndarray, float, int]:
+    """Minimise ``fun(x) -> (f, grad)`` by L-BFGS with an Armijo backtracking line search.
+
+    Only level-1 vector operations: scipy's L-BFGS-B calls OpenBLAS level-2
+    routines whose threads slow it tenfold on a loaded two-core machine.
+    Stops when ``max |grad| < gtol`` or the energy has stopped falling (relative
+    decrease below 1e-16 three times running). Returns (x, f, iterations).
+    """
+    x = np.array(x0, dtype=float)
+    f, g = fun(x)  # type: ignore[operator]
+    pairs: list[tuple[np.ndarray, np.ndarray, float]] = []
+    stall = it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - reported
+        if np.abs(g).max() < gtol:
+            break
+        q = g.copy()
+        alphas = []
+        for s, y, rho in reversed(pairs):
+            a = rho * (s @ q)
+            alphas.append(a)
+            q -= a * y
+        s_last = pairs[-1] if pairs else None
+        q *= (s_last[0] @ s_last[1]) / (s_last[1] @ s_last[1]) if s_last else 0.01 / np.abs(g).max()
+        for (s, y, rho), a in zip(pairs, reversed(alphas), strict=True):
+            q += (a - rho * (y @ q)) * s
+        slope = -(g @ q)
+        if slope >= 0:
+            pairs.clear()
+            q, slope = 0.01 * g / np.abs(g).max(), -(g @ g) * 0.01 / np.abs(g).max()
+        step = 1.0
+        while True:
+            x_new = x - step * q
+            f_new, g_new = fun(x_new)  # type: ignore[operator]
+            if f_new <= f + 1e-4 * step * slope or step < 1e-12:
+                break
+            step *= 0.5
+        s, y = x_new - x, g_new - g
+        if s @ y > 1e-16 * (y @ y):
+            pairs.append((s, y, 1.0 / (s @ y)))
+            if len(pairs) > memory:
+                pairs.pop(0)
+        stall = stall + 1 if f - f_new <= 1e-16 * abs(f) else 0
+        x, f, g = x_new, f_new, g_new
+        if stall >= 3:
+            break
+    return x, float(f), it
+
+
 def polish_thomson(x0: np.ndarray, *, gtol: float = 1e-10) -> tuple[np.ndarray, float, int]:
     """Minimise the Coulomb energy from ``x0`` with L-BFGS; return (points, energy, iterations)."""
     n = len(x0)
-    res: OptimizeResult = minimize(
-        coulomb_energy_grad,
-        np.asarray(x0, dtype=float).ravel(),
-        args=(n,),
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": 20_000, "gtol": gtol, "ftol": 1e-16, "maxcor": 30},
-    )
-    u = normalise(res.x.reshape(n, 3))
-    return u, coulomb_energy(u), int(res.nit)
+    x, _, it = lbfgs(lambda z: coulomb_energy_grad(z, n), np.asarray(x0, dtype=float).ravel(), gtol=gtol)
+    u = normalise(x.reshape(n, 3))
+    return u, coulomb_energy(u), it
 
 
 def tangential_forces(u: np.ndarray) -> np.ndarray:
@@ -359,3 +407,59 @@ def seabed_slope_bound(depth_m: np.ndarray, cell_size_m: float) -> float:
     mx = float(np.nanmax(gx)) if np.isfinite(gx).any() else 0.0
     my = float(np.nanmax(gy)) if np.isfinite(gy).any() else 0.0
     return float(np.hypot(mx, my) / cell_size_m)
+
+
+# --------------------------------------------------------------------------- orientation and terrain
+
+
+def canonical(u: np.ndarray) -> np.ndarray:
+    """Rotate point 0 to the north pole and its nearest neighbour into the +x half of the xz plane,
+    then order the points from the top down (ties by longitude): station 0 is the shallowest."""
+    u = normalise(np.asarray(u, dtype=float))
+    u = u @ rotation_to_z(u[0]).T
+    near = int(np.argmax(u[1:, 2])) + 1
+    phi = math.atan2(u[near, 1], u[near, 0])
+    c, s = math.cos(-phi), math.sin(-phi)
+    u = u @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+    order = np.lexsort((np.round(np.arctan2(u[:, 1], u[:, 0]), 9), np.round(-u[:, 2], 9)))
+    return u[order]
+
+
+def station_water(terrain: Terrain, xyd: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    seabed = terrain.depth_at(xyd[:, 0], xyd[:, 1])
+    reasons = []
+    for d, s in zip(xyd[:, 2], seabed, strict=True):
+        if not math.isfinite(s):
+            reasons.append("over unknown water or off the grid")
+        elif d <= 0:
+            reasons.append(f"{-d:.1f} m above the surface")
+        elif d >= s:
+            reasons.append(f"{d - s:.1f} m below the seabed" if s > 0 else "on land")
+        else:
+            reasons.append("")
+    return np.array([r == "" for r in reasons]), reasons
+
+
+def slope_near(terrain: Terrain, x: float, y: float, reach: float) -> float:
+    r0, c0 = terrain.rowcol(x - reach, y + reach)
+    r1, c1 = terrain.rowcol(x + reach, y - reach)
+    rows, cols = terrain.shape
+    block = np.where(terrain.land, 0.0, terrain.depth_m)[
+        max(r0 - 1, 0) : min(r1 + 2, rows), max(c0 - 1, 0) : min(c1 + 2, cols)
+    ]
+    return seabed_slope_bound(block, terrain.cell_size_m) if block.size else 0.0
+
+
+def raise_leak(
+    holes: np.ndarray, rel: np.ndarray, wet: np.ndarray, reasons: list[str], centre: tuple, r_s: float
+) -> None:
+    dist = np.linalg.norm(holes[:, None, :] - rel[None, :, :], axis=2)
+    need = sorted({int(i) for i in np.flatnonzero(~wet) if (dist[:, i] <= r_s).any()})
+    worst = holes[np.argmax(dist[:, wet].min(axis=1) if wet.any() else np.zeros(len(holes)))]
+    where = f"({centre[0] + worst[0]:.1f}, {centre[1] + worst[1]:.1f}, depth {centre[2] - worst[2]:.1f} m)"
+    names = "; ".join(f"station {i} is {reasons[i]}" for i in need[:6]) or "no single station would do"
+    msg = (
+        f"capture sphere leaks in water near {where} without stations that are not in water: {names}"
+        f" ({len(need)} needed). Move the centre, use a smaller radius or more AUVs"
+    )
+    raise InfeasibleError(msg)

@@ -81,13 +81,19 @@ def format_table1(rows: list[Table1Row]) -> str:
             f"{r.damped_md_std:8.1e} {r.damped_iterations_mean:6.0f} {r.damped_converged:5.0%} | "
             f"{r.polished_md_mean:9.5f} {r.polished_md_std:8.1e} | {r.optimum_md:8.5f}"
         )
-    keys = list(rows[0].radii_per_rs)
-    out += ["", "Cage radius R / r_s (and R for the paper's r_s = 0.5/√3 in brackets)"]
-    out.append(f"{'N':>3} | " + " ".join(f"{k:>24}" for k in keys))
+    out += [
+        "",
+        "Station radius R / r_s and the contaminated radius it holds / r_s; [R for the paper's r_s = 0.5/√3]",
+    ]
+    out.append(f"{'N':>3} {'points':<9}| " + " | ".join(f"{rule:^26}" for rule in RULES))
     for r in rows:
-        paper = r.radii_paper()
-        cells = [f"{r.radii_per_rs[k]:9.5f} ({paper[k]:.5f})".rjust(24) for k in keys]
-        out.append(f"{r.auvs:>3} | " + " ".join(cells))
+        for pts in ("thomson", "covering"):
+            cells = []
+            for rule in RULES:
+                key = f"{pts}/{rule}"
+                radius, hold = r.radii_per_rs[key], r.enclosed_per_rs[key]
+                cells.append(f"{radius:8.5f} {hold:8.5f} [{radius * PAPER_SENSOR_RANGE:.4f}]")
+            out.append(f"{r.auvs:>3} {pts:<9}| " + " | ".join(cells))
     return "\n".join(out)
 
 
@@ -115,7 +121,7 @@ def radius_figure(rows: list[Table1Row]) -> object:
     fig = Figure(figsize=(8, 4.5))
     ax = fig.add_subplot()
     curves = [("thomson", "paper", "-o"), ("thomson", "exact", "-s"), ("covering", "exact", "-^"),
-              ("covering", "paper", "--v"), ("thomson", "enclose", ":x")]  # fmt: skip
+              ("covering", "paper", "--v")]  # fmt: skip
     auvs = list(FIGURE_AUVS)
     for pts, rule, style in curves:
         radii = [cage_radius(unit_points_for(n, pts), 1.0, rule=rule) for n in auvs]
@@ -126,7 +132,11 @@ def radius_figure(rows: list[Table1Row]) -> object:
     ax.errorbar(ns, paper, yerr=err, fmt="k*", ms=8, capsize=3, label="paper Table I (√3 / MD mean ± std)")
     ax.set_xlabel("number of AUVs N")
     ax.set_ylabel("cage radius R / r_s")
-    ax.set_title("Maximal hole-free cage radius (r_s = 1; paper's r_s = 0.5/√3 scales by 0.2887)")
+    ax.set_title(
+        "Largest hole-free station radius (r_s = 1; the paper's r_s = 0.5/√3 scales by 0.2887)\n"
+        "exact radius = largest contaminated radius held, with stations at R cos θ",
+        fontsize=9,
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()

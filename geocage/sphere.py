@@ -91,6 +91,7 @@ __all__ = [
     "PlacedSphere",
     "ShrinkSchedule",
     "Table1Row",
+    "TerrainShrink",
     "build_point_table",
     "cage_radius",
     "capture_sphere",
@@ -101,6 +102,7 @@ __all__ = [
     "enclosed_radius",
     "optimise_covering",
     "place_sphere",
+    "shrink_in_terrain",
     "shrink_schedule",
     "simulate_damped",
     "solve_thomson",
@@ -153,19 +155,6 @@ def _table_points(kind: str, n: int) -> np.ndarray | None:
     return None if pts is None else _k.normalise(pts.astype(float))
 
 
-def _canonical(u: np.ndarray) -> np.ndarray:
-    """Rotate point 0 to the north pole and its nearest neighbour into the +x half of the xz plane,
-    then order the points from the top down (ties by longitude): station 0 is the shallowest."""
-    u = _k.normalise(np.asarray(u, dtype=float))
-    u = u @ _k.rotation_to_z(u[0]).T
-    near = int(np.argmax(u[1:, 2])) + 1
-    phi = math.atan2(u[near, 1], u[near, 0])
-    c, s = math.cos(-phi), math.sin(-phi)
-    u = u @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
-    order = np.lexsort((np.round(np.arctan2(u[:, 1], u[:, 0]), 9), np.round(-u[:, 2], 9)))
-    return u[order]
-
-
 def _symmetric_seeds(n: int) -> list[np.ndarray]:
     """Icosadeltahedral seeds for N = 10T + 2, then the Fibonacci spiral."""
     seeds = []
@@ -193,7 +182,7 @@ def _thomson_multistart(n: int, seed: int, starts: int) -> np.ndarray:
             hits += 1
         if hits >= _HITS_TO_STOP and i + 1 >= len(seeds):
             break
-    return _frozen(_canonical(best_u))
+    return _frozen(_k.canonical(best_u))
 
 
 def solve_thomson(
@@ -234,7 +223,7 @@ def solve_thomson(
         msg = f"Thomson method {method!r}; use 'polish' or 'damped'"
         raise InputError(msg)
     if use_table and (pts := _table_points("thomson", n)) is not None:
-        return _frozen(_canonical(pts))
+        return _frozen(_k.canonical(pts))
     return _thomson_multistart(n, int(seed), int(starts or 16 + n // 10))
 
 
@@ -309,7 +298,7 @@ def _covering_from(base: np.ndarray, seed: int, starts: int) -> np.ndarray:
         u, c, _ = _k.slp_covering(base + rng.normal(scale=scale, size=base.shape))
         if c > best_c + 1e-14:
             best_u, best_c = u, c
-    return _frozen(_canonical(best_u))
+    return _frozen(_k.canonical(best_u))
 
 
 @functools.lru_cache(maxsize=128)
@@ -333,7 +322,7 @@ def optimise_covering(
     """
     n = _check_count(n, 4, "point count")
     if use_table and (pts := _table_points("covering", n)) is not None:
-        return _frozen(_canonical(pts))
+        return _frozen(_k.canonical(pts))
     default = 12 if n <= 40 else 6 if n <= 100 else 3
     return _covering_multistart(n, int(seed), int(starts or default), use_table)
 
@@ -697,31 +686,6 @@ class PlacedSphere:
     spacing_m: float
 
 
-def _station_water(terrain: Terrain, xyd: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    seabed = terrain.depth_at(xyd[:, 0], xyd[:, 1])
-    reasons = []
-    for d, s in zip(xyd[:, 2], seabed, strict=True):
-        if not math.isfinite(s):
-            reasons.append("over unknown water or off the grid")
-        elif d <= 0:
-            reasons.append(f"{-d:.1f} m above the surface")
-        elif d >= s:
-            reasons.append(f"{d - s:.1f} m below the seabed" if s > 0 else "on land")
-        else:
-            reasons.append("")
-    return np.array([r == "" for r in reasons]), reasons
-
-
-def _slope_near(terrain: Terrain, x: float, y: float, reach: float) -> float:
-    r0, c0 = terrain.rowcol(x - reach, y + reach)
-    r1, c1 = terrain.rowcol(x + reach, y - reach)
-    rows, cols = terrain.shape
-    block = np.where(terrain.land, 0.0, terrain.depth_m)[
-        max(r0 - 1, 0) : min(r1 + 2, rows), max(c0 - 1, 0) : min(c1 + 2, cols)
-    ]
-    return _k.seabed_slope_bound(block, terrain.cell_size_m) if block.size else 0.0
-
-
 def place_sphere(
     sphere: CaptureSphere,
     centre_xyd_m: tuple[float, float, float],
@@ -774,13 +738,13 @@ def place_sphere(
         raise InputError(msg)
     rel = radius * np.asarray(sphere.unit_points)
     xyd = np.column_stack([x0 + rel[:, 0], y0 + rel[:, 1], d0 - rel[:, 2]])
-    wet, reasons = _station_water(terrain, xyd)
+    wet, reasons = _k.station_water(terrain, xyd)
     open_faces = sphere.faces[~wet[sphere.faces].all(axis=1)]
     spacing = spacing_m or min(r_s / 20.0, terrain.cell_size_m / 2.0)
     if open_faces.size:
         spacing = max(spacing, 1.1 * radius * sphere.max_edge_unit / 400.0)
         nodes, _, bound = _k.face_samples(rel[open_faces], spacing)
-        slope = _slope_near(terrain, x0, y0, radius + spacing)
+        slope = _k.slope_near(terrain, x0, y0, radius + spacing)
         nx, ny, nd = x0 + nodes[:, 0], y0 + nodes[:, 1], d0 - nodes[:, 2]
         seabed = terrain.depth_at(nx, ny)
         with np.errstate(invalid="ignore"):
@@ -792,7 +756,7 @@ def place_sphere(
         elif needed.any():
             gap[needed] = np.inf
         if (gap > 0).any():
-            _raise_leak(nodes[gap > 0], rel, wet, reasons, (x0, y0, d0), r_s)
+            _k.raise_leak(nodes[gap > 0], rel, wet, reasons, (x0, y0, d0), r_s)
         checked = int(needed.sum())
     else:
         checked = 0
@@ -807,19 +771,51 @@ def place_sphere(
     )
 
 
-def _raise_leak(
-    holes: np.ndarray, rel: np.ndarray, wet: np.ndarray, reasons: list[str], centre: tuple, r_s: float
-) -> None:
-    dist = np.linalg.norm(holes[:, None, :] - rel[None, :, :], axis=2)
-    need = sorted({int(i) for i in np.flatnonzero(~wet) if (dist[:, i] <= r_s).any()})
-    worst = holes[np.argmax(dist[:, wet].min(axis=1) if wet.any() else np.zeros(len(holes)))]
-    where = f"({centre[0] + worst[0]:.1f}, {centre[1] + worst[1]:.1f}, depth {centre[2] - worst[2]:.1f} m)"
-    names = "; ".join(f"station {i} is {reasons[i]}" for i in need[:6]) or "no single station would do"
-    msg = (
-        f"capture sphere leaks in water near {where} without stations that are not in water: {names}"
-        f" ({len(need)} needed). Move the centre, use a smaller radius or more AUVs"
-    )
-    raise InfeasibleError(msg)
+@dataclass(frozen=True, slots=True, eq=False)
+class TerrainShrink:
+    """The shrink checked in the terrain at decreasing radii.
+
+    ``in_water[k, i]`` tells whether station i is in water at ``radii_m[k]``
+    (there its vehicle must hold the station); ``join_radius_m[i]`` is the
+    largest checked radius at which it is (NaN: never), where a vehicle whose
+    station starts out of water waits to join.
+    """
+
+    radii_m: np.ndarray
+    in_water: np.ndarray
+    join_radius_m: np.ndarray
+    capture_radius_m: float
+
+
+def shrink_in_terrain(
+    sphere: CaptureSphere,
+    centre_xyd_m: tuple[float, float, float],
+    terrain: Terrain,
+    *,
+    radius_step_m: float | None = None,
+    spacing_m: float | None = None,
+) -> TerrainShrink:
+    """Check the radial shrink from ``sphere.radius_m`` to the capture radius in the terrain.
+
+    Runs :func:`place_sphere` at radii ``radius_step_m`` apart (default
+    r_s / 10) and raises its InfeasibleError, naming the radius, at the first
+    that leaks. A check at sampled radii: between two of them a thin seabed
+    feature could open a gap, and a vehicle whose ray crosses the seabed must
+    go round; both are left to the planner.
+    """
+    r0, r_cap = sphere.radius_m, sphere.capture_radius_m
+    step = radius_step_m or sphere.sensor_range_m / 10.0
+    radii = np.linspace(r0, r_cap, max(2, math.ceil((r0 - r_cap) / step) + 1))
+    wet = np.zeros((len(radii), sphere.auvs), dtype=bool)
+    for k, radius in enumerate(radii):
+        try:
+            placed = place_sphere(sphere, centre_xyd_m, terrain, radius_m=float(radius), spacing_m=spacing_m)
+        except InfeasibleError as exc:
+            msg = f"shrinking to radius {radius:.1f} m: {exc}"
+            raise InfeasibleError(msg) from exc
+        wet[k, placed.kept] = True
+    first = np.where(wet.any(axis=0), radii[np.argmax(wet, axis=0)], np.nan)
+    return TerrainShrink(_frozen(radii), _frozen(wet), _frozen(first), r_cap)
 
 
 # --------------------------------------------------------------------------- Table I
@@ -832,8 +828,9 @@ class Table1Row:
     ``damped_*``: the paper's damped simulation run to equilibrium, over
     ``runs`` random starts; ``polished_*``: each of those polished by
     L-BFGS; ``optimum_md``: the longest Delaunay edge of the Thomson minimum.
-    ``radii_per_rs`` maps "points/rule" to the cage radius over r_s;
-    :meth:`radii_paper` scales it to the paper's r_s = 0.5/√3.
+    ``radii_per_rs`` maps "points/rule" to the station radius over r_s and
+    ``enclosed_per_rs`` to the contaminated radius that cage holds;
+    :meth:`radii_paper` scales the radii to the paper's r_s = 0.5/√3.
     """
 
     auvs: int
@@ -849,6 +846,7 @@ class Table1Row:
     polished_md_std: float
     optimum_md: float
     radii_per_rs: dict[str, float]
+    enclosed_per_rs: dict[str, float]
 
     def radii_paper(self) -> dict[str, float]:
         """Cage radii for the paper's r_s = 0.5/√3 on the unit sphere."""
@@ -868,11 +866,13 @@ def table1(runs: int = 100, seed: int = 0) -> list[Table1Row]:
     for n, (p_mean, p_std, ps) in PAPER_TABLE1.items():
         run = simulate_damped(n, seed=seed + n, runs=runs)
         polished = np.array([delaunay_edge_lengths(_k.polish_thomson(x)[0]).max() for x in run.final_points])
-        radii = {}
+        radii, holds = {}, {}
         for pts in ("thomson", "covering"):
             u = unit_points_for(n, pts, seed=seed)
+            theta = covering_radius_deg(u)
             for rule in RULES:
                 radii[f"{pts}/{rule}"] = cage_radius(u, 1.0, rule=rule)
+                holds[f"{pts}/{rule}"] = enclosed_radius(radii[f"{pts}/{rule}"], 1.0, theta)
         md = run.final_max_edge
         rows.append(
             Table1Row(
@@ -889,6 +889,7 @@ def table1(runs: int = 100, seed: int = 0) -> list[Table1Row]:
                 polished_md_std=float(polished.std()),
                 optimum_md=float(delaunay_edge_lengths(solve_thomson(n)).max()),
                 radii_per_rs=radii,
+                enclosed_per_rs=holds,
             )
         )
     logger.info("table 1: %d point counts, %d damped runs each", len(rows), runs)
