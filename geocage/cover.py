@@ -1,0 +1,822 @@
+"""Set cover of the cage wall: sensor stations with no hole in the wall.
+
+The wall of a containing cage is the vertical surface from the sea surface
+down to the seabed under every cage line (paper, Algorithm 2 lines 6-7). A
+station's sensor covers the wall points within ``range_m`` of it (the
+paper's Assumption: a disc of radius r_s on the wall). :func:`cover_wall`
+places few stations so that *every* wall point, not only sample points, is
+covered, proves it, and reports how far the count can be from optimal.
+
+Coverage proof (see :mod:`geocage._cover_kernels`): the line is cut into
+cells, each on one straight segment and monotone in seabed depth (nodes at
+every vertex, every crossing of a line through cell centres, where the
+bilinear seabed changes formula, and every interior depth maximum). Over a
+cell a station's reach (horizontal distance for a ball, arc length for a
+cone's disc) is largest at a cell end, so the depth chord it surely covers is
+known; if those chords cover ``[0, max depth]`` the whole cell's wall is
+covered. Cells that fail are halved until proven or a real hole is found.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pyproj import CRS
+from scipy import sparse
+from shapely.geometry import LinearRing, LineString, MultiLineString
+from shapely.geometry.base import BaseGeometry
+
+from geocage import _cover_kernels as ck
+from geocage.errors import InfeasibleError, InputError
+from geocage.terrain import Terrain
+
+__all__ = ["SHAPES", "WallCover", "WallProfile", "cover_wall", "sample_wall"]
+
+logger = logging.getLogger(__name__)
+
+SHAPES = ("sphere", "cone")
+METHODS = ("auto", "milp", "dp", "greedy")
+_R_OPT = 1.0 - 1e-4  # stations are placed for a radius this much smaller, then proven at the full one
+_MILP_MAX_STATIONS = 24  # "auto" solves the whole wall exactly up to about this many stations
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class WallProfile:
+    """The wall under one part of the cage line, sampled along its arc length.
+
+    Attributes
+    ----------
+    part_index : int
+        Index of the part (LineString) in the cage lines.
+    closed : bool
+        True for a ring (arc length wraps at ``length_m``).
+    s_m : ndarray, shape (k,)
+        Arc length of each node, metres, from 0 to the part's length.
+    xy_m : ndarray, shape (k, 2)
+        Node positions in the work CRS.
+    depth_m : ndarray, shape (k,)
+        Seabed depth D(s) at the nodes (positive down; 0 on land).
+    depth_mid_m : ndarray, shape (k - 1,)
+        Seabed depth half-way between consecutive nodes. Nodes sit at every
+        change of the bilinear seabed's formula and at every interior maximum,
+        so between nodes D(s) is the quadratic through the three values and
+        monotone.
+    """
+
+    part_index: int
+    closed: bool
+    s_m: np.ndarray
+    xy_m: np.ndarray
+    depth_m: np.ndarray
+    depth_mid_m: np.ndarray
+
+    @property
+    def length_m(self) -> float:
+        """Arc length of the part."""
+        return float(self.s_m[-1])
+
+    @property
+    def area_m2(self) -> float:
+        """Wall area (Simpson's rule, exact for the quadratic pieces)."""
+        ds = np.diff(self.s_m)
+        return float(np.sum(ds * (self.depth_m[:-1] + 4 * self.depth_mid_m + self.depth_m[1:]) / 6))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class WallCover:
+    """Stations covering a cage wall, with a lower bound on any cover's size.
+
+    Attributes
+    ----------
+    stations_xyz_m : ndarray, shape (n, 3)
+        Disc centres (x_m, y_m, depth_m) on the wall, in water.
+    vehicle_xyz_m : ndarray, shape (n, 3)
+        Where each vehicle holds: the station for a sphere; ``cone_height_m``
+        off the wall, horizontally along the wall's normal, for a cone.
+    station_part : ndarray of int, shape (n,)
+        Part of the cage line each station stands on.
+    station_s_m : ndarray, shape (n,)
+        Arc length of each station along its part.
+    sensor_range_m : float
+    shape : str
+        "sphere" or "cone".
+    cone_height_m : float or None
+    station_count : int
+    lower_bound : float
+        No set of stations on the wall covers it with fewer (LP relaxation
+        over continuous station positions, see Notes of :func:`cover_wall`).
+    gap : float
+        ``station_count / lower_bound - 1`` (0 when both are 0).
+    method : str
+        How the stations were found: "milp" (proven optimal among the
+        candidates), "milp-timeout", "dp", "dp+lns", "greedy".
+    wall : tuple of WallProfile
+        The wall samples used.
+    crs : pyproj.CRS
+        Work CRS of every coordinate.
+    """
+
+    stations_xyz_m: np.ndarray
+    vehicle_xyz_m: np.ndarray
+    station_part: np.ndarray
+    station_s_m: np.ndarray
+    sensor_range_m: float
+    shape: str
+    cone_height_m: float | None
+    station_count: int
+    lower_bound: float
+    gap: float
+    method: str
+    wall: tuple[WallProfile, ...]
+    crs: CRS
+
+    def __post_init__(self) -> None:
+        n = self.station_count
+        for name in ("stations_xyz_m", "vehicle_xyz_m"):
+            if getattr(self, name).shape != (n, 3):
+                msg = f"WallCover.{name} must have shape ({n}, 3), got {getattr(self, name).shape}"
+                raise InputError(msg)
+
+    @property
+    def wall_area_m2(self) -> float:
+        """Total wall area."""
+        return sum(p.area_m2 for p in self.wall)
+
+
+# ---------------------------------------------------------------- the wall
+
+
+def _line_parts(cage_lines: BaseGeometry) -> list[np.ndarray]:
+    if isinstance(cage_lines, LineString | LinearRing):
+        parts = [cage_lines]
+    elif isinstance(cage_lines, MultiLineString):
+        parts = list(cage_lines.geoms)
+    else:
+        msg = f"cage lines must be a (Multi)LineString, got {cage_lines.geom_type}"
+        raise InputError(msg)
+    out = []
+    for part in parts:
+        xy = np.asarray(part.coords, float)[:, :2]
+        keep = np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]
+        if keep.sum() >= 2:
+            out.append(xy[keep])
+    return out
+
+
+def sample_wall(terrain: Terrain, cage_lines: BaseGeometry, *, step_m: float) -> tuple[WallProfile, ...]:
+    """Sample the wall under each part of the cage lines: arc length s and seabed depth D(s).
+
+    Parameters
+    ----------
+    terrain : Terrain
+        Seabed from :meth:`Terrain.depth_at` (bilinear; land 0).
+    cage_lines : shapely LineString, LinearRing or MultiLineString
+        Surface trace of the wall in the terrain's work CRS. A part whose
+        first and last points coincide is a ring.
+    step_m : float
+        Largest arc-length step between nodes.
+
+    Returns
+    -------
+    tuple of WallProfile
+
+    Raises
+    ------
+    InputError
+        If a line leaves the grid or crosses water of unknown depth.
+    """
+    if not step_m > 0:
+        msg = f"wall sampling step_m = {step_m}; must be > 0"
+        raise InputError(msg)
+    inv = ~terrain.transform
+    profiles = []
+    for index, xy in enumerate(_line_parts(cage_lines)):
+        frac = np.column_stack(inv @ (xy[:, 0], xy[:, 1]))
+        s = ck.line_nodes(xy, frac, step_m)
+        seg_s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+        nodes = np.column_stack([np.interp(s, seg_s, xy[:, 0]), np.interp(s, seg_s, xy[:, 1])])
+        d = terrain.depth_at(nodes[:, 0], nodes[:, 1])
+        mids = 0.5 * (nodes[:-1] + nodes[1:])
+        d_mid = terrain.depth_at(mids[:, 0], mids[:, 1])
+        t = ck.parabola_peaks(d[:-1], d_mid, d[1:])
+        new = np.flatnonzero(~np.isnan(t))
+        if new.size:
+            s = np.sort(np.r_[s, s[new] + t[new] * np.diff(s)[new]])
+            nodes = np.column_stack([np.interp(s, seg_s, xy[:, 0]), np.interp(s, seg_s, xy[:, 1])])
+            d = terrain.depth_at(nodes[:, 0], nodes[:, 1])
+            mids = 0.5 * (nodes[:-1] + nodes[1:])
+            d_mid = terrain.depth_at(mids[:, 0], mids[:, 1])
+        bad = np.flatnonzero(np.isnan(np.r_[d, d_mid]))
+        if bad.size:
+            x, y = np.r_[nodes, mids][bad[0]]
+            msg = (
+                f"cage line part {index} passes ({x:.1f}, {y:.1f}), outside {terrain.source} or over "
+                "water of unknown depth; a wall cannot rest there: cut the cage inside the survey"
+            )
+            raise InputError(msg)
+        closed = bool(np.allclose(xy[0], xy[-1]))
+        profiles.append(WallProfile(index, closed, s, nodes, np.maximum(d, 0.0), np.maximum(d_mid, 0.0)))
+    return tuple(profiles)
+
+
+def _normals(line_xy: np.ndarray, closed: bool) -> np.ndarray:
+    """Unit horizontal normals at nodes (left of the direction of travel)."""
+    nxt = np.r_[line_xy[1:], line_xy[1:2] if closed else line_xy[-1:]]
+    prv = np.r_[line_xy[-2:-1] if closed else line_xy[:1], line_xy[:-1]]
+    tan = nxt - prv
+    tan /= np.maximum(np.hypot(*tan.T), 1e-300)[:, None]
+    return np.column_stack([-tan[:, 1], tan[:, 0]])
+
+
+def _vehicle_depths(terrain: Terrain, xy: np.ndarray, normal: np.ndarray, height: float) -> np.ndarray:
+    """Seabed depth on both sides at ``height`` along the normals, shape (n, 2); NaN as 0."""
+    sides = [terrain.depth_at(*(xy + sign * height * normal).T) for sign in (1.0, -1.0)]
+    return np.nan_to_num(np.column_stack(sides), nan=0.0)
+
+
+# ---------------------------------------------------------------- the problem
+
+
+@dataclass(slots=True, eq=False)
+class _Problem:
+    """Everything the solvers share; ``witnesses`` grows as certificates find holes."""
+
+    terrain: Terrain
+    geom: ck.Geom
+    lines: list[ck.PartLine]
+    cells: ck.Cells
+    radius: float
+    height: float | None
+    base: ck.Pts
+    witnesses: list[ck.Pts]
+
+    def depth_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.terrain.depth_at(x, y)
+
+    def samples(self) -> ck.Pts:
+        return ck.Pts.concat([self.base, *self.witnesses])
+
+    def certify(self, st: ck.Pts) -> ck.Pts:
+        return ck.certify(self.geom, self.cells, st, self.radius, self.depth_at)
+
+
+def _build(
+    terrain: Terrain, wall: tuple[WallProfile, ...], shape: str, radius: float, height: float | None
+) -> _Problem:
+    lines = []
+    for i, p in enumerate(wall):
+        vlim = np.full(p.s_m.size, np.inf)
+        if shape == "cone":
+            vlim = _vehicle_depths(terrain, p.xy_m, _normals(p.xy_m, p.closed), float(height)).max(axis=1)
+        lines.append(ck.PartLine(i, p.s_m, p.xy_m, p.depth_m, p.depth_mid_m, vlim, p.closed))
+    geom = ck.Geom(
+        "3d" if shape == "sphere" else "wall",
+        np.array([ln.length for ln in lines]),
+        np.array([ln.closed for ln in lines], bool),
+    )
+    cells = ck.Cells(*(np.concatenate(v) for v in zip(*(_cell_tuple(ln) for ln in lines), strict=True)))
+    prob = _Problem(terrain, geom, lines, cells, radius, height, _EMPTY, [])
+    prob.base = _sample_grid(prob, radius / 5.0)
+    return prob
+
+
+def _cell_tuple(line: ck.PartLine) -> tuple:
+    c = line.cells()
+    return c.part, c.s_a, c.s_b, c.xy_a, c.xy_b, c.d_a, c.d_b
+
+
+_EMPTY = ck.Pts(np.zeros(0, int), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
+
+
+def _window_s(line: ck.PartLine, step: float, lo: float = 0.0, hi: float | None = None) -> np.ndarray:
+    """Arc lengths every ``step`` over [lo, hi] (the whole part by default)."""
+    if hi is None:
+        hi = line.length - (step * 1e-6 if line.closed else 0.0)
+        if line.closed:
+            return np.linspace(0.0, line.length, max(math.ceil(line.length / step), 1), endpoint=False)
+    count = max(math.ceil((hi - lo) / step), 1) + 1
+    return np.linspace(lo, hi, count)
+
+
+def _sample_grid(
+    prob: _Problem, step: float, *, part: int | None = None, lo: float = 0.0, hi: float | None = None
+) -> ck.Pts:
+    """Wall points on columns ``step`` apart, each from the surface to the seabed."""
+    out = []
+    for line in prob.lines if part is None else [prob.lines[part]]:
+        s = _window_s(line, step, lo, hi)
+        _, d, _ = line.at(s)
+        k = np.where(d > 0, np.ceil(d / step).astype(int) + 1, 0)
+        owner, rank = ck._ranges(k)
+        z = d[owner] * rank / np.maximum(k[owner] - 1, 1)
+        out.append(line.pts(s[owner], z))
+    return ck.Pts.concat(out) if out else _EMPTY
+
+
+def _candidate_grid(
+    prob: _Problem,
+    step: float,
+    *,
+    part: int | None = None,
+    lo: float = 0.0,
+    hi: float | None = None,
+    in_water: bool = True,
+) -> ck.Pts:
+    """Station candidates on columns ``step`` apart: a depth grid plus the k-row depths D(2j-1)/2k."""
+    out = []
+    for line in prob.lines if part is None else [prob.lines[part]]:
+        s = _window_s(line, step, lo, hi)
+        _, d, dl = line.at(s)
+        if not in_water:
+            dl = d
+        eps = ck.clearance(dl, prob.radius) if in_water else np.zeros_like(dl)
+        ss, zz = [], []
+        for si, di, li, ei in zip(s, d, dl, eps, strict=True):
+            if li - ei <= ei:
+                continue
+            k = np.arange(1, math.ceil(di / prob.radius) + 2)
+            rows = np.concatenate([(np.arange(kk) + 0.5) * di / kk for kk in k])
+            z = np.unique(np.clip(np.r_[np.arange(ei, li - ei, step), li - ei, rows], ei, li - ei))
+            ss.append(np.full(z.size, si))
+            zz.append(z)
+        if ss:
+            out.append(line.pts(np.concatenate(ss), np.concatenate(zz)))
+    return ck.Pts.concat(out) if out else _EMPTY
+
+
+def _near(pts: ck.Pts, ref: ck.Pts, margin: float) -> np.ndarray:
+    """Mask of points inside the bounding box of ``ref`` grown by ``margin``."""
+    if len(ref) == 0:
+        return np.zeros(len(pts), bool)
+    lo, hi = ref.xy.min(axis=0) - margin, ref.xy.max(axis=0) + margin
+    return np.all((pts.xy >= lo) & (pts.xy <= hi), axis=1)
+
+
+# ---------------------------------------------------------------- solvers
+
+
+def _dp_stations(prob: _Problem) -> ck.Pts:
+    out = []
+    for line in prob.lines:
+        cols, stuck = ck.dp_columns(line, prob.geom.metric, prob.radius * _R_OPT)
+        if not math.isnan(stuck):
+            xy, d, _ = line.at(np.array([stuck]))
+            where = f"({xy[0, 0]:.1f}, {xy[0, 1]:.1f}) (seabed {d[0]:.1f} m)"
+            if prob.height is not None:
+                msg = (
+                    f"cone_height_m = {prob.height} puts the vehicle of every station near {where} on "
+                    "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
+                )
+            else:
+                msg = f"no station fits in the water near {where}; move the cage"
+            raise InputError(msg)
+        for col in cols:
+            out.append(line.pts(np.full(col.depths.size, col.s_c), col.depths))
+    return ck.Pts.concat(out) if out else _EMPTY
+
+
+def _repair(prob: _Problem, st: ck.Pts) -> ck.Pts:
+    """Add a station at every hole the certificate finds until there is none."""
+    for _ in range(200):
+        wit = prob.certify(st)
+        if len(wit) == 0:
+            return st
+        add = []
+        for part in np.unique(wit.part):
+            w = wit.take(np.flatnonzero(wit.part == part))
+            _, _, dl = prob.lines[part].at(w.s)
+            eps = ck.clearance(dl, prob.radius)
+            add.append(prob.lines[part].pts(w.s, np.clip(w.z, eps, np.maximum(dl - eps, eps))))
+        st = ck.Pts.concat([st, *add])
+    msg = "internal error: the wall cover could not be repaired"  # pragma: no cover
+    raise RuntimeError(msg)  # pragma: no cover
+
+
+def _resolve(prob: _Problem, st: ck.Pts, rm: np.ndarray, cand: ck.Pts, limit_s: float) -> ck.Pts | None:
+    """Re-cover what the stations ``rm`` cover with fewer, keeping the others; None if no gain.
+
+    The window's LP relaxation is solved first: if it needs as many stations
+    as the window has, no MILP is tried.
+    """
+    rem = st.take(np.flatnonzero(rm))
+    keep = st.take(np.flatnonzero(~rm))
+    allc = ck.Pts.concat([cand, rem])
+    rad = np.r_[np.full(len(cand), prob.radius * _R_OPT), np.full(len(rem), prob.radius)]
+    near_keep = keep.take(np.flatnonzero(_near(keep, rem, 3 * prob.radius)))
+    for _ in range(6):
+        smp = prob.samples()
+        smp = smp.take(np.flatnonzero(_near(smp, rem, prob.radius)))
+        hit = ck.cover_matrix(prob.geom, smp, rem, prob.radius).getnnz(axis=1) > 0
+        smp = smp.take(np.flatnonzero(hit))
+        done = ck.cover_matrix(prob.geom, smp, near_keep, prob.radius).getnnz(axis=1) > 0
+        a = ck.cover_matrix(prob.geom, smp.take(np.flatnonzero(~done)), allc, rad)
+        lp, _ = ck.lp_cover(a)
+        if math.ceil(lp - 1e-6) >= len(rem):
+            return None
+        res = ck.solve_milp(a, time_limit_s=limit_s)
+        if res is None or res[0].size >= len(rem):
+            return None
+        new = ck.Pts.concat([keep, allc.take(res[0])])
+        wit = prob.certify(new)
+        if len(wit) == 0:
+            return new
+        prob.witnesses.append(wit)
+    return None
+
+
+def _improve_lns(prob: _Problem, st: ck.Pts, deadline: float) -> ck.Pts:
+    """Large-neighbourhood search: re-solve windows of the wall exactly, keep what saves stations."""
+    r = prob.radius
+    width, step = 4.0 * r, 1.5 * r
+    tried: set[bytes] = set()
+    for _ in range(4):
+        gained = False
+        for line in prob.lines:
+            starts = np.arange(0.0, max(line.length - (0 if line.closed else width - step), step), step)
+            for lo in starts:
+                if time.monotonic() > deadline:
+                    return st
+                rel = st.s - lo
+                if line.closed:
+                    rel = np.mod(rel, line.length)
+                rm = (st.part == line.index) & (rel >= 0) & (rel <= width)
+                key = np.round(np.column_stack([st.s[rm], st.z[rm]]), 3).tobytes()
+                if rm.sum() < 2 or key in tried:
+                    continue
+                tried.add(key)
+                cand = _candidate_grid(
+                    prob, r / 6.0, part=line.index, lo=lo - 0.25 * r, hi=lo + width + 0.25 * r
+                )
+                new = _resolve(prob, st, rm, cand, limit_s=min(1.0, deadline - time.monotonic()))
+                if new is not None:
+                    st, gained = new, True
+        if not gained:
+            break
+    return st
+
+
+def _solve_all_milp(prob: _Problem, start: ck.Pts, deadline: float) -> tuple[ck.Pts, str]:
+    """The whole wall as one MILP (certificate holes added as rows until none is left)."""
+    cand = _candidate_grid(prob, prob.radius / 8.0)
+    allc = ck.Pts.concat([cand, start])
+    rad = np.r_[np.full(len(cand), prob.radius * _R_OPT), np.full(len(start), prob.radius)]
+    while time.monotonic() < deadline:
+        a = ck.cover_matrix(prob.geom, prob.samples(), allc, rad)
+        res = ck.solve_milp(a, time_limit_s=deadline - time.monotonic())
+        if res is None:
+            break
+        new = allc.take(res[0])
+        if len(new) > len(start) or (len(new) == len(start) and not res[1]):
+            break
+        wit = prob.certify(new)
+        if len(wit) == 0:
+            return new, "milp" if res[1] else "milp-timeout"
+        prob.witnesses.append(wit)
+    return start, "dp"
+
+
+def _solve_greedy(prob: _Problem) -> ck.Pts:
+    """The paper's baseline: greedy set cover of the samples, holes added as rows."""
+    cand = _candidate_grid(prob, prob.radius / 8.0)
+    a = ck.cover_matrix(prob.geom, prob.base, cand, prob.radius * _R_OPT)
+    chosen = ck.solve_greedy(a)
+    for _ in range(100):
+        st = cand.take(chosen)
+        wit = prob.certify(st)
+        if len(wit) == 0:
+            return st
+        aw = ck.cover_matrix(prob.geom, wit, cand, prob.radius * _R_OPT)
+        aw = aw[np.flatnonzero(aw[:, chosen].getnnz(axis=1) == 0)]
+        extra = ck.solve_greedy(aw)
+        if extra.size == 0:
+            return _repair(prob, st)
+        chosen = np.r_[chosen, extra]
+    return _repair(prob, cand.take(chosen))
+
+
+def _pieces(prob: _Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, np.ndarray]:
+    """Wall pieces carrying the dual weights, and the weight group of each.
+
+    The wall is cut into columns ``step`` wide; a column's rows (thinner at
+    the surface and the seabed) are groups, each spread evenly over
+    ``spread`` vertical sub-pieces across the column, every sub-piece
+    splitting its own depth. Spreading keeps the load of a station nearly
+    continuous in its position, which keeps the bound tight.
+    """
+    out, za, zb, group, meta = [], [], [], [], []
+    g = 0
+    for line in prob.lines:
+        n = max(math.ceil(line.length / step), 1)
+        width = line.length / n
+        centre = (np.arange(n) + (0.0 if line.closed else 0.5)) * width
+        sub = centre[:, None] + ((np.arange(spread) + 0.5) / spread - 0.5)[None, :] * width
+        _, d, _ = line.at(sub.ravel())
+        d = d.reshape(sub.shape)
+        for k in range(n):
+            dk = float(d[k].max())
+            if dk <= 0:
+                continue
+            rows = max(math.ceil(dk / step), 1)
+            frac = np.unique(np.r_[0.0, 0.125 / rows, np.linspace(0.0, 1.0, rows + 1), 1 - 0.125 / rows, 1.0])
+            z = d[k][:, None] * frac[None, :]
+            ok = d[k] > 0
+            m = frac.size - 1
+            out.append(line.pts(np.repeat(sub[k][ok], m), z[ok, :-1].ravel()))
+            za.append(z[ok, :-1].ravel())
+            zb.append(z[ok, 1:].ravel())
+            group.append(np.tile(g + np.arange(m), int(ok.sum())))
+            meta.append(
+                np.column_stack([np.full(m, line.index), np.full(m, k), 0.5 * (frac[:-1] + frac[1:])])
+            )
+            g += m
+    if not out:
+        return ck.Pieces(_EMPTY, np.zeros(0), np.zeros(0)), np.zeros(0, int), np.zeros((0, 3))
+    pieces = ck.Pieces(ck.Pts.concat(out), np.concatenate(za), np.concatenate(zb))
+    return pieces, np.concatenate(group), np.concatenate(meta)
+
+
+def _diffusion(prob: _Problem, meta: np.ndarray) -> sparse.csr_matrix:
+    """Mass-preserving smoothing of group weights: half to the matching rows of the two neighbour columns.
+
+    ``meta`` rows are (part, column, mid depth fraction) per group; a row is
+    matched to the row of the next column whose mid fraction is nearest.
+    """
+    n = meta.shape[0]
+    src, dst = [], []
+    for line in prob.lines:
+        on = np.flatnonzero(meta[:, 0] == line.index)
+        cols = np.unique(meta[on, 1]).astype(int)
+        by_col = {c: on[meta[on, 1] == c] for c in cols}
+        for i, c in enumerate(cols):
+            nxt = cols[(i + 1) % cols.size] if line.closed or i + 1 < cols.size else None
+            if nxt is None or nxt == c:
+                continue
+            a, b = by_col[c], by_col[nxt]
+            fa, fb = meta[a, 2], meta[b, 2]
+            j = np.clip(np.searchsorted(fb, fa), 1, fb.size - 1) if fb.size > 1 else np.zeros(fa.size, int)
+            if fb.size > 1:
+                j = np.where(np.abs(fb[j - 1] - fa) <= np.abs(fb[j] - fa), j - 1, j)
+            src += [a, b[j]]
+            dst += [b[j], a]
+    if not src:
+        return sparse.identity(n, format="csr")
+    s_i, d_i = np.concatenate(src), np.concatenate(dst)
+    move = sparse.csr_matrix((np.full(s_i.size, 1.0), (d_i, s_i)), shape=(n, n))
+    out_deg = np.asarray(move.sum(axis=0)).ravel()
+    keep = sparse.diags(1.0 - 0.5 * (out_deg > 0))
+    scale = sparse.diags(np.where(out_deg > 0, 0.5 / np.maximum(out_deg, 1), 0.0))
+    return (keep + move @ scale).tocsr()
+
+
+def _hats(prob: _Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> list[tuple]:
+    """Overlapping windows: (part, centre, half-width, weight of each point), weights summing to 1.
+
+    A part up to ``spacing`` long is one window; a longer one gets hat
+    functions of arc length (linear interpolation's basis) about ``spacing``
+    apart, so a ball sees only a slow change of weight.
+    """
+    out = []
+    for line in prob.lines:
+        on = part == line.index
+        if line.length <= spacing:
+            out.append((line.index, 0.5 * line.length, line.length, on * 1.0))
+            continue
+        n = max(round(line.length / spacing), 2)
+        h = line.length / n
+        for c in np.arange(n if line.closed else n + 1) * h:
+            dist = np.abs(s - c)
+            if line.closed:
+                dist = np.minimum(dist, line.length - dist)
+            out.append((line.index, c, h, np.where(on, np.clip(1.0 - dist / h, 0.0, 1.0), 0.0)))
+    return out
+
+
+def _lower_bound(prob: _Problem, deadline: float, *, step_frac: float = 1 / 3, spread: int = 4) -> float:
+    """Weak duality: weights on wall pieces over the most weight one station can cover.
+
+    The covering LP (wall piece groups x candidate stations) is solved in
+    overlapping windows along the line; their dual weights are blended with
+    hat functions. Any weights give a valid bound once divided by the
+    largest load one station can take (:func:`_cover_kernels.max_load`);
+    the heaviest stations it finds are added to the windows' LPs and the
+    windows solved again while time allows.
+    """
+    r = prob.radius
+    pieces, group, meta = _pieces(prob, r * step_frac, spread=spread)
+    if len(pieces) == 0:
+        return 0.0
+    n_g = int(group.max()) + 1
+    share = np.bincount(group, minlength=n_g).astype(float)
+    g_part = np.zeros(n_g, int)
+    g_part[group] = pieces.at.part
+    g_s = np.zeros(n_g)
+    np.maximum.at(g_s, group, pieces.at.s)
+    agg = sparse.csr_matrix((1.0 / share[group], (group, np.arange(group.size))), shape=(n_g, group.size))
+    cells = ck.coarse_cells(prob.cells, r / 4.0)
+    wins = []
+    for part, c, h, phi in _hats(prob, g_part, g_s, 16.0 * r):
+        rows = np.flatnonzero(phi > 0)
+        lo, hi = c - h - r, c + h + r
+        cand = _candidate_grid(prob, r * step_frac, part=part, lo=lo, hi=hi, in_water=False)
+        wins.append([rows, phi[rows], agg[rows] @ ck.piece_matrix(prob.geom, pieces, cand, r)])
+    smooth = _diffusion(prob, meta)
+    best = 0.0
+    for _ in range(8):
+        y = np.zeros(n_g)
+        for rows, phi, a in wins:
+            y[rows] += phi * ck.lp_cover(a)[1]
+        variants = [y]
+        for _ in range(3):
+            variants.insert(0, smooth @ smooth @ smooth @ smooth @ variants[0])
+        heavy = None
+        for cand_y in variants:
+            ub, found = ck.max_load(prob.geom, cells, pieces, cand_y[group] / share[group], r, prob.depth_at)
+            if ub > 0:
+                best = max(best, float(cand_y.sum()) / ub)
+            heavy = found if heavy is None else heavy
+            if time.monotonic() > deadline:
+                break
+        if ub <= 1.0 + 4e-3 or len(heavy) == 0 or time.monotonic() > deadline:
+            break
+        extra = (agg @ ck.piece_matrix(prob.geom, pieces, heavy, r)).tocsc()
+        for win in wins:
+            sub = extra[win[0]]
+            win[2] = sparse.hstack([win[2], sub[:, np.flatnonzero(sub.getnnz(axis=0))]]).tocsr()
+    return best
+
+
+# ---------------------------------------------------------------- public entry
+
+
+def _place_vehicles(prob: _Problem, st: ck.Pts) -> np.ndarray:
+    """Vehicle positions: the station (sphere) or ``height`` off the wall on a side in water (cone)."""
+    xyz = np.column_stack([st.xy, st.z])
+    if prob.height is None or len(st) == 0:
+        return xyz.copy()
+    normal = np.zeros((len(st), 2))
+    for line in prob.lines:
+        sel = np.flatnonzero(st.part == line.index)
+        _, k, _ = line._cell(st.s[sel])
+        tan = line.xy[k + 1] - line.xy[k]
+        tan /= np.hypot(*tan.T)[:, None]
+        normal[sel] = np.column_stack([-tan[:, 1], tan[:, 0]])
+    dv = _vehicle_depths(prob.terrain, st.xy, normal, prob.height)
+    ok = dv > st.z[:, None]
+    side = np.where(ok[:, 0] & (~ok[:, 1] | (dv[:, 0] >= dv[:, 1])), 0, 1)
+    bad = np.flatnonzero(~ok.any(axis=1))
+    if bad.size:
+        i = bad[0]
+        msg = (
+            f"cone_height_m = {prob.height} puts the vehicle of station ({st.xy[i, 0]:.1f}, "
+            f"{st.xy[i, 1]:.1f}, depth {st.z[i]:.1f} m) on land or into the seabed on both sides of "
+            f"the wall (seabed {dv[i, 0]:.1f} m and {dv[i, 1]:.1f} m there); use a smaller cone_height_m"
+        )
+        raise InputError(msg)
+    sign = np.where(side == 0, 1.0, -1.0)
+    return np.column_stack([st.xy + (sign * prob.height)[:, None] * normal, st.z])
+
+
+def _check_args(
+    shape: str, range_m: float, cone_height_m: float | None, max_stations: int | None, method: str
+) -> None:
+    if shape not in SHAPES:
+        msg = f"sensor shape = {shape!r} is not allowed; use one of {', '.join(SHAPES)}"
+        raise InputError(msg)
+    if method not in METHODS:
+        msg = f"cover method = {method!r} is not allowed; use one of {', '.join(METHODS)}"
+        raise InputError(msg)
+    if not (isinstance(range_m, int | float) and math.isfinite(range_m) and range_m > 0):
+        msg = f"sensor range_m = {range_m!r}; must be a positive number of metres"
+        raise InputError(msg)
+    if shape == "cone" and not (
+        isinstance(cone_height_m, int | float) and math.isfinite(cone_height_m) and cone_height_m > 0
+    ):
+        msg = f"sensor cone_height_m = {cone_height_m!r}; a cone needs a positive height in metres"
+        raise InputError(msg)
+    if max_stations is not None and not (isinstance(max_stations, int) and max_stations >= 0):
+        msg = f"max_stations = {max_stations!r}; must be a whole number >= 0"
+        raise InputError(msg)
+
+
+def cover_wall(
+    terrain: Terrain,
+    cage_lines: BaseGeometry,
+    *,
+    shape: str = "sphere",
+    range_m: float,
+    cone_height_m: float | None = None,
+    max_stations: int | None = None,
+    method: str = "auto",
+    time_limit_s: float = 4.0,
+) -> WallCover:
+    """Place sensor stations so that every point of the cage wall is within range.
+
+    Parameters
+    ----------
+    terrain : Terrain
+        The seabed (work CRS, metres).
+    cage_lines : shapely (Multi)LineString
+        Surface trace of the containing wall in the work CRS.
+    shape : {"sphere", "cone"}
+        Sensor model. A sphere covers the wall points within ``range_m`` (3-D
+        distance) of the station. A cone looks at a disc of radius ``range_m``
+        on the wall from ``cone_height_m`` off it; on a bent wall only the
+        points within ``range_m`` *along the wall* are claimed (the flat disc
+        rolled onto the wall: conservative, as the 3-D distance is never longer).
+    range_m : float
+        Sensor range r, metres (> 0).
+    cone_height_m : float, optional
+        Cone only: how far the vehicle stands off the wall, metres.
+    max_stations : int, optional
+        Fleet size; more stations needed raises :class:`InfeasibleError`.
+    method : {"auto", "milp", "dp", "greedy"}
+        "dp": columns of stations by dynamic programming, then exact
+        re-solving of windows (LNS); "milp": one exact MILP over a candidate
+        grid (HiGHS, ``time_limit_s``); "auto": "milp" for small walls, else
+        "dp"; "greedy": the textbook greedy set cover (a baseline).
+    time_limit_s : float
+        Time budget beyond the DP, seconds: up to 60 % for the MILP or the
+        local search, up to 40 % for improving the lower bound.
+
+    Returns
+    -------
+    WallCover
+
+    Raises
+    ------
+    InputError
+        Bad range, shape, height or lines; a cone whose vehicle would sit on
+        land or in the seabed.
+    InfeasibleError
+        The cover needs more stations than ``max_stations``.
+
+    Notes
+    -----
+    Every station is proven to leave no hole (module docstring). The lower
+    bound is weak duality: any weights y >= 0 on wall points give
+    ``sum(y) / max load <= n`` for every cover with n stations, where the
+    max load (the most weight one station anywhere on the wall covers) is
+    bounded by branch and bound; the weights are LP duals over a candidate
+    grid, improved by adding the heaviest stations found as columns.
+    """
+    _check_args(shape, range_m, cone_height_m, max_stations, method)
+    if not (isinstance(time_limit_s, int | float) and time_limit_s >= 0):
+        msg = f"time_limit_s = {time_limit_s!r}; must be a number of seconds >= 0"
+        raise InputError(msg)
+    started = time.monotonic()
+    r = float(range_m)
+    step = min(r / 16.0, terrain.cell_size_m / 2.0)
+    wall = sample_wall(terrain, cage_lines, step_m=step)
+    prob = _build(terrain, wall, shape, r, cone_height_m if shape == "cone" else None)
+    search_end = started + 0.6 * time_limit_s
+    if method == "greedy":
+        st, used = _solve_greedy(prob), "greedy"
+    else:
+        st = _repair(prob, _dp_stations(prob))
+        used = "dp"
+        if method == "milp" or (method == "auto" and len(st) <= _MILP_MAX_STATIONS):
+            st, used = _solve_all_milp(prob, st, search_end)
+        if used == "dp" and method != "milp" and time.monotonic() < search_end:
+            n0 = len(st)
+            st = _improve_lns(prob, st, search_end)
+            used = "dp+lns" if len(st) < n0 else "dp"
+    bound = _lower_bound(prob, time.monotonic() + 0.4 * time_limit_s) if len(st) else 0.0
+    count = len(st)
+    if max_stations is not None and count > max_stations:
+        msg = (
+            f"the wall needs {count} stations (no cover has fewer than {math.ceil(bound - 1e-6)}, "
+            f"lower bound {bound:.1f}); the fleet has {max_stations}: add vehicles, use a longer "
+            "sensor range or a shorter cage"
+        )
+        raise InfeasibleError(msg)
+    vehicles = _place_vehicles(prob, st)
+    gap = count / bound - 1.0 if bound > 0 else 0.0
+    logger.info(
+        "cover: %d stations (%s) on %.0f m of wall, %.0f m2; lower bound %.1f, gap %.1f%%, %.1f s",
+        count,
+        used,
+        sum(p.length_m for p in wall),
+        sum(p.area_m2 for p in wall),
+        bound,
+        100 * gap,
+        time.monotonic() - started,
+    )
+    return WallCover(
+        stations_xyz_m=np.column_stack([st.xy, st.z]),
+        vehicle_xyz_m=vehicles,
+        station_part=st.part.astype(int),
+        station_s_m=st.s.copy(),
+        sensor_range_m=r,
+        shape=shape,
+        cone_height_m=cone_height_m if shape == "cone" else None,
+        station_count=count,
+        lower_bound=bound,
+        gap=gap,
+        method=used,
+        wall=wall,
+        crs=terrain.crs,
+    )
