@@ -76,6 +76,7 @@ __all__ = [
     "qgc_plan",
     "qgc_plan_name",
     "route_xyz_m",
+    "vehicle_route",
     "write_atomic",
     "write_geojson",
     "write_gpx",
@@ -191,6 +192,43 @@ def _auv_ids(plan: Plan) -> list[int]:
     return ids
 
 
+def _fleet_ids(plan: Plan) -> list[int]:
+    """Every vehicle with a station in any phase of the plan."""
+    for phase in plan.phases:
+        _auv_ids(phase)  # one station per vehicle and phase
+    return sorted({s.auv_id for phase in plan.phases for s in phase.stations})
+
+
+def vehicle_route(plan: Plan, auv_id: int, *, tolerance_m: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
+    """One vehicle's waypoints through every phase, and which of them are holds.
+
+    Each phase in which the vehicle has a station adds its leg
+    (:func:`route_xyz_m`); a later leg starts where the previous one held,
+    so its first vertex is not repeated.
+
+    Returns
+    -------
+    route : ndarray, shape (n, 3)
+        (x_m, y_m, depth_m) in the work CRS.
+    holds : ndarray of bool, shape (n,)
+        True at the station ending each leg.
+    """
+    legs = [
+        route_xyz_m(phase, auv_id, tolerance_m=tolerance_m)
+        for phase in plan.phases
+        if any(s.auv_id == auv_id for s in phase.stations)
+    ]
+    if not legs:
+        msg = f"vehicle {auv_id} has no station in the plan; use one of {_fleet_ids(plan)}"
+        raise InputError(msg)
+    points, holds = [legs[0]], [np.arange(len(legs[0])) == len(legs[0]) - 1]
+    for leg in legs[1:]:
+        rest = leg[1:] if len(leg) > 1 else leg
+        points.append(rest)
+        holds.append(np.arange(len(rest)) == len(rest) - 1)
+    return np.vstack(points), np.concatenate(holds)
+
+
 def _rdp_keep(points: np.ndarray, tolerance_m: float) -> np.ndarray:
     """Boolean mask of the vertices Ramer-Douglas-Peucker keeps, in 3-D."""
     keep = np.zeros(len(points), dtype=bool)
@@ -273,6 +311,7 @@ def _geometry_dict(tf: Transformer, geom: BaseGeometry | None) -> dict | None:
 
 def _station_features(tf: Transformer, plan: Plan) -> list[dict]:
     features = []
+    shape = "sphere" if plan.cage_type == "capturing" else plan.summary.get("sensor_shape", "sphere")
     for s in sorted(plan.stations, key=lambda s: s.auv_id):
         what = f"station of vehicle {s.auv_id}"
         props = {
@@ -282,7 +321,12 @@ def _station_features(tf: Transformer, plan: Plan) -> list[dict]:
             "sensor_range_m": float(s.sensor_range_m),
             "eta_s": None if s.eta_s is None else round(float(s.eta_s), 1),
             "cage_type": s.cage_type,
+            "sensor_shape": shape,
         }
+        if shape == "cone" and s.vehicle_xyz_m is not None:
+            vx, vy, vd = s.vehicle_xyz_m
+            props["vehicle"] = _position(tf, vx, vy, vd, f"vehicle {s.auv_id} position")
+            props["cone_height_m"] = round(math.dist((s.x_m, s.y_m, s.depth_m), (vx, vy, vd)), 2)
         point = {"type": "Point", "coordinates": _position(tf, s.x_m, s.y_m, s.depth_m, what)}
         features.append(_feature(point, props))
     return features
@@ -328,6 +372,32 @@ def _bbox(features: Iterable[dict]) -> list[float] | None:
     return [min(lons), min(lats), min(zs), max(lons), max(lats), max(zs)]
 
 
+def _phase_features(tf: Transformer, phase: Plan) -> list[dict]:
+    """Contaminated area, cage, stations and transits of one phase."""
+    features = [
+        _feature(
+            _geometry_dict(tf, phase.contaminated_area),
+            {
+                "kind": "contaminated_area",
+                "at_time": _iso_z(phase.contaminated_at_time),
+                "entity_speed_m_s": float(phase.entity_speed_m_s),
+            },
+        ),
+        _feature(
+            _geometry_dict(tf, phase.cage_lines),
+            {
+                "kind": "cage",
+                "cage_type": phase.cage_type,
+                "wall_area_m2": round(float(phase.wall_area_m2), 1),
+                "length_m": round(float(phase.cage_length_m), 1),
+            },
+        ),
+    ]
+    features.extend(_station_features(tf, phase))
+    features.extend(_transit_features(tf, phase))
+    return features
+
+
 def plan_feature_collection(plan: Plan) -> dict[str, Any]:
     """The plan as an RFC 7946 FeatureCollection (a JSON-ready dict).
 
@@ -345,7 +415,9 @@ def plan_feature_collection(plan: Plan) -> dict[str, Any]:
     depths to 1 cm. Exterior rings are counter-clockwise and holes clockwise
     (RFC 7946 section 3.1.6). The top-level ``bbox`` is 3-D; surface
     geometries (area, cage) count at z = 0. Features whose geometry is empty
-    keep their properties with ``"geometry": null``.
+    keep their properties with ``"geometry": null``. A plan with earlier
+    phases (a containing cage before a capturing one) writes the area, cage,
+    stations and transits of every phase, each tagged by its ``cage_type``.
     """
     tf = _transformer(plan)
     features = []
@@ -359,29 +431,8 @@ def plan_feature_collection(plan: Plan) -> dict[str, Any]:
             "depth_m": _depth(s.depth_m, what),
         }
         features.append(_feature(point, props))
-    features.append(
-        _feature(
-            _geometry_dict(tf, plan.contaminated_area),
-            {
-                "kind": "contaminated_area",
-                "at_time": _iso_z(plan.contaminated_at_time),
-                "entity_speed_m_s": float(plan.entity_speed_m_s),
-            },
-        )
-    )
-    features.append(
-        _feature(
-            _geometry_dict(tf, plan.cage_lines),
-            {
-                "kind": "cage",
-                "cage_type": plan.cage_type,
-                "wall_area_m2": round(float(plan.wall_area_m2), 1),
-                "length_m": round(float(plan.cage_length_m), 1),
-            },
-        )
-    )
-    features.extend(_station_features(tf, plan))
-    features.extend(_transit_features(tf, plan))
+    for phase in plan.phases:
+        features.extend(_phase_features(tf, phase))
     collection: dict[str, Any] = {"type": "FeatureCollection"}
     bbox = _bbox(features)
     if bbox is not None:
@@ -580,8 +631,8 @@ def qgc_plan(
     if not acceptance_radius_m > 0:
         msg = f"QGC acceptance_radius_m {acceptance_radius_m}; must be > 0"
         raise InputError(msg)
-    route = route_xyz_m(plan, auv_id, tolerance_m=tolerance_m)
-    transit = _transit_of(plan, auv_id)
+    route, holds = vehicle_route(plan, auv_id, tolerance_m=tolerance_m)
+    transit = next((t for p in plan.phases if (t := _transit_of(p, auv_id)) is not None), None)
     tf = _transformer(plan)
     lon, lat = _lonlat(tf, route[:, 0], route[:, 1])
     if home is None:
@@ -590,12 +641,13 @@ def qgc_plan(
             raise InputError(msg)
         home = (float(lon[0]), float(lat[0]))
         if len(route) > 1:  # the start is home, not a waypoint
-            route, lon, lat = route[1:], lon[1:], lat[1:]
+            route, holds, lon, lat = route[1:], holds[1:], lon[1:], lat[1:]
     items = []
     for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
-        last = i == len(route) - 1
         depth = _depth(d, f"route of vehicle {auv_id}")
-        items.append(_qgc_item(i + 1, float(y), float(x), depth, hold_s if last else 0, acceptance_radius_m))
+        items.append(
+            _qgc_item(i + 1, float(y), float(x), depth, hold_s if holds[i] else 0, acceptance_radius_m)
+        )
     speed = _qgc_speed_m_s(transit)
     return {
         "fileType": "Plan",
@@ -675,7 +727,7 @@ def write_qgc_plans(
             acceptance_radius_m=acceptance_radius_m,
             tolerance_m=tolerance_m,
         )
-        for k in _auv_ids(plan)
+        for k in _fleet_ids(plan)
     ]
 
 
@@ -701,8 +753,8 @@ def gpx_tree(plan: Plan, *, created: datetime | None = None, tolerance_m: float 
     etree.SubElement(meta, f"{{{GPX_NS}}}time").text = _iso_z(stamp)
     bounds = etree.SubElement(meta, f"{{{GPX_NS}}}bounds")
     all_lon, all_lat = [], []
-    for k in _auv_ids(plan):
-        route = route_xyz_m(plan, k, tolerance_m=tolerance_m)
+    for k in _fleet_ids(plan):
+        route, holds = vehicle_route(plan, k, tolerance_m=tolerance_m)
         lon, lat = _lonlat(tf, route[:, 0], route[:, 1])
         rte = etree.SubElement(gpx, f"{{{GPX_NS}}}rte")
         etree.SubElement(rte, f"{{{GPX_NS}}}name").text = f"auv{k}"
@@ -711,8 +763,7 @@ def gpx_tree(plan: Plan, *, created: datetime | None = None, tolerance_m: float 
             depth = _depth(d, f"route of vehicle {k}")
             pt = etree.SubElement(rte, f"{{{GPX_NS}}}rtept", lat=f"{y:.6f}", lon=f"{x:.6f}")
             etree.SubElement(pt, f"{{{GPX_NS}}}ele").text = f"{-depth or 0.0:.2f}"
-            last = i == len(route) - 1
-            etree.SubElement(pt, f"{{{GPX_NS}}}name").text = f"auv{k}-{'station' if last else i}"
+            etree.SubElement(pt, f"{{{GPX_NS}}}name").text = f"auv{k}-{'station' if holds[i] else i}"
             etree.SubElement(pt, f"{{{GPX_NS}}}desc").text = f"depth {depth:.2f} m"
         all_lon.extend(lon)
         all_lat.extend(lat)

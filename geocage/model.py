@@ -128,6 +128,10 @@ class Plan:
         Set for a capturing cage.
     summary : dict
         The figures of ``summary.json`` (CONTRACT.md), JSON-ready.
+    earlier : tuple of Plan
+        Phases that came before this one (the containing cage a capturing
+        plan replaces): exported beside it, and each vehicle's route visits
+        its stations phase by phase.
     """
 
     crs: CRS
@@ -143,6 +147,12 @@ class Plan:
     transits: tuple[Transit, ...] = ()
     sphere: Sphere | None = None
     summary: dict[str, Any] = field(default_factory=dict)
+    earlier: tuple[Plan, ...] = ()
+
+    @property
+    def phases(self) -> tuple[Plan, ...]:
+        """Every phase in order: the earlier ones, then this plan."""
+        return (*self.earlier, self)
 
     def __post_init__(self) -> None:
         if self.cage_type not in CAGE_TYPES:

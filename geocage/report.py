@@ -464,6 +464,7 @@ def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | Non
     lies within that range of the line.
     """
     spacing = spacing_m or terrain.cell_size_m / 2
+    plan = next((p for p in plan.phases if p.cage_type == "containing"), plan)  # the wall, if any
     fig = MplFigure(figsize=(9.5, 3.4), layout="constrained")
     ax = fig.add_subplot()
     parts, offsets, offset = _profile_parts(plan), [], 0.0

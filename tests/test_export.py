@@ -37,9 +37,11 @@ PROPERTIES = {
     "sighting": {"kind", "time", "index", "depth_m"},
     "contaminated_area": {"kind", "at_time", "entity_speed_m_s"},
     "cage": {"kind", "cage_type", "wall_area_m2", "length_m"},
-    "station": {"kind", "auv_id", "depth_m", "sensor_range_m", "eta_s", "cage_type"},
+    "station": {"kind", "auv_id", "depth_m", "sensor_range_m", "eta_s", "cage_type", "sensor_shape"},
     "transit": {"kind", "auv_id", "length_m", "eta_s"},
 }
+# what a cone-sensor station adds: where the vehicle holds, off the wall
+CONE_PROPERTIES = {"vehicle", "cone_height_m"}
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +107,9 @@ def test_geojson_has_no_crs_member_and_contract_properties(plan, tmp_path):
     assert kinds.count("cage") == kinds.count("contaminated_area") == 1
     for f in fc["features"]:
         assert "crs" not in f
-        assert set(f["properties"]) == PROPERTIES[f["properties"]["kind"]]
+        props = set(f["properties"])
+        extra = CONE_PROPERTIES if f["properties"].get("sensor_shape") == "cone" else set()
+        assert props == PROPERTIES[f["properties"]["kind"]] | extra
     cage = next(f for f in fc["features"] if f["properties"]["kind"] == "cage")
     assert cage["properties"]["cage_type"] == plan.cage_type
     assert cage["properties"]["length_m"] == pytest.approx(plan.cage_length_m, abs=0.05)
