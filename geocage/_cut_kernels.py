@@ -37,9 +37,12 @@ import importlib.util
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
 _CHUNK = 4_000_000
+LINE_SMOOTHING_CELLS = 1.0  # Gaussian sigma of the cage-line field
+LINE_CLAMP = 0.05  # inside cells >= 0.5 + clamp, outside <= 0.5 - clamp
 # Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
 # stores two arcs per edge, each with a reverse arc, and keeps its input arrays.
 ORTOOLS_BYTES_PER_EDGE = 130
@@ -247,3 +250,25 @@ def _solve_scipy(problem: Reduced) -> tuple[np.ndarray, float, float]:
     side = np.zeros(size, dtype=bool)
     side[reached] = True
     return side[: problem.m], result.flow_value / scale, scale
+
+
+def line_field(land: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """Smoothed inside indicator whose 0.5 contour follows the cut (see the module notes)."""
+    wet = ~land
+    d_in = ndimage.distance_transform_edt(~(inside & wet))
+    d_out = ndimage.distance_transform_edt(~(~inside & wet))
+    side = np.where(wet, inside, d_in < d_out)  # land joins the side of its nearest water
+    sharp = side.astype(float)
+    smooth = ndimage.gaussian_filter(sharp, LINE_SMOOTHING_CELLS, mode="nearest")
+    smooth = np.where(side, np.maximum(smooth, 0.5 + LINE_CLAMP), np.minimum(smooth, 0.5 - LINE_CLAMP))
+    # Features one cell thin would vanish under the blur: keep them sharp. The thickness of a
+    # cell's side is the largest distance to the other side within its 3 x 3 neighbourhood.
+    depth_in = np.where(side, ndimage.distance_transform_edt(side), 0.0)
+    depth_out = np.where(side, 0.0, ndimage.distance_transform_edt(~side))
+    thickness = np.where(
+        side, ndimage.grey_dilation(depth_in, size=3), ndimage.grey_dilation(depth_out, size=3)
+    )
+    weight = np.clip(thickness - 1.0, 0.0, 1.0)
+    field = weight * smooth + (1.0 - weight) * sharp
+    # Land as far from water inside as outside: just above 0.5, so the line crosses it there.
+    return np.where(land & (d_in == d_out), 0.5 + LINE_CLAMP / 5, field)

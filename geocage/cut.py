@@ -9,36 +9,66 @@ cut is the cage. Its source side is ``Cage.inside``.
 
 Max-flow back end
 -----------------
-Measured on the same graphs (bench/bench_cut.py, 2 shared cores): OR-tools'
-push-relabel ``SimpleMaxFlow`` is the fastest exact solver here: 3–6× faster
-than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood (BK's worst case:
-one source blob in the middle, sinks on a distant frame, long augmenting
-paths), on par with it for the 4-neighbourhood, and 10–50× faster than
-``scipy.sparse.csgraph.maximum_flow`` (Dinic). ``backend="auto"`` takes
-OR-tools, else PyMaxflow, else scipy. OR-tools and scipy need integer
-capacities: they are scaled so the source capacity is 2**50 (2**28 for
-scipy's int32) and rounded; the returned cut then costs at most
-``(|K*| + |K_opt|) / (2 s)`` more than the true minimum, which
-:func:`min_cut` states as ``rounding_bound_m2`` (below 1e-6 of the wall with
-OR-tools). ``cut_value_m2`` is always the float sum of the capacities of the
-returned cut edges.
+Measured on the same graphs (bench/bench_cut.py, CPU seconds, 2 shared
+cores; synthetic seabed with islands, contaminated disc in the middle, frame
+as sink):
+
+============  =====  =========  ========  =========  =========
+grid          nbhd   edges      OR-tools  PyMaxflow  scipy
+============  =====  =========  ========  =========  =========
+1000 x 1000   16     7.7 M      5.5 s     21.8 s     ~80 s
+1000 x 1000   4      1.9 M      2.4 s     2.1 s      ~200 s
+2000 x 2000   16     31 M       27 s      110 s      -
+Kattegat      16     2.2 M      1.0 s     2.8–5.7 s  8–14 s
+============  =====  =========  ========  =========  =========
+
+OR-tools' push-relabel ``SimpleMaxFlow`` is the fastest exact solver here:
+3–4× faster than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood
+(BK's worst case: one source blob in the middle, sinks on a distant frame,
+long augmenting paths), within 1.3× of it with the 4-neighbourhood, and
+10–80× faster than ``scipy.sparse.csgraph.maximum_flow`` (Dinic). But it
+needs about 130 bytes per edge (two arcs per undirected edge, each with a
+reverse arc, plus its input copy): 4.0 GB at 2000 x 2000 with the
+16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"`` takes
+OR-tools while its estimate stays under 3 GB, else PyMaxflow (a 2000 x 2000
+default cage: 3.0 GB peak, 110 s), else scipy. A hand-written kernel was not
+needed.
+
+OR-tools and scipy need integer capacities: they are scaled so the source
+capacity is 2**50 (2**28 for scipy's int32) and rounded; the returned cut then
+costs at most ``(|K*| + |K_opt|) / (2 s)`` more than the true minimum, which
+:func:`min_cut` states as ``rounding_bound_m2`` (3.6e-4 m², 1e-9 of the wall,
+with OR-tools on Kattegat; a loose 0.6 % worst case with scipy).
+``cut_value_m2`` is always the float sum of the capacities of the returned cut
+edges. When several cuts tie, OR-tools and scipy return the smallest source
+side, PyMaxflow may return a larger one of the same value.
 
 Problem reduction (exact): land carries no edges; cells of water bodies that
-hold no source are dropped; sources and sinks are merged into two terminals.
-No radius bound is used: a wall on land costs nothing, so the optimal cage
-may use an island far away.
+hold no source are dropped; sources and sinks are merged into two terminals;
+the edges are streamed into the solver one family at a time and never held
+twice. No radius bound is used: a wall on land costs nothing, so the optimal
+cage may rest on an island far away, and no cheap exact bound on where the
+wall can be was found (a restricted solve plus a certificate costs a second
+full max flow).
 
 Cage lines
 ----------
 The cut is a set of graph edges; users need a line. The inside indicator is
 smoothed with a Gaussian of one cell and contoured at 0.5 between cell
-centres; before contouring, every non-land cell is clamped to its side of the
-cut (≥ 0.55 inside, ≤ 0.45 outside), so the line separates exactly the cells
-the cut separates, and land cells are pushed to the side of their nearest
-water (a tie sits at 0.5), so the line crosses land where the cut does. The
-parts over land and outside the frame are dropped. ``length_m`` and
-``wall_area_m2`` are measured on these output lines (``∫ depth ds`` with the
-bilinear seabed of :meth:`Terrain.depth_at`), not on the graph.
+centres (contourpy, matplotlib's contouring). Before contouring, every
+non-land cell is clamped to its side of the cut (≥ 0.55 inside, ≤ 0.45
+outside), so the line separates exactly the cell centres the cut separates;
+land cells join the side of their nearest water (a tie sits just above 0.5),
+so the line crosses land where the cut does; and where a side is only one
+cell thick the blur is faded out (it would pull the line onto the cell
+centre), so a one-cell feature keeps a wall of about its size. The parts over
+land (the cell squares of ``terrain.land``) and outside the frame are dropped;
+what is left ends on land. ``length_m`` and ``wall_area_m2`` are measured on
+these output lines (``∫ depth ds`` with the bilinear seabed of
+:meth:`Terrain.depth_at`), not on the graph: a disc of radius 15 cells on a
+flat seabed gives a wall 1.9 % over 2πrD with the default 16-neighbourhood
+(cut value 1.0 %), 0.9 % with 8 (cut 0.7 %), and 0.9 % with 4 whose cut value
+is 27 % over (4/π, the L1 length).
 """
 
 from __future__ import annotations
@@ -60,6 +90,7 @@ from geocage._cut_kernels import (
     Reducer,
     available_backend,
     inner_edge_count,
+    line_field,
     reduce_problem,
     solve_reduced,
 )
@@ -72,8 +103,6 @@ __all__ = ["Cage", "GraphCut", "measure_wall", "min_cut", "solve_cage", "trace_c
 logger = logging.getLogger(__name__)
 
 DEFAULT_NEIGHBOURHOOD = 16
-_CLAMP = 0.05
-_SMOOTHING_CELLS = 1.0
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -387,29 +416,6 @@ def _closed_basin(terrain: Terrain, basins: np.ndarray, neighbourhood: int) -> C
     )
 
 
-def _line_field(terrain: Terrain, inside: np.ndarray) -> np.ndarray:
-    """Smoothed inside indicator whose 0.5 contour follows the cut (see the module notes)."""
-    land = terrain.land
-    wet = ~land
-    d_in = ndimage.distance_transform_edt(~(inside & wet))
-    d_out = ndimage.distance_transform_edt(~(~inside & wet))
-    side = np.where(wet, inside, d_in < d_out)  # land joins the side of its nearest water
-    sharp = side.astype(float)
-    smooth = ndimage.gaussian_filter(sharp, _SMOOTHING_CELLS, mode="nearest")
-    smooth = np.where(side, np.maximum(smooth, 0.5 + _CLAMP), np.minimum(smooth, 0.5 - _CLAMP))
-    # Features one cell thin would vanish under the blur: keep them sharp. The thickness of a
-    # cell's side is the largest distance to the other side within its 3 x 3 neighbourhood.
-    depth_in = np.where(side, ndimage.distance_transform_edt(side), 0.0)
-    depth_out = np.where(side, 0.0, ndimage.distance_transform_edt(~side))
-    thickness = np.where(
-        side, ndimage.grey_dilation(depth_in, size=3), ndimage.grey_dilation(depth_out, size=3)
-    )
-    weight = np.clip(thickness - 1.0, 0.0, 1.0)
-    field = weight * smooth + (1.0 - weight) * sharp
-    # Land as far from water inside as outside: just above 0.5, so the line crosses it there.
-    return np.where(land & (d_in == d_out), 0.5 + _CLAMP / 5, field)
-
-
 def _to_world(terrain: Terrain, points: np.ndarray) -> np.ndarray:
     """Padded-array (col, row) index coordinates to work-CRS (x, y)."""
     col = points[:, 0] - 0.5  # pad of one cell; cell centre at index + 0.5
@@ -471,7 +477,7 @@ def trace_cage(terrain: Terrain, inside: np.ndarray) -> tuple[Polygon | MultiPol
     """
     if not inside.any():
         return Polygon(), MultiLineString()
-    region = _filled_region(terrain, _line_field(terrain, inside))
+    region = _filled_region(terrain, line_field(terrain.land, inside))
     frame = box(*terrain.bounds)
     lines = shapely.intersection(region.boundary, frame)
     if lines.is_empty:
