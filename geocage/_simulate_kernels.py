@@ -180,6 +180,7 @@ def move_entity(
     ``goal_heading_rad`` with reflections). Land is never entered; a step
     with no free direction leaves the entity where it is.
     """
+    start = st.xyz.copy()
     vertical = _move_depth(wm, st, rng, step_m)
     horizontal = math.sqrt(max(step_m * step_m - vertical * vertical, 0.0))
     if model == "random_walk":
@@ -195,6 +196,26 @@ def move_entity(
     else:
         heading = st.heading_rad if goal_heading_rad is None else goal_heading_rad
         _reflecting_move(wm, st, rng, heading, horizontal)
+    _clamp_depth(wm, st)
+    _limit_step(wm, st, start, step_m)
+
+
+def _limit_step(wm: WaterMap, st: EntityState, start: np.ndarray, step_m: float) -> None:
+    """Shorten a move whose depth had to follow a shoaling seabed so the 3-D step stays within ``step_m``.
+
+    The move is scaled back along itself (the segment stays clear of land)
+    and the depth clamped again; after a few tries the entity keeps its
+    horizontal position and only changes depth, which is always valid.
+    """
+    for _ in range(4):
+        move = st.xyz - start
+        length = float(np.linalg.norm(move))
+        if length <= step_m * (1 + 1e-12):
+            return
+        st.xyz[:] = start + move * (step_m / length)
+        _clamp_depth(wm, st)
+    st.xyz[:2] = start[:2]
+    st.xyz[2] = start[2] + float(np.clip(st.xyz[2] - start[2], -step_m, step_m))
     _clamp_depth(wm, st)
 
 

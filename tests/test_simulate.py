@@ -76,7 +76,7 @@ sightings = [ {", ".join(items)} ]
 speed_m_s = {keys.get("entity_speed", 0.5)}
 [fleet]
 speed_m_s = {keys.get("fleet_speed", 2.0)}
-deploy_time = "2026-06-01T08:02:00Z"
+deploy_time = "2026-06-01T08:{keys.get("deploy", "02:00")}Z"
 starts = [ {starts} ]
 [sensor]
 shape = "sphere"
@@ -92,21 +92,22 @@ detection_probability = {keys.get("detection", 0.2)}
 
 
 def _bay_depth() -> np.ndarray:
-    """60 x 60 cells of 50 m: 20 m of water, a coast on the west, a peninsula and an island."""
-    depth = np.full((60, 60), 20.0)
-    depth[:, :6] = -5.0
-    depth[24:34, 6:20] = -3.0
-    depth[8:12, 40:46] = -2.0
+    """40 x 40 cells of 50 m: 20 m of water, a coast on the west, a peninsula and an island."""
+    depth = np.full((40, 40), 20.0)
+    depth[:, :4] = -5.0
+    depth[16:22, 4:14] = -3.0
+    depth[5:8, 26:30] = -2.0
     return depth
 
 
 @pytest.fixture(scope="module")
 def bay_config(tmp_path_factory) -> Path:
     rng = np.random.default_rng(7)
-    rows, cols = rng.integers(40, 50, 10), rng.integers(30, 42, 10)
+    rows, cols = rng.integers(24, 29, 10), rng.integers(17, 28, 10)
     starts = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True)]
-    sightings = ((30, 32, 0), (40, 33, 15))  # the second one is a scheduled observation at 900 s
-    return _write_scenario(tmp_path_factory.mktemp("bay"), _bay_depth(), 50.0, sightings, starts)
+    sightings = ((20, 22, 0), (24, 22, 3))  # the second one is a scheduled observation at 180 s
+    folder = tmp_path_factory.mktemp("bay")
+    return _write_scenario(folder, _bay_depth(), 50.0, sightings, starts, deploy="00:30", fleet_speed=3.0)
 
 
 @pytest.fixture(scope="module")
@@ -139,7 +140,8 @@ def test_runs_keep_the_physics_and_the_guarantees(bay, model):
     cfg = setup.config
     water = setup.water
     for seed in range(4):
-        result = simulate_prepared(setup, seed=seed)
+        # the full Algorithm 1 (containing cages re-planned) for the random walk; captures only otherwise
+        result = simulate_prepared(setup, seed=seed, replan_containing=model == "random_walk")
         assert result.outcome in OUTCOMES
         assert _violations(result) == [], result.message
         assert result.outcome != "escaped" or any(e["event"] == "escaped" for e in result.events)
@@ -201,11 +203,22 @@ def test_scheduled_sighting_is_the_true_position(bay):
     setup = _with(bay, detection_probability=0.0)
     result = simulate_prepared(setup, seed=2)
     ev = next(e for e in result.events if e["event"] == "sighting" and e["source"] == "scheduled")
-    assert ev["t_s"] == pytest.approx(900.0)
+    assert ev["t_s"] == pytest.approx(180.0)
     step = next(s for s in result.steps if s["t_s"] == ev["t_s"])
     assert [ev["lon"], ev["lat"]] == pytest.approx(step["entity"][:2], abs=1e-6)
     cfg_s = setup.config.entity.sightings[1]
     assert abs(ev["lon"] - cfg_s.lon) + abs(ev["lat"] - cfg_s.lat) > 1e-6
+
+
+def test_a_closed_cage_at_the_end_is_contained(bay):
+    setup = replace(_with(bay, detection_probability=0.0), scheduled=())
+    close = setup.first.close_s
+    short = replace(setup, times_s=setup.times_s[setup.times_s <= close + 60.0])
+    for seed in range(3):
+        result = simulate_prepared(short, seed=seed)
+        assert result.outcome == "contained", result.message
+        assert [e["event"] for e in result.events] == ["sighting", "cage_planned", "cage_closed"]
+        assert _violations(result) == []
 
 
 def test_same_seed_same_run(bay):
@@ -221,16 +234,28 @@ def test_same_seed_same_run(bay):
 
 
 def test_a_leaky_cage_is_reported_as_a_violation(bay):
-    """A cage whose inside region is far smaller than its wall: the entity leaves it unseen."""
+    """A cover that lies: the sensors are 800 m north of the wall they claim to cover."""
+    shifted = bay.first.stations_xyz_m + np.array([0.0, 800.0, 0.0])
+    setup = replace(
+        _with(bay, detection_probability=0.0), scheduled=(), first=replace(bay.first, stations_xyz_m=shifted)
+    )
+    for seed in range(2):
+        result = simulate_prepared(setup, seed=seed, replan_containing=False)
+        bad = _violations(result)
+        assert bad and bad[0]["check"] == "left_cage_unseen", result.message
+        assert result.outcome == "escaped"
+        assert "guarantee violated" in result.message
+
+
+def test_a_cage_closed_around_nothing_is_reported(bay):
+    """An inside region that is not where the entity is: caught when the cage closes."""
     s0 = bay.scenario.sightings[0]
-    tiny = Point(s0.x_m, s0.y_m).buffer(60.0)
-    broken = replace(bay.first_cage, region=tiny, lines=shapely.MultiLineString([tiny.exterior]))
-    setup = replace(_with(bay, detection_probability=0.0), first_cage=broken)
+    away = Point(s0.x_m + 600.0, s0.y_m).buffer(100.0)
+    broken = replace(bay.first_cage, region=away, lines=shapely.MultiLineString([away.exterior]))
+    setup = replace(_with(bay, detection_probability=0.0), scheduled=(), first_cage=broken)
     result = simulate_prepared(setup, seed=0, replan_containing=False)
-    bad = _violations(result)
-    assert bad and bad[0]["check"] in ("inside_at_close", "left_cage_unseen")
+    assert [e["check"] for e in _violations(result)] == ["inside_at_close"]
     assert result.outcome == "escaped"
-    assert "guarantee violated" in result.message
 
 
 def test_an_entity_faster_than_planned_breaks_the_bound(bay):
@@ -331,35 +356,72 @@ def test_next_hop_field_leads_to_the_target_around_land():
 
 # --------------------------------------------------------------------------- real regions
 
+# Overrides that keep each region's planner search short so the file runs in
+# well under a minute; bench/bench_simulate.py runs the configs as they are,
+# 100 seeds per region. Kattegat (1000 x 600 cells of 400 m) is read through a
+# 90 x 90 window of its real raster around the sighting.
 REAL = {
-    "medes": (
-        "medes.toml",
-        ['entity.sightings=[{lon=3.2230,lat=42.0440,depth_m=5.0,time="2026-08-01T10:00:00Z"}]'],
+    "medes": ("medes.toml", ["sensor.range_m=80.0", 'fleet.deploy_time="2026-08-01T10:00:30Z"'], True),
+    "sandy_strait": (
+        "sandy_strait.toml",
+        ["fleet.speed_m_s=3.0", 'fleet.deploy_time="2026-09-15T22:01:00Z"'],
+        True,
     ),
-    "sandy_strait": ("sandy_strait.toml", []),
-    "firth_of_lorn": (
-        "firth_of_lorn.toml",
-        [
-            'entity.sightings=[{lon=-5.65,lat=56.40,depth_m=20.0,time="2026-07-10T06:00:00Z"},'
-            '{lon=-5.652,lat=56.401,depth_m=20.0,time="2026-07-10T07:30:00Z"}]'
-        ],
-    ),
-    "kattegat": ("kattegat.toml", ["fleet.speed_m_s=10.0"]),
+    "firth_of_lorn": ("firth_of_lorn.toml", [], False),  # next to unsurveyed water: no cage exists
+    "kattegat": ("kattegat.toml", ["fleet.speed_m_s=10.0"], True),
 }
+WINDOWED = {"kattegat": 45}
+
+
+def _window_copy(src: Path, dst: Path, lonlat: tuple[float, float], half: int) -> Path:
+    """A (2 half)^2-cell window of a raster around a point, with its tags (values = elevation)."""
+    from rasterio.windows import Window
+
+    with rasterio.open(src) as ds:
+        x, y = Transformer.from_crs(4326, ds.crs, always_xy=True).transform(*lonlat)
+        row, col = ds.index(x, y)
+        win = Window(col - half, row - half, 2 * half, 2 * half).intersection(
+            Window(0, 0, ds.width, ds.height)
+        )
+        profile = ds.profile | {
+            "height": win.height,
+            "width": win.width,
+            "transform": ds.window_transform(win),
+        }
+        with rasterio.open(dst, "w", **profile) as out:
+            out.write(ds.read(window=win))
+            out.update_tags(**ds.tags())
+            out.update_tags(1, **ds.tags(1))
+    return dst
 
 
 @pytest.mark.parametrize("region", sorted(REAL))
-def test_real_region_runs(region):
+def test_real_region_runs(region, tmp_path):
     from conftest import region_paths
 
-    region_paths(region)  # skips without ../shared/data
-    name, overrides = REAL[region]
-    cfg = load_config(ROOT / "pipelines" / name, overrides=[*overrides, "simulate.duration_s=3600"])
+    bathy, _coast = region_paths(region)  # skips without ../shared/data
+    name, overrides, containable = REAL[region]
+    overrides = [*overrides, "simulate.duration_s=3600"]
+    if region in WINDOWED:
+        s0 = load_config(ROOT / "pipelines" / name).entity.sightings[0]
+        small = _window_copy(bathy, tmp_path / "bathymetry.tif", (s0.lon, s0.lat), WINDOWED[region])
+        overrides.append(f'terrain.bathymetry="{small}"')
+    cfg = load_config(ROOT / "pipelines" / name, overrides=overrides)
     setup = prepare_simulation(cfg)
+    assert (setup.first is not None and setup.first.reachable) == containable
+    outcomes = []
     for model, seed in (("random_walk", 0), ("straight", 1), ("adversary", 2)):
         result = simulate_prepared(_with(setup, entity_model=model), seed=seed, replan_containing=False)
-        assert result.outcome in OUTCOMES
+        outcomes.append(result.outcome)
         assert _violations(result) == [], result.message
         assert _xy_speed_ok(result, cfg.entity.speed_m_s)
-        if setup.first is None or not setup.first.reachable:
-            assert result.outcome in ("not_containable", "captured", "contained", "escaped")
+        for p0, p1 in zip(result.entity_xyz_m[:-1], result.entity_xyz_m[1:], strict=True):
+            assert setup.water.clear(p0[:2], p1[:2])
+        if containable:
+            kinds = {e["event"] for e in result.events}
+            assert "cage_closed" in kinds or "capture_planned" in kinds
+    if containable:
+        assert "not_containable" not in outcomes
+    else:
+        assert set(outcomes) == {"not_containable"}
+        assert "no containing cage" in result.message
