@@ -677,14 +677,40 @@ class Pieces:
         return int(self.z_a.size)
 
 
+def _columns(pts: Pts) -> tuple[Pts, np.ndarray, np.ndarray]:
+    """Distinct (part, s) columns of points: the columns, the points sorted by column, the column starts."""
+    key = np.round(pts.s, 9) + pts.part * 1e9
+    order = np.argsort(key, kind="stable")
+    first = np.flatnonzero(np.r_[True, np.diff(key[order]) != 0])
+    cols = pts.take(order[first])
+    return cols, order, np.r_[first, order.size]
+
+
+def _cross(
+    pairs_a: np.ndarray, pairs_b: np.ndarray, start_a: np.ndarray, start_b: np.ndarray, order_a, order_b
+):
+    """All (item of column a, item of column b) for each column pair."""
+    na = start_a[pairs_a + 1] - start_a[pairs_a]
+    nb = start_b[pairs_b + 1] - start_b[pairs_b]
+    owner, rank = _ranges(na * nb)
+    ia = start_a[pairs_a[owner]] + rank // nb[owner]
+    ib = start_b[pairs_b[owner]] + rank % nb[owner]
+    return order_a[ia], order_b[ib], owner
+
+
 def piece_matrix(geom: Geom, pieces: Pieces, cands: Pts, radius: float) -> sparse.csr_matrix:
     """(piece x candidate) share of each piece inside each candidate's ball (0..1)."""
-    i, j = pairs_within(geom, pieces.at, cands, radius, use_z=False)
+    if len(pieces) == 0 or len(cands) == 0:
+        return sparse.csr_matrix((len(pieces), len(cands)))
+    pc, p_order, p_start = _columns(pieces.at)
+    cc, c_order, c_start = _columns(cands)
+    a, b = pairs_within(geom, pc, cc, radius, use_z=False)
     if geom.metric == "3d":
-        rho = np.hypot(*(pieces.at.xy[i] - cands.xy[j]).T)
+        rho_col = np.hypot(*(pc.xy[a] - cc.xy[b]).T)
     else:
-        rho = _pdist(geom, pieces.at.part[i], pieces.at.s[i], cands.s[j])
-        rho = np.where(pieces.at.part[i] == cands.part[j], rho, np.inf)
+        rho_col = _pdist(geom, pc.part[a], pc.s[a], cc.s[b])
+    i, j, owner = _cross(a, b, p_start, c_start, p_order, c_order)
+    rho = rho_col[owner]
     half = np.sqrt(np.maximum(radius * radius - rho * rho, 0.0))
     ov = np.minimum(pieces.z_b[i], cands.z[j] + half) - np.maximum(pieces.z_a[i], cands.z[j] - half)
     share = np.where(rho <= radius, np.maximum(ov, 0.0), 0.0) / (pieces.z_b[i] - pieces.z_a[i])
@@ -701,7 +727,9 @@ def _max_trapezoids(cell, za, zb, half, dens, zmax, n):
     cc = np.concatenate([cell] * 4 + [probes, probes])
     pos = np.concatenate([za - half, za + half, zb - half, zb + half, np.zeros(n), zmax])
     slope = np.concatenate([dens, -dens, -dens, dens, np.zeros(2 * n)])
-    order = np.lexsort((pos, cc))
+    lo_pos = float(pos.min())
+    span = float(pos.max()) - lo_pos + 1.0
+    order = np.argsort(cc * span + (pos - lo_pos))
     cc, pos, slope = cc[order], pos[order], slope[order]
     first = np.flatnonzero(np.r_[True, cc[1:] != cc[:-1]])
     seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, cc.size]))
@@ -756,7 +784,7 @@ def max_load(
     point is achieved. Branch and bound halves cells until their bound is
     within ``tol`` of the best load found (or of 1).
     """
-    sel = np.flatnonzero(w > 1e-12)
+    sel = np.flatnonzero(w > 1e-9 * float(w.max(initial=0.0)))
     pieces = Pieces(pieces.at.take(sel), pieces.z_a[sel], pieces.z_b[sel])
     w = w[sel]
     active = cells.take(np.flatnonzero(cells.dbar > 0))
@@ -766,6 +794,14 @@ def max_load(
         if active.s_a.size == 0:
             break
         ub, _ = _piece_loads(geom, active, pieces, w, radius, active.dbar, exact=False)
+        done = ub <= max(best, 1.0) * (1.0 + tol)
+        ub_done = max(ub_done, float(ub[done].max(initial=0.0)))
+        active = active.take(np.flatnonzero(~done))
+        if level == levels:
+            ub_done = max(ub_done, float(ub[~done].max(initial=0.0)))
+            break
+        if active.s_a.size == 0:
+            break
         mid = cell_mid(active)
         d_mid = np.maximum(np.nan_to_num(depth_at(mid.xy[:, 0], mid.xy[:, 1]), nan=0.0), 0.0)
         val, z_at = _piece_loads(geom, active, pieces, w, radius, d_mid, exact=True)
@@ -773,12 +809,7 @@ def max_load(
         top = np.argsort(-val)[:48]
         top = top[val[top] > 1.0 + tol]
         heavy.append(Pts(mid.part[top], mid.s[top], mid.xy[top], z_at[top]))
-        done = ub <= max(best, 1.0) * (1.0 + tol)
-        ub_done = max(ub_done, float(ub[done].max(initial=0.0)))
-        if level == levels:
-            ub_done = max(ub_done, float(ub.max(initial=0.0)))
-            break
-        active = split_cells(active.take(np.flatnonzero(~done)), depth_at)
+        active = split_cells(active, depth_at)
     empty = Pts(np.zeros(0, int), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
     return max(ub_done, best), Pts.concat(heavy) if heavy else empty
 

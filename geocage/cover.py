@@ -480,10 +480,18 @@ def _solve_all_milp(prob: _Problem, start: ck.Pts, deadline: float) -> tuple[ck.
 
 
 def _solve_greedy(prob: _Problem) -> ck.Pts:
-    """The paper's baseline: greedy set cover of the samples, holes added as rows."""
+    """The paper's baseline: greedy set cover of wall samples.
+
+    Samples ``h`` apart in arc length and depth are covered with the range
+    shrunk by ``h / sqrt(2)`` (every wall point lies that close to a sample
+    where the seabed is smooth); holes the certificate still finds are
+    added as rows and covered greedily too.
+    """
+    h = prob.radius / 10.0
+    smp = _sample_grid(prob, h)
     cand = _candidate_grid(prob, prob.radius / 8.0)
-    a = ck.cover_matrix(prob.geom, prob.base, cand, prob.radius * _R_OPT)
-    chosen = ck.solve_greedy(a)
+    reach = prob.radius * _R_OPT - h / math.sqrt(2.0)
+    chosen = ck.solve_greedy(ck.cover_matrix(prob.geom, smp, cand, reach))
     for _ in range(100):
         st = cand.take(chosen)
         wit = prob.certify(st)
@@ -625,21 +633,24 @@ def _lower_bound(prob: _Problem, deadline: float, *, step_frac: float = 1 / 3, s
         wins.append([rows, phi[rows], agg[rows] @ ck.piece_matrix(prob.geom, pieces, cand, r)])
     smooth = _diffusion(prob, meta)
     best = 0.0
-    for _ in range(8):
+    for round_ in range(8):
         y = np.zeros(n_g)
         for rows, phi, a in wins:
+            if round_ > 0 and time.monotonic() > deadline:
+                return best
             y[rows] += phi * ck.lp_cover(a)[1]
-        variants = [y]
-        for _ in range(3):
-            variants.insert(0, smooth @ smooth @ smooth @ smooth @ variants[0])
+        ys = y
+        for _ in range(12):
+            ys = smooth @ ys
+        variants = [ys, y]
         heavy = None
         for cand_y in variants:
             ub, found = ck.max_load(prob.geom, cells, pieces, cand_y[group] / share[group], r, prob.depth_at)
             if ub > 0:
                 best = max(best, float(cand_y.sum()) / ub)
             heavy = found if heavy is None else heavy
-            if time.monotonic() > deadline:
-                break
+            if round_ > 0 and time.monotonic() > deadline:
+                return best
         if ub <= 1.0 + 4e-3 or len(heavy) == 0 or time.monotonic() > deadline:
             break
         extra = (agg @ ck.piece_matrix(prob.geom, pieces, heavy, r)).tocsc()
@@ -711,7 +722,8 @@ def cover_wall(
     cone_height_m: float | None = None,
     max_stations: int | None = None,
     method: str = "auto",
-    time_limit_s: float = 4.0,
+    time_limit_s: float = 3.0,
+    compute_bound: bool = True,
 ) -> WallCover:
     """Place sensor stations so that every point of the cage wall is within range.
 
@@ -739,8 +751,12 @@ def cover_wall(
         grid (HiGHS, ``time_limit_s``); "auto": "milp" for small walls, else
         "dp"; "greedy": the textbook greedy set cover (a baseline).
     time_limit_s : float
-        Time budget beyond the DP, seconds: up to 60 % for the MILP or the
-        local search, up to 40 % for improving the lower bound.
+        Time budget, seconds: the DP and the first round of the lower bound
+        always run; the MILP or the local search may use a quarter of the
+        budget, the lower bound's further rounds the rest.
+    compute_bound : bool
+        Compute the lower bound (one LP round at least); False leaves
+        ``lower_bound`` and ``gap`` NaN.
 
     Returns
     -------
@@ -772,7 +788,7 @@ def cover_wall(
     step = min(r / 16.0, terrain.cell_size_m / 2.0)
     wall = sample_wall(terrain, cage_lines, step_m=step)
     prob = _build(terrain, wall, shape, r, cone_height_m if shape == "cone" else None)
-    search_end = started + 0.6 * time_limit_s
+    search_end = started + 0.25 * time_limit_s
     if method == "greedy":
         st, used = _solve_greedy(prob), "greedy"
     else:
@@ -784,17 +800,23 @@ def cover_wall(
             n0 = len(st)
             st = _improve_lns(prob, st, search_end)
             used = "dp+lns" if len(st) < n0 else "dp"
-    bound = _lower_bound(prob, time.monotonic() + 0.4 * time_limit_s) if len(st) else 0.0
+    bound = 0.0 if not len(st) else math.nan
+    if compute_bound and len(st):
+        bound = _lower_bound(prob, started + time_limit_s)
     count = len(st)
     if max_stations is not None and count > max_stations:
+        proof = (
+            ""
+            if math.isnan(bound)
+            else (f" (no cover has fewer than {math.ceil(bound - 1e-6)}, lower bound {bound:.1f})")
+        )
         msg = (
-            f"the wall needs {count} stations (no cover has fewer than {math.ceil(bound - 1e-6)}, "
-            f"lower bound {bound:.1f}); the fleet has {max_stations}: add vehicles, use a longer "
-            "sensor range or a shorter cage"
+            f"the wall needs {count} stations{proof}; the fleet has {max_stations}: add vehicles, use a "
+            "longer sensor range or a shorter cage"
         )
         raise InfeasibleError(msg)
     vehicles = _place_vehicles(prob, st)
-    gap = count / bound - 1.0 if bound > 0 else 0.0
+    gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)
     logger.info(
         "cover: %d stations (%s) on %.0f m of wall, %.0f m2; lower bound %.1f, gap %.1f%%, %.1f s",
         count,
