@@ -6,8 +6,10 @@ islands, 100 m cells) with a contaminated disc in the middle and the frame as
 the sink, or the real Kattegat raster. "ours" is :func:`geocage.cut.min_cut`
 (reduction + the default back end + cut extraction) on a prebuilt graph;
 "cage" is the whole :func:`geocage.cut.solve_cage` (graph, cut, lines, wall).
-The baselines get the same reduced problem (terminals merged) and are timed
-for building their graph and solving. Times are CPU seconds of the case's
+The baselines get the same reduced problem (terminals merged); PyMaxflow and
+OR-tools are timed for building their graph and solving, networkx for
+``minimum_cut`` alone (building its Python graph is reported apart). The
+"big" case runs only ``solve_cage``, so its peak memory is the cage's own. Times are CPU seconds of the case's
 process (all solvers are single-threaded; on 2 shared cores the wall clock
 mostly measures the neighbours).
 
@@ -70,7 +72,8 @@ def clock() -> float:
     return time.process_time()
 
 
-def time_networkx(graph, source) -> tuple[float, float]:
+def time_networkx(graph, source) -> tuple[float, float, float]:
+    """Build the networkx graph of the reduced problem, then time ``minimum_cut`` alone."""
     import networkx as nx
 
     t0 = clock()
@@ -85,8 +88,9 @@ def time_networkx(graph, source) -> tuple[float, float]:
         g.add_edge(m, v, capacity=float(p.source_m2[v]))
     for v in np.flatnonzero(p.sink_m2).tolist():
         g.add_edge(v, m + 1, capacity=float(p.sink_m2[v]))
+    t1 = clock()
     value, _ = nx.minimum_cut(g, m, m + 1)
-    return clock() - t0, value + p.direct_m2
+    return clock() - t1, value + p.direct_m2, t1 - t0
 
 
 def time_backend(graph, source, backend: str) -> tuple[float, float]:
@@ -110,17 +114,23 @@ def run_case(name: str) -> dict:
     neighbourhood = int(nb_s or 16)
     terrain, source = kattegat() if kind == "kattegat" else synthetic(int(size_s))
     out: dict = {"case": name, "cells": int(terrain.depth_m.size)}
+    if kind == "big":
+        t0 = clock()
+        cage = solve_cage(terrain, source, neighbourhood=neighbourhood)
+        out.update(cage_s=clock() - t0, cage_wall_m2=cage.wall_area_m2, backend=cage.backend)
+        out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        return out
     t0 = clock()
     graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
     out["graph_s"] = clock() - t0
     out["edges"] = graph.edge_count
     out["ours_s"], out["ours_m2"] = time_ours(graph, source)
     if kind == "nx":
-        out["networkx_s"], out["networkx_m2"] = time_networkx(graph, source)
+        out["networkx_s"], out["networkx_m2"], out["networkx_build_s"] = time_networkx(graph, source)
     if kind == "bk":
         out["pymaxflow_s"], out["pymaxflow_m2"] = time_backend(graph, source, "pymaxflow")
         out["ortools_s"], out["ortools_m2"] = time_backend(graph, source, "ortools")
-    if kind in ("big", "kattegat"):
+    if kind == "kattegat":
         del graph
         t0 = clock()
         cage = solve_cage(terrain, source, neighbourhood=neighbourhood)
@@ -131,8 +141,9 @@ def run_case(name: str) -> dict:
 
 
 def report(r: dict) -> str:
-    parts = [f"{r['case']:<16} {r['cells']:>9,d} cells {r['edges']:>10,d} edges"]
-    parts.append(f"graph {r['graph_s']:6.2f} s  ours {r['ours_s']:6.2f} s")
+    parts = [f"{r['case']:<16} {r['cells']:>9,d} cells {r.get('edges', 0):>10,d} edges"]
+    if "ours_s" in r:
+        parts.append(f"graph {r['graph_s']:6.2f} s  ours {r['ours_s']:6.2f} s")
     for base in ("networkx", "pymaxflow", "ortools"):
         if f"{base}_s" in r:
             same = abs(r[f"{base}_m2"] - r["ours_m2"]) <= 1e-6 * r["ours_m2"]
@@ -140,6 +151,8 @@ def report(r: dict) -> str:
                 f"{base:<9} {r[f'{base}_s']:7.2f} s   {base}/ours = {r[f'{base}_s'] / r['ours_s']:5.1f}"
                 f"   same cut value: {same}"
             )
+    if "networkx_build_s" in r:
+        parts.append(f"(networkx graph build {r['networkx_build_s']:.2f} s more, not counted)")
     if "cage_s" in r:
         parts.append(
             f"whole solve_cage {r['cage_s']:6.2f} s (graph, cut, lines, wall {r['cage_wall_m2']:.4g} m2)"
