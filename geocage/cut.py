@@ -86,6 +86,7 @@ from shapely.geometry import MultiLineString, MultiPolygon, Polygon, box, shape
 
 from geocage._cut_kernels import (
     BACKENDS,
+    LINE_CLAMP,
     Reduced,
     Reducer,
     available_backend,
@@ -416,16 +417,18 @@ def _closed_basin(terrain: Terrain, basins: np.ndarray, neighbourhood: int) -> C
     )
 
 
-def _to_world(terrain: Terrain, points: np.ndarray) -> np.ndarray:
-    """Padded-array (col, row) index coordinates to work-CRS (x, y)."""
-    col = points[:, 0] - 0.5  # pad of one cell; cell centre at index + 0.5
-    row = points[:, 1] - 0.5
+def _to_world(terrain: Terrain, points: np.ndarray, origin: tuple[int, int]) -> np.ndarray:
+    """Padded-window (col, row) index coordinates to work-CRS (x, y)."""
+    col = points[:, 0] - 0.5 + origin[0]  # pad of one cell; cell centre at index + 0.5
+    row = points[:, 1] - 0.5 + origin[1]
     t = terrain.transform
     return np.column_stack([t.a * col + t.b * row + t.c, t.d * col + t.e * row + t.f])
 
 
-def _filled_region(terrain: Terrain, field: np.ndarray) -> Polygon | MultiPolygon:
-    """Polygon of ``field >= 0.5`` from a one-cell zero pad (closed rings)."""
+def _filled_region(
+    terrain: Terrain, field: np.ndarray, origin: tuple[int, int] = (0, 0)
+) -> Polygon | MultiPolygon:
+    """Polygon of ``field >= 0.5`` (a window at (col, row) ``origin``), with a zero pad."""
     import contourpy
 
     padded = np.pad(field, 1, constant_values=0.0)
@@ -433,7 +436,7 @@ def _filled_region(terrain: Terrain, field: np.ndarray) -> Polygon | MultiPolygo
     points, offsets = gen.filled(0.5, max(2.0, float(padded.max()) + 1.0))
     polygons = []
     for pts, offs in zip(points, offsets, strict=True):
-        rings = [_to_world(terrain, pts[a:b]) for a, b in itertools.pairwise(offs)]
+        rings = [_to_world(terrain, pts[a:b], origin) for a, b in itertools.pairwise(offs)]
         polygons.append(Polygon(rings[0], rings[1:]))
     region = shapely.union_all(polygons) if polygons else Polygon()
     return region if isinstance(region, Polygon | MultiPolygon) else MultiPolygon()
@@ -477,7 +480,20 @@ def trace_cage(terrain: Terrain, inside: np.ndarray) -> tuple[Polygon | MultiPol
     """
     if not inside.any():
         return Polygon(), MultiLineString()
-    region = _filled_region(terrain, line_field(terrain.land, inside))
+    rows, cols = np.nonzero(inside)
+    margin = 6  # > 4 sigma of the blur: the window does not change the line
+    r0, r1 = max(rows.min() - margin, 0), min(rows.max() + margin + 1, terrain.shape[0])
+    c0, c1 = max(cols.min() - margin, 0), min(cols.max() + margin + 1, terrain.shape[1])
+    field = line_field(terrain.land[r0:r1, c0:c1], inside[r0:r1, c0:c1])
+    # A window side inside the map is outside the cut (only land can be on the inside side there,
+    # 6 cells from any inside cell), so rings close over land; on the frame the zero pad does it.
+    rim = np.zeros(field.shape, bool)
+    rim[0, :] |= r0 > 0
+    rim[-1, :] |= r1 < terrain.shape[0]
+    rim[:, 0] |= c0 > 0
+    rim[:, -1] |= c1 < terrain.shape[1]
+    field[rim] = np.minimum(field[rim], 0.5 - LINE_CLAMP)
+    region = _filled_region(terrain, field, (int(c0), int(r0)))
     frame = box(*terrain.bounds)
     lines = shapely.intersection(region.boundary, frame)
     if lines.is_empty:
