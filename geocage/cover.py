@@ -1,20 +1,43 @@
-"""Set cover of the cage wall: sensor stations with no hole in the wall.
+"""Set cover of the cage wall: sensor stations that leave no hole in the wall.
 
 The wall of a containing cage is the vertical surface from the sea surface
-down to the seabed under every cage line (paper, Algorithm 2 lines 6-7). A
-station's sensor covers the wall points within ``range_m`` of it (the
-paper's Assumption: a disc of radius r_s on the wall). :func:`cover_wall`
-places few stations so that *every* wall point, not only sample points, is
-covered, proves it, and reports how far the count can be from optimal.
+down to the seabed under every cage line, nothing over land (paper,
+Algorithm 2, lines 6-7). A station covers the wall points within the
+sensor range r of it (the paper's Assumption: a disc of radius r_s on the
+wall). :func:`cover_wall` places few stations so that *every* wall point,
+not only sample points, is covered, proves it, and bounds how far the count
+can be from optimal.
 
-Coverage proof (see :mod:`geocage._cover_kernels`): the line is cut into
-cells, each on one straight segment and monotone in seabed depth (nodes at
-every vertex, every crossing of a line through cell centres, where the
-bilinear seabed changes formula, and every interior depth maximum). Over a
-cell a station's reach (horizontal distance for a ball, arc length for a
-cone's disc) is largest at a cell end, so the depth chord it surely covers is
-known; if those chords cover ``[0, max depth]`` the whole cell's wall is
-covered. Cells that fail are halved until proven or a real hole is found.
+Coverage claim. Unroll a part of the line by arc length s; a wall point is
+(P(s), z) with 0 <= z <= D(s). A station at (P(s_i), z_i) covers it when
+``u_i(s)**2 + (z - z_i)**2 <= r**2``, where the reach u_i is the horizontal
+distance |P(s) - P(s_i)| for a sphere (exactly the ball) or the arc length
+|s - s_i| for a cone (its disc rolled onto the wall; conservative, since a
+chord is never longer than the arc).
+
+Proof. :func:`sample_wall` puts nodes at every vertex, every crossing of a
+line through cell centres (the bilinear seabed changes formula there) and
+every interior maximum of the quadratic between nodes, so over a cell
+between two nodes the line is straight and the seabed is nowhere deeper
+than its deeper end. On a straight cell u_i(s) is convex, so it is largest
+at a cell end; the depth chord ``z_i +- sqrt(r**2 - u_max**2)`` is covered
+over the whole cell. If the chords of all stations cover [0, max depth], the
+cell's whole wall is covered. A cell that fails is tested exactly at its mid
+point (a hole there is real) and otherwise halved (14 times at most).
+Stations are placed for a range 1e-4 shorter than r, so tangencies leave
+slack and the proof closes at r.
+
+Stations. A dynamic program over the station count places columns of
+stations (same s, several depths) as wide as they can be (exact for that
+model); small walls are then solved as one MILP over a candidate grid
+(HiGHS), long ones improved by re-solving windows exactly (LNS). Holes the
+proof finds in a MILP's answer are added as rows until none is left.
+
+Lower bound. Weak duality: any weights y >= 0 on wall pieces give
+``n >= sum(y) / L`` for every cover of n stations, with L the most weight one
+station anywhere on the wall can cover (bounded by branch and bound, see
+:func:`geocage._cover_kernels.max_load`). The weights come from the covering
+LP solved in windows along the wall.
 """
 
 from __future__ import annotations
@@ -98,7 +121,7 @@ class WallCover:
         Where each vehicle holds: the station for a sphere; ``cone_height_m``
         off the wall, horizontally along the wall's normal, for a cone.
     station_part : ndarray of int, shape (n,)
-        Part of the cage line each station stands on.
+        Index of the part (LineString) of the cage lines each station stands on.
     station_s_m : ndarray, shape (n,)
         Arc length of each station along its part.
     sensor_range_m : float
@@ -107,10 +130,11 @@ class WallCover:
     cone_height_m : float or None
     station_count : int
     lower_bound : float
-        No set of stations on the wall covers it with fewer (LP relaxation
-        over continuous station positions, see Notes of :func:`cover_wall`).
+        No set of stations on the wall, anywhere in the water, covers it with
+        fewer (weak duality, see the module docstring); NaN if not computed.
     gap : float
-        ``station_count / lower_bound - 1`` (0 when both are 0).
+        ``station_count / lower_bound - 1`` (0 when both are 0, NaN without
+        a bound).
     method : str
         How the stations were found: "milp" (proven optimal among the
         candidates), "milp-timeout", "dp", "dp+lns", "greedy".
@@ -150,7 +174,8 @@ class WallCover:
 # ---------------------------------------------------------------- the wall
 
 
-def _line_parts(cage_lines: BaseGeometry) -> list[np.ndarray]:
+def _line_parts(cage_lines: BaseGeometry) -> list[tuple[int, np.ndarray]]:
+    """(index, vertices) of every part with a length, repeated vertices dropped."""
     if isinstance(cage_lines, LineString | LinearRing):
         parts = [cage_lines]
     elif isinstance(cage_lines, MultiLineString):
@@ -159,16 +184,31 @@ def _line_parts(cage_lines: BaseGeometry) -> list[np.ndarray]:
         msg = f"cage lines must be a (Multi)LineString, got {cage_lines.geom_type}"
         raise InputError(msg)
     out = []
-    for part in parts:
-        xy = np.asarray(part.coords, float)[:, :2]
+    for index, part in enumerate(parts):
+        xy = np.asarray(part.coords, float).reshape(-1, 2 if not part.has_z else 3)[:, :2]
         keep = np.r_[True, np.hypot(*np.diff(xy, axis=0).T) > 1e-9]
         if keep.sum() >= 2:
-            out.append(xy[keep])
+            out.append((index, xy[keep]))
     return out
+
+
+def _seabed(terrain: Terrain, xy: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Nodes at arc lengths ``s`` along the polyline ``xy``, their depths, the mid points and theirs."""
+    seg_s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    nodes = np.column_stack([np.interp(s, seg_s, xy[:, 0]), np.interp(s, seg_s, xy[:, 1])])
+    mids = 0.5 * (nodes[:-1] + nodes[1:])
+    both = terrain.depth_at(np.r_[nodes[:, 0], mids[:, 0]], np.r_[nodes[:, 1], mids[:, 1]])
+    return nodes, both[: s.size], mids, both[s.size :]
 
 
 def sample_wall(terrain: Terrain, cage_lines: BaseGeometry, *, step_m: float) -> tuple[WallProfile, ...]:
     """Sample the wall under each part of the cage lines: arc length s and seabed depth D(s).
+
+    Nodes sit at the vertices, at every crossing of a line through cell
+    centres (where the bilinear seabed changes formula) and at most
+    ``step_m`` apart; then at every interior maximum of the quadratic between
+    two nodes, so that the seabed is monotone or convex between nodes and
+    nowhere deeper than the deeper node.
 
     Parameters
     ----------
@@ -194,22 +234,14 @@ def sample_wall(terrain: Terrain, cage_lines: BaseGeometry, *, step_m: float) ->
         raise InputError(msg)
     inv = ~terrain.transform
     profiles = []
-    for index, xy in enumerate(_line_parts(cage_lines)):
-        frac = np.column_stack(inv @ (xy[:, 0], xy[:, 1]))
-        s = ck.line_nodes(xy, frac, step_m)
-        seg_s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
-        nodes = np.column_stack([np.interp(s, seg_s, xy[:, 0]), np.interp(s, seg_s, xy[:, 1])])
-        d = terrain.depth_at(nodes[:, 0], nodes[:, 1])
-        mids = 0.5 * (nodes[:-1] + nodes[1:])
-        d_mid = terrain.depth_at(mids[:, 0], mids[:, 1])
+    for index, xy in _line_parts(cage_lines):
+        s = ck.line_nodes(xy, np.column_stack(inv @ (xy[:, 0], xy[:, 1])), step_m)
+        nodes, d, mids, d_mid = _seabed(terrain, xy, s)
         t = ck.parabola_peaks(d[:-1], d_mid, d[1:])
         new = np.flatnonzero(~np.isnan(t))
         if new.size:
             s = np.sort(np.r_[s, s[new] + t[new] * np.diff(s)[new]])
-            nodes = np.column_stack([np.interp(s, seg_s, xy[:, 0]), np.interp(s, seg_s, xy[:, 1])])
-            d = terrain.depth_at(nodes[:, 0], nodes[:, 1])
-            mids = 0.5 * (nodes[:-1] + nodes[1:])
-            d_mid = terrain.depth_at(mids[:, 0], mids[:, 1])
+            nodes, d, mids, d_mid = _seabed(terrain, xy, s)
         bad = np.flatnonzero(np.isnan(np.r_[d, d_mid]))
         if bad.size:
             x, y = np.r_[nodes, mids][bad[0]]
@@ -603,15 +635,35 @@ def _hats(prob: _Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> li
     return out
 
 
+def _bound_windows(
+    prob: _Problem,
+    pieces: ck.Pieces,
+    agg: sparse.csr_matrix,
+    g_part: np.ndarray,
+    g_s: np.ndarray,
+    step_frac: float,
+) -> list[list]:
+    """Per window: [its groups, their hat weights, LP matrix (groups x candidate stations)]."""
+    r = prob.radius
+    wins = []
+    for part, c, h, phi in _hats(prob, g_part, g_s, 16.0 * r):
+        rows = np.flatnonzero(phi > 0)
+        cand = _candidate_grid(prob, r * step_frac, part=part, lo=c - h - r, hi=c + h + r, in_water=False)
+        wins.append([rows, phi[rows], agg[rows] @ ck.piece_matrix(prob.geom, pieces, cand, r)])
+    return wins
+
+
 def _lower_bound(prob: _Problem, deadline: float, *, step_frac: float = 1 / 3, spread: int = 4) -> float:
     """Weak duality: weights on wall pieces over the most weight one station can cover.
 
     The covering LP (wall piece groups x candidate stations) is solved in
-    overlapping windows along the line; their dual weights are blended with
-    hat functions. Any weights give a valid bound once divided by the
-    largest load one station can take (:func:`_cover_kernels.max_load`);
-    the heaviest stations it finds are added to the windows' LPs and the
-    windows solved again while time allows.
+    overlapping windows along the line and the windows' dual weights are
+    blended with hat functions; a copy is also smoothed along the wall (LP
+    duals are spiky vertices). Any weights y >= 0 give a valid bound,
+    ``sum(y) / L``, once divided by the largest load L one station anywhere
+    on the wall can take (:func:`_cover_kernels.max_load`). The heaviest
+    stations found are added to the windows' LPs, which are solved again
+    while time allows; the first round always completes.
     """
     r = prob.radius
     pieces, group, meta = _pieces(prob, r * step_frac, spread=spread)
@@ -625,12 +677,7 @@ def _lower_bound(prob: _Problem, deadline: float, *, step_frac: float = 1 / 3, s
     np.maximum.at(g_s, group, pieces.at.s)
     agg = sparse.csr_matrix((1.0 / share[group], (group, np.arange(group.size))), shape=(n_g, group.size))
     cells = ck.coarse_cells(prob.cells, r / 4.0)
-    wins = []
-    for part, c, h, phi in _hats(prob, g_part, g_s, 16.0 * r):
-        rows = np.flatnonzero(phi > 0)
-        lo, hi = c - h - r, c + h + r
-        cand = _candidate_grid(prob, r * step_frac, part=part, lo=lo, hi=hi, in_water=False)
-        wins.append([rows, phi[rows], agg[rows] @ ck.piece_matrix(prob.geom, pieces, cand, r)])
+    wins = _bound_windows(prob, pieces, agg, g_part, g_s, step_frac)
     smooth = _diffusion(prob, meta)
     best = 0.0
     for round_ in range(8):
@@ -713,6 +760,34 @@ def _check_args(
         raise InputError(msg)
 
 
+def _find_stations(prob: _Problem, method: str, search_end: float) -> tuple[ck.Pts, str]:
+    """Stations by the chosen method, and what was used."""
+    if method == "greedy":
+        return _solve_greedy(prob), "greedy"
+    st = _repair(prob, _dp_stations(prob))
+    used = "dp"
+    if method == "milp" or (method == "auto" and len(st) <= _MILP_MAX_STATIONS):
+        st, used = _solve_all_milp(prob, st, search_end)
+    if used == "dp" and method != "milp" and time.monotonic() < search_end:
+        n0 = len(st)
+        st = _improve_lns(prob, st, search_end)
+        used = "dp+lns" if len(st) < n0 else "dp"
+    return st, used
+
+
+def _check_fleet(count: int, bound: float, max_stations: int | None) -> None:
+    if max_stations is None or count <= max_stations:
+        return
+    proof = ""
+    if not math.isnan(bound):
+        proof = f" (no cover has fewer than {math.ceil(bound - 1e-6)}: lower bound {bound:.1f})"
+    msg = (
+        f"the wall needs {count} stations{proof}; the fleet has {max_stations}: add vehicles, use a "
+        "longer sensor range or a shorter cage"
+    )
+    raise InfeasibleError(msg)
+
+
 def cover_wall(
     terrain: Terrain,
     cage_lines: BaseGeometry,
@@ -772,12 +847,24 @@ def cover_wall(
 
     Notes
     -----
-    Every station is proven to leave no hole (module docstring). The lower
-    bound is weak duality: any weights y >= 0 on wall points give
-    ``sum(y) / max load <= n`` for every cover with n stations, where the
-    max load (the most weight one station anywhere on the wall covers) is
-    bounded by branch and bound; the weights are LP duals over a candidate
-    grid, improved by adding the heaviest stations found as columns.
+    Every station is proven to leave no hole and the lower bound holds for
+    stations anywhere on the wall (module docstring). Known case: over a flat
+    seabed of depth D <= sqrt(3) r along a straight line of length L, one row
+    at D/2 with ``n = ceil(L / (2 w))``, ``w = sqrt(r**2 - D**2 / 4)``, centred
+    at ``(i - 1/2) L / n``, is optimal: a station at depth z covers surface
+    length ``2 sqrt(r**2 - z**2)`` and seabed length ``2 sqrt(r**2 - (D-z)**2)``,
+    whose mean is at most 2w when 2w >= r.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from shapely.geometry import LineString
+    >>> from geocage.terrain import make_terrain
+    >>> terrain = make_terrain(np.full((40, 40), 20.0), cell_size_m=5.0, origin_xy_m=(500_000.0, 6_000_200.0))
+    >>> line = LineString([(500_020, 6_000_100), (500_180, 6_000_100)])
+    >>> cover = cover_wall(terrain, line, range_m=25.0, method="dp", compute_bound=False)
+    >>> cover.station_count  # ceil(160 / (2 sqrt(25**2 - 10**2)))
+    4
     """
     _check_args(shape, range_m, cone_height_m, max_stations, method)
     if not (isinstance(time_limit_s, int | float) and time_limit_s >= 0):
@@ -788,33 +875,12 @@ def cover_wall(
     step = min(r / 16.0, terrain.cell_size_m / 2.0)
     wall = sample_wall(terrain, cage_lines, step_m=step)
     prob = _build(terrain, wall, shape, r, cone_height_m if shape == "cone" else None)
-    search_end = started + 0.25 * time_limit_s
-    if method == "greedy":
-        st, used = _solve_greedy(prob), "greedy"
-    else:
-        st = _repair(prob, _dp_stations(prob))
-        used = "dp"
-        if method == "milp" or (method == "auto" and len(st) <= _MILP_MAX_STATIONS):
-            st, used = _solve_all_milp(prob, st, search_end)
-        if used == "dp" and method != "milp" and time.monotonic() < search_end:
-            n0 = len(st)
-            st = _improve_lns(prob, st, search_end)
-            used = "dp+lns" if len(st) < n0 else "dp"
+    st, used = _find_stations(prob, method, started + 0.25 * time_limit_s)
     bound = 0.0 if not len(st) else math.nan
     if compute_bound and len(st):
         bound = _lower_bound(prob, started + time_limit_s)
     count = len(st)
-    if max_stations is not None and count > max_stations:
-        proof = (
-            ""
-            if math.isnan(bound)
-            else (f" (no cover has fewer than {math.ceil(bound - 1e-6)}, lower bound {bound:.1f})")
-        )
-        msg = (
-            f"the wall needs {count} stations{proof}; the fleet has {max_stations}: add vehicles, use a "
-            "longer sensor range or a shorter cage"
-        )
-        raise InfeasibleError(msg)
+    _check_fleet(count, bound, max_stations)
     vehicles = _place_vehicles(prob, st)
     gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)
     logger.info(
@@ -830,7 +896,7 @@ def cover_wall(
     return WallCover(
         stations_xyz_m=np.column_stack([st.xy, st.z]),
         vehicle_xyz_m=vehicles,
-        station_part=st.part.astype(int),
+        station_part=np.array([wall[i].part_index for i in st.part], int),
         station_s_m=st.s.copy(),
         sensor_range_m=r,
         shape=shape,
