@@ -148,6 +148,9 @@ class Cage:
         closed basin.
     region : shapely Polygon or MultiPolygon
         The smoothed inside region whose boundary, less land, is ``lines``.
+        It holds the centre of every inside cell and of no other water cell
+        (the line runs between cell centres, so it may clip a corner of a
+        contaminated cell at the edge of the set).
     wall_area_m2 : float
         ``∫ depth ds`` along ``lines`` (surface to seabed).
     length_m : float
@@ -516,15 +519,18 @@ def measure_wall(terrain: Terrain, lines: MultiLineString) -> tuple[float, float
     """
     if lines.is_empty:
         return 0.0, 0.0
-    step = terrain.cell_size_m / 4.0
-    total = 0.0
-    for part in shapely.get_parts(shapely.segmentize(lines, step)):
-        xy = shapely.get_coordinates(part)
-        depth = terrain.depth_at(xy[:, 0], xy[:, 1])
-        if np.isnan(depth).any():
-            depth = np.where(np.isnan(depth), _nearest_depth(terrain, xy), depth)
-        seg = np.hypot(np.diff(xy[:, 0]), np.diff(xy[:, 1]))
-        total += float(np.sum(seg * 0.5 * (depth[1:] + depth[:-1])))
+    parts = list(shapely.get_parts(shapely.segmentize(lines, terrain.cell_size_m / 4.0)))
+    coords = [shapely.get_coordinates(part) for part in parts]
+    xy = np.concatenate(coords)
+    depth = terrain.depth_at(xy[:, 0], xy[:, 1])
+    if np.isnan(depth).any():
+        depth = np.where(np.isnan(depth), _nearest_depth(terrain, xy), depth)
+    total, start = 0.0, 0
+    for part_xy in coords:
+        d = depth[start : start + len(part_xy)]
+        start += len(part_xy)
+        seg = np.hypot(np.diff(part_xy[:, 0]), np.diff(part_xy[:, 1]))
+        total += float(np.sum(seg * 0.5 * (d[1:] + d[:-1])))
     return total, float(lines.length)
 
 

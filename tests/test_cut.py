@@ -210,6 +210,8 @@ def test_touching_unknown_water_is_infeasible():
     cage = solve_cage(terrain, contaminated)
     assert not cage.inside[unknown].any()
     assert_encloses(terrain, cage, contaminated)
+    # The seabed under unknown cells is not known: the nearest known depth stands in.
+    assert cage.wall_area_m2 == pytest.approx(10.0 * cage.length_m, rel=1e-9)
     with pytest.raises(InfeasibleError, match=r"unknown water.*0 m.*deploy earlier"):
         solve_cage(terrain, disc(terrain.shape, (10, 10), 4))
 
