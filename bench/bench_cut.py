@@ -141,7 +141,8 @@ def run_case(name: str) -> dict:
 
 
 def report(r: dict) -> str:
-    parts = [f"{r['case']:<16} {r['cells']:>9,d} cells {r.get('edges', 0):>10,d} edges"]
+    edges = f"{r['edges']:>10,d} edges" if "edges" in r else "(graph streamed)"
+    parts = [f"{r['case']:<16} {r['cells']:>9,d} cells {edges}"]
     if "ours_s" in r:
         parts.append(f"graph {r['graph_s']:6.2f} s  ours {r['ours_s']:6.2f} s")
     for base in ("networkx", "pymaxflow", "ortools"):
@@ -157,6 +158,8 @@ def report(r: dict) -> str:
         parts.append(
             f"whole solve_cage {r['cage_s']:6.2f} s (graph, cut, lines, wall {r['cage_wall_m2']:.4g} m2)"
         )
+        if "backend" in r:
+            parts.append(f"back end chosen by the memory budget: {r['backend']}")
     parts.append(f"peak {r['peak_mb']:7.0f} MB")
     return "\n    ".join(parts)
 
