@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import math
 from pathlib import Path
@@ -46,6 +47,12 @@ def assert_encloses(terrain, cage: Cage, contaminated):
     seeds = np.unique(labels[contaminated & ~barrier])
     reached = np.isin(labels, seeds[seeds > 0])
     assert not np.any(reached & sinks), "the entity escapes past the cage lines"
+
+
+def installed_backends() -> list[str]:
+    """The max-flow back ends importable here (OR-tools and PyMaxflow are optional)."""
+    names = {"ortools": "ortools", "pymaxflow": "maxflow"}
+    return [b for b, module in names.items() if importlib.util.find_spec(module)] + ["scipy"]
 
 
 def endpoints_on_land(terrain, cage: Cage) -> int:
@@ -163,7 +170,7 @@ def test_flat_seabed_disc_wall_area(neighbourhood, capsys):
 def test_default_is_the_16_neighbourhood_and_backends_agree():
     terrain = island_terrain(True)
     contaminated = disc((60, 60), (30, 25), 8)
-    cages = {b: solve_cage(terrain, contaminated, backend=b) for b in ("ortools", "pymaxflow", "scipy")}
+    cages = {b: solve_cage(terrain, contaminated, backend=b) for b in installed_backends()}
     assert {c.neighbourhood for c in cages.values()} == {16}
     values = [c.cut_value_m2 for c in cages.values()]
     assert max(values) - min(values) <= 1e-6 * max(values)
@@ -289,7 +296,7 @@ def test_min_cut_invariants_on_random_terrains(case):
     # The same value as networkx and as the other back ends.
     reference = networkx_cut_value(graph, source)
     assert cut.cut_value_m2 == pytest.approx(reference, rel=1e-7, abs=1e-7 + cut.rounding_bound_m2)
-    for backend in ("pymaxflow", "scipy"):
+    for backend in installed_backends():
         other = min_cut(graph, source, backend=backend)
         assert other.cut_value_m2 == pytest.approx(reference, rel=1e-6, abs=1e-6 + other.rounding_bound_m2)
 
