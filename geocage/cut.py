@@ -16,22 +16,23 @@ as sink):
 ============  =====  =========  ========  =========  =========
 grid          nbhd   edges      OR-tools  PyMaxflow  scipy
 ============  =====  =========  ========  =========  =========
-1000 x 1000   16     7.7 M      5.5 s     21.8 s     ~80 s
-1000 x 1000   4      1.9 M      2.4 s     2.1 s      ~200 s
-2000 x 2000   16     31 M       27 s      110 s      -
+1000 x 1000   16     7.7 M      5.7 s     21 s       ~80 s
+1000 x 1000   4      1.9 M      2.4 s     1.9 s      ~200 s
+2000 x 2000   4      7.8 M      9.8 s     7.1 s      -
+2000 x 2000   16     31 M       27 s      107 s      -
 Kattegat      16     2.2 M      1.0 s     2.8–5.7 s  8–14 s
 ============  =====  =========  ========  =========  =========
 
 OR-tools' push-relabel ``SimpleMaxFlow`` is the fastest exact solver here:
 3–4× faster than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood
 (BK's worst case: one source blob in the middle, sinks on a distant frame,
-long augmenting paths), within 1.3× of it with the 4-neighbourhood, and
+long augmenting paths), within 1.4× of it with the 4-neighbourhood, and
 10–80× faster than ``scipy.sparse.csgraph.maximum_flow`` (Dinic). But it
 needs about 130 bytes per edge (two arcs per undirected edge, each with a
 reverse arc, plus its input copy): 4.0 GB at 2000 x 2000 with the
 16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"`` takes
 OR-tools while its estimate stays under 3 GB, else PyMaxflow (a 2000 x 2000
-default cage: 3.0 GB peak, 110 s), else scipy. A hand-written kernel was not
+default cage: 3.1 GB peak, 107 s), else scipy. A hand-written kernel was not
 needed.
 
 OR-tools and scipy need integer capacities: they are scaled so the source
