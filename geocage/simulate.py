@@ -9,6 +9,24 @@ Algorithm 1 from the vehicles' *current* positions: a reachable capturing
 sphere centred on the sighting, else a reachable containing cage smaller
 than the current one, else the current cage stays.
 
+Entity models (``simulate.entity_model``)
+------------------------------------------
+* "random_walk": a correlated random walk (the heading turns by a normal
+  angle each step, the cruising speed drifts between 40 % and 100 % of the
+  top speed).
+* "straight": a straight run for open sea (towards the nearest exit, with
+  some scatter), reflecting off land.
+* "adversary": knows the plan. While vehicles are in transit it heads along
+  the shortest water path for the weakest point of the wall: the station
+  whose vehicle is still pending that it can reach with the most time to
+  spare (one of the three best, by seed); once every station is held, or
+  with no reachable cage, for the nearest exit (map frame or unknown
+  water). Against a capturing sphere it runs for the latest-arriving station,
+  then straight out from the centre.
+
+The entity's depth wanders between the surface and the seabed; every 3-D
+step is at most ``entity.speed_m_s`` times the time step.
+
 Sightings
 ---------
 * The first sighting is where the entity truly starts.
@@ -79,9 +97,11 @@ __all__ = [
     "REPLAN_COOLDOWN_S",
     "SimulationResult",
     "SimulationSetup",
+    "check_output_free",
     "prepare_simulation",
     "run_simulation",
     "simulate_prepared",
+    "thin_steps",
     "write_simulation",
 ]
 
@@ -415,7 +435,9 @@ class _Run:
         self.events.append(ev)
 
     def _lonlat_point(self, xyz: np.ndarray) -> dict[str, float]:
-        lon, lat = _to_lonlat(self.s.scenario.terrain).transform(float(xyz[0]), float(xyz[1]))
+        if "to_lonlat" not in self.s.fields:
+            self.s.fields["to_lonlat"] = _to_lonlat(self.s.scenario.terrain)
+        lon, lat = self.s.fields["to_lonlat"].transform(float(xyz[0]), float(xyz[1]))
         return {"lon": round(lon, 7), "lat": round(lat, 7), "depth_m": round(float(xyz[2]), 2)}
 
     def _violate(self, t_s: float, check: str, detail: str, xyz: np.ndarray) -> None:
@@ -1093,7 +1115,13 @@ def _plan_containing(setup: SimulationSetup, s: Sighting, t_sight: float, depart
         return None
     seabed = float(sub.depth_m[sub.rowcol(s.x_m, s.y_m)])
     local = Sighting(s.x_m, s.y_m, min(s.depth_m, seabed), s.time, 0)
-    scn = Scenario(cfg, sub, (local,), veh[fleet].copy(), max(0.0, depart - t_sight))
+    scn = Scenario(
+        config=cfg,
+        terrain=sub,
+        sightings=(local,),
+        starts_xyz_m=veh[fleet].copy(),
+        deploy_s=max(0.0, depart - t_sight),
+    )
     try:
         phase, _trace, _why = search_containing_cage(scn)
     except (InfeasibleError, InputError) as exc:
@@ -1323,6 +1351,25 @@ def thin_steps(steps: list[dict[str, Any]], events: list[dict[str, Any]], limit:
     return [steps[i] for i in sorted(keep)]
 
 
+def check_output_free(out_dir: str | os.PathLike[str], *, overwrite: bool = False) -> None:
+    """Refuse early if ``out_dir`` is a file, or a non-empty folder and ``overwrite`` is off.
+
+    The CLI can call this before a long run; :func:`write_simulation` calls it too.
+
+    Raises
+    ------
+    InputError
+        "<out_dir> exists; pass --overwrite", or "<out_dir> exists and is a file".
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        msg = f"{out} exists and is a file; give a folder for --out"
+        raise InputError(msg)
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        msg = f"{out} exists; pass --overwrite"
+        raise InputError(msg)
+
+
 def write_simulation(
     result: SimulationResult, out_dir: str | os.PathLike[str], *, overwrite: bool = False
 ) -> list[Path]:
@@ -1343,12 +1390,7 @@ def write_simulation(
     from geocage.export import write_plan_files
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        msg = f"{out} exists and is a file; give a folder for --out"
-        raise InputError(msg)
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        msg = f"{out} exists; pass --overwrite"
-        raise InputError(msg)
+    check_output_free(out, overwrite=overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
     token = secrets.token_hex(6)
     staging = out.parent / f".{out.name}.{token}.tmp"

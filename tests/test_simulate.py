@@ -302,6 +302,9 @@ def test_write_simulation_files_and_overwrite(bay, tmp_path):
         write_simulation(result, out)
     write_simulation(result, out, overwrite=True)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    (tmp_path / "a-file").write_text("x")
+    with pytest.raises(InputError, match="is a file"):
+        write_simulation(result, tmp_path / "a-file", overwrite=True)
 
 
 def test_thin_steps_keeps_events_and_the_end():

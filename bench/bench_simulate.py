@@ -1,0 +1,214 @@
+"""Benchmark and audit geocage.simulate: 100+ seeded runs per region, planned once.
+
+For every region of ../shared/data and each variant (the pipeline config as
+it is, a containable variant whose cage the fleet can close, a too-slow
+fleet) the first plan is made once (:func:`geocage.simulate.prepare_simulation`)
+and the entity is simulated for many seeds (:func:`simulate_prepared`), the
+entity model cycling random_walk, straight, adversary. Printed per variant:
+
+* outcome counts;
+* escapes after a cage closed: *seen* (the entity crossed a closed wall
+  through a sensor ball, and no cage was reachable from that sighting) and
+  *unseen* (a guarantee violation; must be 0);
+* capture claims (a capture_planned event: the planner said the sphere is
+  reachable) against captures;
+* every failure (guarantee violation or exception) with its seed;
+* time: setup, per run, and the ratio against planning every run afresh
+  (:func:`run_simulation` on one seed, the baseline).
+
+The 100-run sweeps try captures at later sightings but skip the (slow)
+search for a smaller containing cage; ``--replan-runs`` more runs per
+containable variant use the full Algorithm 1. Exit status 1 if any guarantee
+was violated or a run raised.
+
+Run: ``.venv/bin/python bench/bench_simulate.py [--runs 100] [--replan-runs 10] [--regions medes,...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import sys
+import time
+import traceback
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from geocage.config import load_config  # noqa: E402
+from geocage.simulate import OUTCOMES, prepare_simulation, run_simulation, simulate_prepared  # noqa: E402
+
+MODELS = ("random_walk", "straight", "adversary")
+DATA = ROOT.parent / "shared" / "data"
+
+# region -> (config, data folder, overrides of the containable variant)
+REGIONS = {
+    "medes": (
+        "medes.toml",
+        "medes_islands_catalonia",
+        ["sensor.range_m=80.0", 'fleet.deploy_time="2026-08-01T10:00:30Z"'],
+    ),
+    "sandy_strait": (
+        "sandy_strait.toml",
+        "sandy_strait_queensland",
+        ["fleet.speed_m_s=3.0", 'fleet.deploy_time="2026-09-15T22:01:00Z"'],
+    ),
+    "firth_of_lorn": (
+        "firth_of_lorn.toml",
+        "firth_of_lorn_scotland",
+        ['entity.sightings=[{lon=-5.6231,lat=56.3891,depth_m=20.0,time="2026-07-10T06:00:00Z"}]'],
+    ),
+    "kattegat": ("kattegat.toml", "kattegat_danish_straits", ["fleet.speed_m_s=10.0"]),
+}
+SLOW_FLEET = ["fleet.speed_m_s=0.05"]
+
+
+def run_variant(region: str, label: str, overrides: list[str], args) -> dict:
+    """Plan once, simulate ``args.runs`` seeds (+ replan runs); return the tallies."""
+    name = REGIONS[region][0]
+    cfg = load_config(ROOT / "pipelines" / name, overrides=[*overrides, *args.set])
+    t0 = time.perf_counter()
+    try:
+        setup = prepare_simulation(cfg)
+    except Exception as exc:  # a stage failing on real data is a finding, not a crash
+        return {"region": region, "label": label, "setup_error": f"{type(exc).__name__}: {exc}"}
+    setup_s = time.perf_counter() - t0
+    first = setup.first
+    tally = {
+        "region": region,
+        "label": label,
+        "setup_s": setup_s,
+        "first": "none" if first is None else ("reachable" if first.reachable else "unreachable"),
+        "outcomes": collections.Counter(),
+        "seen_escapes": [],
+        "violations": [],
+        "errors": [],
+        "claims": 0,
+        "claims_captured": 0,
+        "claims_pending": [],
+        "captured_unclaimed": 0,
+        "run_s": [],
+        "replan": collections.Counter(),
+    }
+    sweeps = [(args.runs, False)]
+    if args.replan_runs and first is not None and label != "slow fleet":
+        sweeps.append((args.replan_runs, True))
+    seed = 0
+    for count, replan in sweeps:
+        for _ in range(count):
+            model = MODELS[seed % len(MODELS)]
+            one = replace(setup, config=replace(cfg, simulate=replace(cfg.simulate, entity_model=model)))
+            t1 = time.perf_counter()
+            try:
+                result = simulate_prepared(one, seed=seed, replan_containing=replan)
+            except Exception as exc:  # the bench reports every failure with its seed
+                tally["errors"].append((seed, model, f"{type(exc).__name__}: {exc}"))
+                if args.verbose:
+                    traceback.print_exc()
+                seed += 1
+                continue
+            tally["run_s"].append(time.perf_counter() - t1)
+            audit(tally, result, seed, model, replan)
+            seed += 1
+    if args.baseline:
+        t2 = time.perf_counter()
+        run_simulation(cfg, seed=0)
+        tally["baseline_s"] = time.perf_counter() - t2
+    return tally
+
+
+def audit(tally: dict, result, seed: int, model: str, replan: bool) -> None:
+    events = result.events
+    kinds = [e["event"] for e in events]
+    (tally["replan"] if replan else tally["outcomes"])[result.outcome] += 1
+    if replan:
+        tally["outcomes_replan"] = tally.get("outcomes_replan", collections.Counter())
+        tally["outcomes_replan"][result.outcome] += 1
+    bad = [e for e in events if e["event"] == "guarantee_violated"]
+    if bad:
+        tally["violations"].append((seed, model, replan, bad[0]["check"], bad[0]["detail"]))
+    elif result.outcome == "escaped" and "cage_closed" in kinds:
+        tally["seen_escapes"].append((seed, model))
+    claimed = "capture_planned" in kinds
+    if claimed:
+        tally["claims"] += 1
+        if result.outcome == "captured":
+            tally["claims_captured"] += 1
+        elif not bad:
+            tally["claims_pending"].append((seed, model, result.outcome, result.message))
+    elif result.outcome == "captured":
+        tally["captured_unclaimed"] += 1
+
+
+def report(t: dict) -> None:
+    if "setup_error" in t:
+        print(f"{t['region']} [{t['label']}] SETUP FAILED (planner/stages): {t['setup_error']}")
+        return
+    runs = len(t["run_s"])
+    mean = sum(t["run_s"]) / runs if runs else float("nan")
+    line = f"{t['region']} [{t['label']}] first cage {t['first']}; setup {t['setup_s']:.1f} s; "
+    line += f"{runs} runs, {mean:.3f} s/run"
+    if "baseline_s" in t:
+        n = runs or 1
+        ratio = (n * t["baseline_s"]) / (t["setup_s"] + n * mean)
+        line += f"; run_simulation {t['baseline_s']:.1f} s/run -> planning once is {ratio:.0f}x faster"
+    print(line)
+    print("  outcomes (captures only):", ", ".join(f"{k} {t['outcomes'][k]}" for k in OUTCOMES))
+    if t["replan"]:
+        print("  outcomes (full Algorithm 1):", ", ".join(f"{k} {t['replan'][k]}" for k in OUTCOMES))
+    seen = t["seen_escapes"]
+    print(
+        f"  escapes after a cage closed: {len(seen)} seen at the wall (nothing reachable from there)"
+        f"{' ' + str([s for s, _ in seen][:10]) if seen else ''}, "
+        f"{len(t['violations'])} unseen / guarantee violations"
+    )
+    print(
+        f"  capture claims: {t['claims']} reachable captures planned, {t['claims_captured']} captured, "
+        f"{len(t['claims_pending'])} not captured by the end; "
+        f"{t['captured_unclaimed']} captures without a claim"
+    )
+    for seed, model, outcome, msg in t["claims_pending"][:5]:
+        print(f"    seed {seed} ({model}): {outcome}: {msg}")
+    for seed, model, replan, check, detail in t["violations"]:
+        print(f"  FAIL seed {seed} ({model}, replan={replan}): {check}: {detail}")
+    for seed, model, text in t["errors"]:
+        print(f"  ERROR seed {seed} ({model}): {text}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=100, help="seeded runs per variant (captures only)")
+    parser.add_argument("--replan-runs", type=int, default=10, help="extra runs with the full Algorithm 1")
+    parser.add_argument("--regions", default=",".join(REGIONS), help="comma-separated region names")
+    parser.add_argument("--variants", default="config,containable,slow", help="config,containable,slow")
+    parser.add_argument("--set", action="append", default=[], help="extra override for every variant")
+    parser.add_argument("--no-baseline", dest="baseline", action="store_false", help="skip run_simulation")
+    parser.add_argument("-v", "--verbose", action="store_true")
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING if not args.verbose else logging.INFO)
+    failed = False
+    for region in args.regions.split(","):
+        if not (DATA / REGIONS[region][1] / "bathymetry.tif").is_file():
+            print(f"{region}: ../shared/data missing, skipped")
+            continue
+        variants = {"config": [], "containable": REGIONS[region][2], "slow": SLOW_FLEET}
+        for key in args.variants.split(","):
+            label = {"slow": "slow fleet"}.get(key, key)
+            if key == "slow" and region == "kattegat":
+                print("kattegat [slow fleet]: the config itself is the too-slow case (see [config])")
+                continue
+            tally = run_variant(region, label, variants[key], args)
+            report(tally)
+            if key == "slow" and set(tally.get("outcomes", ())) - {"not_containable"}:
+                print("  FAIL a too-slow fleet must give not_containable")
+                failed = True
+            failed |= bool(tally.get("violations") or tally.get("errors") or "setup_error" in tally)
+            sys.stdout.flush()
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
