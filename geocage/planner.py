@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import shapely
 from pyproj import Transformer
-from shapely.geometry import MultiLineString
+from shapely.geometry import MultiLineString, Polygon
 
 from geocage.assign import Assignment, assign_vehicles
 from geocage.config import ScenarioConfig
@@ -432,30 +432,43 @@ def _stations(phase: CagePhase, sensor_range_m: float) -> list[Station]:
     return out
 
 
-def _assemble_plan(scn: Scenario, phases: list[CagePhase], trace, decision: str, why: str) -> Plan:
+def phase_plan(
+    scn: Scenario, phase: CagePhase, summary: dict[str, Any], earlier: tuple[Plan, ...] = ()
+) -> Plan:
+    """The exportable :class:`Plan` of one phase (and the phases before it)."""
     cfg = scn.config
-    final = phases[-1] if decision == "capture" else phases[0]
-    containing = phases[0]
-    t0 = scn.sightings[0].time
-    stations = [s for p in phases for s in _stations(p, cfg.sensor.range_m)]
-    transits = [t for p in phases for t in p.transits]
-    summary = _summary(scn, phases, final, trace, decision, why)
-    lines = containing.cage_lines if not containing.cage_lines.is_empty else MultiLineString()
+    lines = phase.cage_lines
+    if lines is None or lines.is_empty:
+        lines = MultiLineString()
+    elif not isinstance(lines, MultiLineString):
+        lines = MultiLineString([lines])
+    contaminated = phase.contaminated if phase.contaminated is not None else Polygon()
     return Plan(
         crs=scn.terrain.crs,
-        cage_type=final.cage_type,
+        cage_type=phase.cage_type,
         sightings=scn.sightings,
-        contaminated_area=final.contaminated,
-        contaminated_at_time=_at(t0, final.close_s),
+        contaminated_area=contaminated,
+        contaminated_at_time=_at(scn.sightings[0].time, phase.close_s),
         entity_speed_m_s=cfg.entity.speed_m_s,
-        cage_lines=lines if isinstance(lines, MultiLineString) else MultiLineString([lines]),
-        wall_area_m2=containing.wall_area_m2,
-        cage_length_m=containing.cage_length_m,
-        stations=tuple(stations),
-        transits=tuple(transits),
-        sphere=phases[-1].sphere if len(phases) > 1 else None,
+        cage_lines=lines,
+        wall_area_m2=phase.wall_area_m2,
+        cage_length_m=phase.cage_length_m,
+        stations=tuple(_stations(phase, cfg.sensor.range_m)),
+        transits=phase.transits,
+        sphere=phase.sphere,
         summary=summary,
+        earlier=earlier,
     )
+
+
+def _assemble_plan(scn: Scenario, phases: list[CagePhase], trace, decision: str, why: str) -> Plan:
+    """The containing plan, or the capturing plan with the containing one as its earlier phase."""
+    final = phases[-1] if decision == "capture" else phases[0]
+    summary = _summary(scn, phases, final, trace, decision, why)
+    containing = phase_plan(scn, phases[0], summary)
+    if final is phases[0]:
+        return containing
+    return phase_plan(scn, final, summary, earlier=(containing,))
 
 
 def _at(t0: datetime, seconds: float) -> datetime:

@@ -261,7 +261,9 @@ def read_terrain(
         What a nodata cell means. "land": always land. "unknown": water of
         unknown depth (the entity may escape through it, no wall rests on it).
         "coastline": land where the coastline covers or touches the cell,
-        else unknown (a survey mask, as in the Firth of Lorn). "auto": with a
+        else unknown (a survey mask, as in the Firth of Lorn); nodata
+        pockets that do not reach the map frame are land (rocks missing
+        from the coastline: no escape leads through them). "auto": with a
         coastline, "land" if it covers at least 95 % of the nodata cells
         (small mismatches along the shore are land), else "coastline";
         without one, "land".
@@ -425,7 +427,32 @@ def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> np.n
         codes[nod] = _UNKNOWN
     else:
         codes[nod] = np.where(touched[nod], _LAND, _UNKNOWN)
+        _enclosed_unknown_to_land(codes, path)
     return codes
+
+
+def _enclosed_unknown_to_land(codes: np.ndarray, path: Path) -> None:
+    """Unknown pockets that do not reach the frame are land (in place).
+
+    A survey mask's outside is open sea that runs off the map; a pocket of
+    nodata inside the surveyed water is a rock or islet missing from the
+    coastline (or a hole in the data). The entity cannot leave the map
+    through it, so treating it as an escape would wrongly make every cage
+    near it leak.
+    """
+    from scipy import ndimage
+
+    labels, count = ndimage.label(codes == _UNKNOWN, structure=np.ones((3, 3), dtype=bool))
+    if count == 0:
+        return
+    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    enclosed = ~np.isin(labels, edge) & (labels > 0)
+    if enclosed.any():
+        codes[enclosed] = _LAND
+        logger.info(
+            "nodata in %s: %d cells in %d pockets away from the frame taken as land",
+            path.name, int(enclosed.sum()), len(np.unique(labels[enclosed])),
+        )  # fmt: skip
 
 
 def _burn_coastline(coastline, shape, transform, crs, raster_path: Path):
