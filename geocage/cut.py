@@ -97,7 +97,7 @@ from geocage._cut_kernels import (
     solve_reduced,
 )
 from geocage.errors import InfeasibleError, InputError
-from geocage.grid import GridGraph, family_lengths_m, iter_grid_edges, sink_mask
+from geocage.grid import UNKNOWN_CLEARANCE_CELLS, GridGraph, family_lengths_m, iter_grid_edges, sink_mask
 from geocage.terrain import Terrain
 
 __all__ = ["Cage", "GraphCut", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
@@ -394,6 +394,11 @@ def _check_feasible(terrain: Terrain, source: np.ndarray, sinks: np.ndarray) -> 
     where = [f"{' and '.join(edges)} edge{'s' if len(edges) > 1 else ''} of the map"] if edges else []
     if np.any(source & terrain.unknown):
         where.append("unknown water (cells with no data)")
+    elif np.any(touching & ~terrain.unknown) and not edges:
+        clearance_m = UNKNOWN_CLEARANCE_CELLS * terrain.cell_size_m
+        where.append(
+            f"band of {clearance_m:.0f} m along unknown water (cells with no data) where no wall can stand"
+        )
     msg = (
         f"the contaminated set already reaches the {' and '.join(where)}: 0 m away "
         f"({int(touching.sum())} cells) in {terrain.source}, so no wall can contain it; "

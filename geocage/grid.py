@@ -196,9 +196,25 @@ def family_lengths_m(neighbourhood: int, cell_size_m: float) -> tuple[np.ndarray
     return offsets, delta**2 * covered / (2.0 * norm)
 
 
+UNKNOWN_CLEARANCE_CELLS = 2
+
+
 def sink_mask(terrain: Terrain) -> np.ndarray:
-    """Cells the entity escapes through: unknown cells and non-land frame cells."""
+    """Cells the entity escapes through: unknown cells and non-land frame cells.
+
+    Water within :data:`UNKNOWN_CLEARANCE_CELLS` cells (8-connected) of
+    unknown water counts as escape too, so a wall never stands where its
+    bilinear seabed would reach into cells of unknown depth: every point
+    between an inside cell and its outside neighbour then has a known seabed.
+    """
+    from scipy import ndimage
+
     sink = terrain.unknown.copy()
+    if sink.any():
+        near = ndimage.binary_dilation(
+            sink, structure=np.ones((3, 3), dtype=bool), iterations=UNKNOWN_CLEARANCE_CELLS
+        )
+        sink |= near & ~terrain.land
     frame = np.zeros(terrain.shape, dtype=bool)
     frame[0, :] = frame[-1, :] = frame[:, 0] = frame[:, -1] = True
     sink |= frame & ~terrain.land

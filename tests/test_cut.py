@@ -20,7 +20,7 @@ from scipy.sparse.csgraph import connected_components
 
 from geocage.cut import Cage, min_cut, solve_cage
 from geocage.errors import InfeasibleError, InputError
-from geocage.grid import build_grid_graph, family_lengths_m, sink_mask
+from geocage.grid import UNKNOWN_CLEARANCE_CELLS, build_grid_graph, family_lengths_m, sink_mask
 from geocage.terrain import make_terrain, read_terrain
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -211,16 +211,21 @@ def test_touching_unknown_water_is_infeasible():
     unknown = np.zeros((20, 20), bool)
     unknown[8:12, 8:12] = True
     terrain = make_terrain(np.full((20, 20), 10.0), unknown=unknown)
-    contaminated = disc(terrain.shape, (10, 10), 4) & ~unknown
-    # Next to unknown water but not on it: a wall around the unknown patch... is impossible, the
-    # entity is already there; adjacent is still containable by walling the unknown patch in.
+    band = ndimage.binary_dilation(unknown, np.ones((3, 3), bool), iterations=UNKNOWN_CLEARANCE_CELLS)
+    contaminated = disc(terrain.shape, (10, 10), 6) & ~band
+    # Around an unknown patch but clear of it: the wall keeps two cells off the patch, where the
+    # seabed under the wall is known everywhere (no NaN in the bilinear depth).
     cage = solve_cage(terrain, contaminated)
-    assert not cage.inside[unknown].any()
+    assert not cage.inside[band].any()
     assert_encloses(terrain, cage, contaminated)
-    # The seabed under unknown cells is not known: the nearest known depth stands in.
+    xy = shapely.get_coordinates(shapely.segmentize(cage.lines, 0.1))
+    assert np.isfinite(terrain.depth_at(xy[:, 0], xy[:, 1])).all()
     assert cage.wall_area_m2 == pytest.approx(10.0 * cage.length_m, rel=1e-9)
     with pytest.raises(InfeasibleError, match=r"unknown water.*0 m.*deploy earlier"):
         solve_cage(terrain, disc(terrain.shape, (10, 10), 4))
+    near = disc(terrain.shape, (10, 10), 6) & ~unknown  # touches the band, not the patch
+    with pytest.raises(InfeasibleError, match=r"band of 2 m along unknown water"):
+        solve_cage(terrain, near & ~disc(terrain.shape, (10, 10), 2.5))
 
 
 def test_bad_masks_are_input_errors():
@@ -375,11 +380,13 @@ def test_one_cell_features_keep_a_wall_of_about_their_size():
     assert 2.8 * cell_m <= cage.length_m <= 4.0 * cell_m
     assert cage.wall_area_m2 == pytest.approx(depth_m * cage.length_m, rel=1e-6)
     assert_encloses(terrain, cage, single)
-    # A one-cell patch of unknown water inside the contaminated set is walled off the same way.
+    # A one-cell patch of unknown water inside the contaminated set is walled off with its
+    # two-cell clearance: a 5 x 5 block, so a hole between its diamond and its square.
     unknown = single.copy()
     terrain = make_terrain(np.full((15, 15), depth_m), cell_size_m=cell_m, unknown=unknown)
-    ring = disc(terrain.shape, (7.5, 7.5), 5) & ~unknown
+    band = ndimage.binary_dilation(unknown, np.ones((3, 3), bool), iterations=UNKNOWN_CLEARANCE_CELLS)
+    ring = disc(terrain.shape, (7.5, 7.5), 7) & ~band
     cage = solve_cage(terrain, ring)
-    hole = [g for g in cage.lines.geoms if g.length < 6 * cell_m]
-    assert len(hole) == 1 and 2.8 * cell_m <= hole[0].length <= 4.0 * cell_m
+    hole = [g for g in cage.lines.geoms if g.length < 25 * cell_m]
+    assert len(hole) == 1 and 2.8 * 5 * cell_m <= hole[0].length <= 4.0 * 5 * cell_m
     assert_encloses(terrain, cage, ring)

@@ -119,10 +119,21 @@ def test_unknown_cells_are_sinks_and_take_the_water_depth():
     graph = build_grid_graph(terrain, neighbourhood=4)
     assert edge_between(graph, (2, 1), (2, 2)) == pytest.approx(12.0)
     assert edge_between(graph, (2, 2), (2, 3)) is None
-    expected = unknown.copy()
-    expected[-1, :] = expected[1:, 0] = expected[1:, -1] = True  # the north edge is land
-    np.testing.assert_array_equal(graph.sink, expected)
+    np.testing.assert_array_equal(graph.sink, sink_mask(terrain))
+
+
+def test_water_within_two_cells_of_unknown_is_a_sink():
+    depth = np.full((11, 11), 12.0)
+    depth[4, 1:4] = 0.0  # land keeps its own class inside the clearance
+    unknown = np.zeros((11, 11), bool)
+    unknown[5, 5] = True
+    terrain = make_terrain(depth, unknown=unknown)
+    expected = np.zeros((11, 11), bool)
+    expected[3:8, 3:8] = True  # 8-connected distance <= 2 from (5, 5)
+    expected[0, :] = expected[-1, :] = expected[:, 0] = expected[:, -1] = True  # the frame
+    expected &= ~terrain.land
     np.testing.assert_array_equal(sink_mask(terrain), expected)
+    assert not sink_mask(terrain)[4, 3] and terrain.land[4, 3]
 
 
 def test_bad_neighbourhood_is_an_input_error():
