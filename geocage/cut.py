@@ -287,6 +287,7 @@ def solve_cage(
     *,
     neighbourhood: int = DEFAULT_NEIGHBOURHOOD,
     backend: str = "auto",
+    outside: np.ndarray | None = None,
 ) -> Cage:
     """Find the containing cage of least wall area around a contaminated set.
 
@@ -300,6 +301,10 @@ def solve_cage(
         length); 4 is the paper's graph (L1 lengths, up to 41 % long).
     backend : {"auto", "ortools", "pymaxflow", "scipy"}
         Max-flow solver; see the module notes.
+    outside : ndarray of bool, optional
+        More water cells that must stay outside the cage, besides the
+        frame and unknown water: the planner passes the cells no vehicle
+        can reach in time, so the wall stands where the fleet can man it.
 
     Returns
     -------
@@ -324,6 +329,11 @@ def solve_cage(
     _check_backend(backend)
     source = _check_contaminated(terrain, contaminated)
     sinks = sink_mask(terrain)
+    if outside is not None:
+        if np.any(source & outside):
+            msg = f"{int((source & outside).sum())} contaminated cells are in the given outside cells"
+            raise InfeasibleError(msg)
+        sinks = sinks | (np.asarray(outside, bool) & ~terrain.land)
     _check_feasible(terrain, source, sinks)
     labels, _ = ndimage.label(~terrain.land)
     basins = np.isin(labels, np.unique(labels[source]))

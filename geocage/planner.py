@@ -15,21 +15,24 @@ time ``t_close(T)`` (deployment plus the latest arrival). The cage holds if
 the entity cannot reach any point of the wall before it closes:
 ``margin(T) = min over the wall of arrival(x) - t_close(T) >= cage.margin_s``.
 
-Why the first feasible ``T`` gives the best cage: the source sets are nested
-(``C(T) ⊆ C(T')`` for ``T <= T'``) and any cut separating ``C(T')`` from the
-map edge also separates ``C(T)``, so the min-cut wall area is non-decreasing
-in ``T``. The smallest feasible ``T`` therefore has the smallest wall. The
-search scans ``T`` geometrically from the deployment time until a cage is
-feasible or the contaminated set reaches the map edge, then bisects between
-the last infeasible and the first feasible design time; a design time whose
-contaminated set still fits in an evaluated cage has that cage's verdict and
-is skipped.
+Two restrictions keep the cut on walls the fleet can man:
 
-The source set also holds the *entity-first region*: the cells around the
-sighting that the entity reaches before any vehicle could
-(:func:`entity_first_region`). No wall can stand there, so every holding
-cage encloses it; adding it keeps the min cut from choosing a cheap wall the
-fleet could never man in time (a narrow strait 100 km away, say).
+- the *entity-first region* (:func:`entity_first_region`), the cells around
+  the sighting the entity reaches before any vehicle could, joins the
+  sources: no wall can stand there, so every holding cage encloses it;
+- the cells no vehicle can reach by ``T`` join the sinks (they must stay
+  outside), so the wall stands where some vehicle can be by the design
+  time. Without it the min cut happily closes a narrow strait 100 km away.
+
+With both, the wall area is no longer monotone in ``T`` (more of the map
+becomes manned as ``T`` grows, so a cheaper far wall may appear). The
+search therefore scans ``T`` geometrically from the deployment time until
+the contaminated set reaches the map edge, keeps scanning a few steps past
+the first reachable cage, returns the reachable cage with the smallest
+wall, and, when that is the first one found, bisects back towards the last
+unreachable design time for an earlier, smaller one. It is a search, not a
+proof: it finds the best of the cages it evaluates (all listed in
+``summary.json`` under ``search``).
 """
 
 from __future__ import annotations
@@ -71,8 +74,9 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-_SCAN_FACTOR = 1.35
-_SCAN_STEPS = 14
+_SCAN_FACTOR = 1.6
+_SCAN_STEPS = 16
+_STEPS_PAST_FIRST = 2
 _BISECT_STEPS = 4
 
 
@@ -184,7 +188,7 @@ def _wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> floa
     return float(np.min(arrival_s[r, c]))
 
 
-def entity_first_region(scn: Scenario, arrival_s: np.ndarray) -> np.ndarray:
+def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
     """Cells the entity can reach before any vehicle, connected to the sighting.
 
     A wall point needs a vehicle there before the entity, so no wall can
@@ -195,30 +199,13 @@ def entity_first_region(scn: Scenario, arrival_s: np.ndarray) -> np.ndarray:
     """
     from scipy import ndimage
 
-    fleet_s = fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=scn.config.fleet.speed_m_s)
-    first = np.isfinite(arrival_s) & (arrival_s < scn.deploy_s + fleet_s)
+    first = np.isfinite(arrival_s) & (arrival_s < fleet_s)
     labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
     s0 = scn.sightings[0]
     label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]
     region = labels == label if label else np.zeros_like(first)
     logger.info("entity-first region around the sighting: %d cells", int(region.sum()))
     return region
-
-
-def cut_containing(
-    scn: Scenario, arrival_s: np.ndarray, design_s: float, *, must_enclose: np.ndarray | None = None
-) -> Cage:
-    """The min-cut cage around the contaminated set at ``design_s`` (plus ``must_enclose``).
-
-    Raises
-    ------
-    InfeasibleError
-        The contaminated set touches the map edge or unknown water.
-    """
-    mask = contaminated_mask(arrival_s, design_s)
-    if must_enclose is not None:
-        mask = mask | must_enclose
-    return solve_cage(scn.terrain, mask, neighbourhood=scn.config.cage.neighbourhood)
 
 
 def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, cage: Cage) -> CagePhase:
@@ -238,7 +225,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
             cage_length_m=0.0, stations_xyz_m=empty, vehicle_xyz_m=empty, station_vehicle=np.zeros(0, int),
             etas_s=np.zeros(0), transits=(), close_s=scn.deploy_s, wall_arrival_s=math.inf, margin_s=math.inf,
             reachable=True, contaminated=contaminated_polygon(terrain, arrival_s, design_s),
-            auv_lower_bound=0.0, extra={"closed_basin": True, "inside": cage.inside},
+            auv_lower_bound=0.0, extra={"closed_basin": True, "cage": cage},
         )  # fmt: skip
     cover: WallCover = cover_wall(
         terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
@@ -269,7 +256,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
         vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(assignment.station_vehicle),
         etas_s=etas, transits=transits, close_s=close_s, wall_arrival_s=wall_arrival, margin_s=margin,
         reachable=reachable, contaminated=polygon, auv_lower_bound=float(cover.lower_bound),
-        extra={"cover_gap": float(cover.gap), "cover_method": cover.method, "inside": cage.inside},
+        extra={"cover_gap": float(cover.gap), "cover_method": cover.method, "cage": cage},
     )  # fmt: skip
 
 
@@ -285,84 +272,79 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
         Every evaluated design time with its figures, for the summary.
     why : str
         Why the search stopped (for messages).
-
-    Notes
-    -----
-    A cage designed for ``T`` stays optimal for every later ``T'`` whose
-    contaminated set still lies inside it (its cut separates the larger set
-    too, and no cut of the larger set is cheaper), so its verdict is the
-    same: the scan jumps straight to the time the entity could first leave
-    the current cage, and the bisection skips design times that do not.
     """
     cfg = scn.config
     s0 = scn.sightings[0]
     arrival = entity_arrival_s(
         scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
     )
-    dominance = entity_first_region(scn, arrival)
-    search = _Search(scn, arrival, dominance)
+    fleet_s = scn.deploy_s + fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
+    search = _Search(scn, arrival, entity_first_region(scn, arrival, fleet_s), fleet_s)
     t = max(scn.deploy_s, 60.0)
+    found: list[CagePhase] = []
     for _ in range(_SCAN_STEPS):
-        phase, escape_s = search.evaluate(t)
+        phase = search.evaluate(t)
         if phase is not None and phase.reachable:
-            return search.bisect(phase), search.trace, "found"
-        if search.stopped or not math.isfinite(escape_s):
+            found.append(phase)
+        if search.stopped or len(found) > _STEPS_PAST_FIRST:
             break
-        t = max(t * _SCAN_FACTOR, escape_s + 1.0)
-    return search.best_bad, search.trace, search.why
+        t *= _SCAN_FACTOR
+    if not found:
+        return search.best_bad, search.trace, search.why
+    best = min(found, key=lambda p: p.wall_area_m2)
+    if best is found[0]:
+        best = search.bisect(best)
+    return best, search.trace, "found"
 
 
 class _Search:
-    """Evaluations of design times with the cage reuse described in :func:`search_containing_cage`."""
+    """Evaluations of design times for :func:`search_containing_cage`."""
 
-    def __init__(self, scn: Scenario, arrival: np.ndarray, dominance: np.ndarray) -> None:
-        self.scn, self.arrival, self.dominance = scn, arrival, dominance
+    def __init__(
+        self, scn: Scenario, arrival: np.ndarray, dominance: np.ndarray, fleet_s: np.ndarray
+    ) -> None:
+        self.scn, self.arrival, self.dominance, self.fleet_s = scn, arrival, dominance, fleet_s
         self.trace: list[dict[str, Any]] = []
         self.best_bad: CagePhase | None = None
-        self.last_bad: tuple[float, float] | None = None  # (design time, escape time of its cage)
+        self.last_bad: float | None = None
         self.stopped = False
         self.why = "scan finished without a reachable cage"
 
-    def escape_s(self, inside: np.ndarray) -> float:
-        """Earliest time the entity can be outside ``inside``."""
-        outside = self.arrival[~inside]
-        return float(outside.min()) if outside.size else math.inf
-
-    def evaluate(self, t: float) -> tuple[CagePhase | None, float]:
+    def evaluate(self, t: float) -> CagePhase | None:
+        sources = contaminated_mask(self.arrival, t) | self.dominance
+        unmanned = self.scn.terrain.water & (self.fleet_s > t) & ~sources
         try:
-            cage = cut_containing(self.scn, self.arrival, t, must_enclose=self.dominance)
+            cage = solve_cage(
+                self.scn.terrain, sources, neighbourhood=self.scn.config.cage.neighbourhood, outside=unmanned
+            )
         except InfeasibleError as exc:
             self._note(t, str(exc))
             self.stopped, self.why = True, str(exc)
-            return None, math.inf
-        escape = self.escape_s(cage.inside)
+            return None
         try:
             phase = evaluate_containing(self.scn, self.arrival, t, cage)
         except InfeasibleError as exc:
             self._note(t, str(exc), wall_area_m2=float(cage.wall_area_m2))
-            self.last_bad = (t, escape)
-            return None, escape
+            self.last_bad = t
+            return None
         self._record(t, phase)
         if not phase.reachable:
-            self.last_bad = (t, escape)
+            self.last_bad = t
             if self.best_bad is None or phase.margin_s > self.best_bad.margin_s:
                 self.best_bad = phase
-        return phase, escape
+        return phase
 
     def bisect(self, found: CagePhase) -> CagePhase:
-        """Move ``found`` to the earliest feasible design time after the last infeasible one."""
-        for _ in range(_BISECT_STEPS):
-            if self.last_bad is None:
-                break
-            lo, lo_escape = self.last_bad
+        """Move ``found`` to an earlier reachable design time after the last unreachable one."""
+        lo = self.last_bad
+        for _ in range(_BISECT_STEPS if lo is not None else 0):
             mid = 0.5 * (lo + found.design_s)
-            if mid <= lo_escape:  # the contaminated set is still inside the infeasible cage
-                mid = lo_escape + 1.0
-                if mid >= found.design_s:
-                    break
-            phase, _ = self.evaluate(mid)
+            phase = self.evaluate(mid)
             if phase is not None and phase.reachable:
-                found = phase
+                if phase.wall_area_m2 <= found.wall_area_m2:
+                    found = phase
+            else:
+                lo = mid
         return found
 
     def _note(self, t: float, text: str, **extra: float) -> None:
