@@ -89,7 +89,7 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
     t_s = (s.time - scn.sightings[0].time).total_seconds()
     positions = vehicle_positions_at(scn, containing, t_s)
     sphere = capture_sphere(
-        len(positions), cfg.sensor.range_m, points=cfg.capture.points, rule=cfg.capture.rule
+        len(positions), cfg.sensor.planning_range_m, points=cfg.capture.points, rule=cfg.capture.rule
     )
     model = Sphere(centre_x_m=s.x_m, centre_y_m=s.y_m, centre_depth_m=s.depth_m, radius_m=sphere.radius_m)
     equator = LineString(model.equator_xy_m())

@@ -89,6 +89,22 @@ class SensorConfig:
     shape: str = "sphere"
     range_m: float = 150.0
     cone_height_m: float | None = None
+    station_keeping_m: float | None = None
+
+    @property
+    def keeping_m(self) -> float:
+        """How far a vehicle may drift from its station: the given value, else 5 % of the range."""
+        return 0.05 * self.range_m if self.station_keeping_m is None else self.station_keeping_m
+
+    @property
+    def planning_range_m(self) -> float:
+        """The range stations are placed for: ``range_m`` less the station-keeping tolerance.
+
+        Every wall point stays within ``range_m`` of a vehicle that drifts up
+        to ``keeping_m`` from its station, and an independent check
+        (``geocage verify``) on a finite voxel grid has room to prove it.
+        """
+        return self.range_m - self.keeping_m
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,7 +154,7 @@ _SECTIONS: dict[str, set[str]] = {
     "terrain": {"bathymetry", "coastline", "values", "nodata", "work_crs"},
     "entity": {"sightings", "speed_m_s"},
     "fleet": {"speed_m_s", "starts", "deploy_time"},
-    "sensor": {"shape", "range_m", "cone_height_m"},
+    "sensor": {"shape", "range_m", "cone_height_m", "station_keeping_m"},
     "cage": {"neighbourhood", "spread", "margin_s"},
     "capture": {"points", "rule"},
     "simulate": {"duration_s", "step_s", "entity_model", "detection_probability", "runs"},
