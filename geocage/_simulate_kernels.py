@@ -43,6 +43,7 @@ __all__ = [
 TURN_SD_RAD = 0.35  # random walk: sd of the heading change per step
 SPEED_MIN_FRAC = 0.4  # random walk: slowest cruising speed, share of the top speed
 _TRIES = 16
+_STEP_TOL_M = 1e-6  # float slack on a step: coordinates of ~1e7 m carry ~1e-9 m of rounding
 
 
 class WaterMap:
@@ -210,7 +211,7 @@ def _limit_step(wm: WaterMap, st: EntityState, start: np.ndarray, step_m: float)
     for _ in range(4):
         move = st.xyz - start
         length = float(np.linalg.norm(move))
-        if length <= step_m * (1 + 1e-12):
+        if length <= step_m + _STEP_TOL_M:
             return
         st.xyz[:] = start + move * (step_m / length)
         _clamp_depth(wm, st)

@@ -721,8 +721,8 @@ class _Run:
         a = self._adopt(i, phase, kind="capturing", depart_s=depart, planned_s=t_sight)
         a.centre, a.hull = centre, hull
         a.radius0_m = sphere.radius_m
-        a.capture_radius_m = sphere.capture_radius_m
-        a.ttc_s = max(a.radius0_m - a.capture_radius_m, 0.0) / self.cfg.fleet.speed_m_s
+        a.capture_radius_m = float(phase.extra["capture_radius_m"])
+        a.ttc_s = float(phase.extra["time_to_capture_s"])
         times = self.s.times_s
         k = int(np.searchsorted(times, a.close_s))
         if k < times.size:
@@ -964,12 +964,28 @@ def _capture_candidate(
     return best
 
 
+def _capture_radius_m(sph, placed) -> float:
+    """Radius at which the shrinking sphere has sensed all of its inside.
+
+    With every station in water that is ``sph.capture_radius_m`` (r_s: the
+    hull then lies in the union of the balls). When stations were dropped
+    (above the surface, in the seabed or on land) that argument needs the
+    dropped balls too, and a water point near them can be slightly beyond r_s
+    from every kept station (seen on Kattegat: the centre 2.5 m above the
+    stations' plane at R = r_s). Then the shrink goes on to r_s / 2, where
+    every point of the hull is within 2 R <= r_s of each kept station.
+    """
+    if len(placed.kept) == sph.auvs:
+        return float(sph.capture_radius_m)
+    return min(float(sph.capture_radius_m), 0.5 * float(sph.sensor_range_m))
+
+
 def _shrink_keeps_cage(setup: SimulationSetup, sph, centre, placed) -> bool:
     """The kept stations still close the cage at smaller radii of the shrink."""
     from geocage.sphere import place_sphere
 
     kept = set(placed.kept.tolist())
-    for radius in np.linspace(sph.radius_m, sph.capture_radius_m, _SHRINK_CHECKS + 1)[1:]:
+    for radius in np.linspace(sph.radius_m, _capture_radius_m(sph, placed), _SHRINK_CHECKS + 1)[1:]:
         try:
             p = place_sphere(sph, centre, setup.scenario.terrain, radius_m=float(radius))
         except (InfeasibleError, InputError):
@@ -1038,7 +1054,8 @@ def _capture_phase(
             for j, v in enumerate(sv)
         )
         close = depart + float(asg.bottleneck_eta_s)
-    ttc = max(sph.radius_m - sph.capture_radius_m, 0.0) / cfg.fleet.speed_m_s
+    capture_radius = _capture_radius_m(sph, placed)
+    ttc = max(sph.radius_m - capture_radius, 0.0) / cfg.fleet.speed_m_s
     model_sphere = Sphere(centre[0], centre[1], centre[2], sph.radius_m, ttc)
     reach_m = cfg.entity.speed_m_s * (close - t_sight) if math.isfinite(close) else sph.radius_m
     return CagePhase(
@@ -1065,6 +1082,7 @@ def _capture_phase(
             "radius_m": float(sph.radius_m),
             "enclosed_radius_m": float(sph.enclosed_radius_m),
             "close_after_sighting_s": float(close - t_sight) if math.isfinite(close) else None,
+            "capture_radius_m": capture_radius,
             "time_to_capture_s": ttc,
         },
     )

@@ -124,7 +124,7 @@ def _with(setup, **simulate):
 def _xy_speed_ok(result: SimulationResult, speed_m_s: float) -> bool:
     step = np.linalg.norm(np.diff(result.entity_xyz_m, axis=0), axis=1)
     dt = np.diff(result.times_s)
-    return bool(np.all(step <= speed_m_s * dt * (1 + 1e-9) + 1e-9))
+    return bool(np.all(step <= speed_m_s * dt + 1e-6))
 
 
 def _violations(result: SimulationResult) -> list[dict]:
@@ -339,6 +339,21 @@ def test_straight_run_reflects_off_land_and_never_enters_it():
         assert wm.clear(before[:2], st.xyz[:2])
         assert st.xyz[0] < X0 + 100.0  # stays west of the wall
         assert np.linalg.norm(st.xyz - before) <= 7.0 + 1e-9
+
+
+@pytest.mark.parametrize(("model", "least"), [("straight", 0.95), ("random_walk", 0.4 * 0.95)])
+def test_the_entity_keeps_moving_in_open_water_at_utm_coordinates(model, least):
+    """Every step uses its budget: no step is lost to float rounding at 6e6 m coordinates."""
+    terrain = make_terrain(np.full((200, 200), 30.0), cell_size_m=50.0, origin_xy_m=(600_000.0, 6_185_000.0))
+    wm = sk.WaterMap(terrain)
+    st = sk.EntityState(np.array([605_000.0, 6_180_000.0, 10.0]), heading_rad=0.3)
+    rng = np.random.default_rng(3)
+    for _ in range(100):
+        before = st.xyz.copy()
+        sk.move_entity(wm, st, rng, 30.0, model)
+        horizontal = float(np.hypot(*(st.xyz[:2] - before[:2])))
+        assert least * 30.0 * 0.95 <= horizontal <= 30.0 + 1e-6
+        assert np.linalg.norm(st.xyz - before) <= 30.0 + 1e-6
 
 
 def test_next_hop_field_leads_to_the_target_around_land():
