@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import click
 import pytest
@@ -26,7 +27,7 @@ def group() -> click.Group:
 def test_sphere_json_is_one_object_with_the_contract_keys(group: click.Group) -> None:
     result = CliRunner().invoke(group, ["sphere", "--auvs", "12", "--sensor-range-m", "1", "--json"])
     assert result.exit_code == 0, result.output
-    data = json.loads(result.output)
+    data = json.loads(result.stdout)
     assert set(data) >= KEYS
     assert data["auvs"] == 12 and data["points"] == "thomson" and data["rule"] == "exact"
     assert data["radius_m"] == pytest.approx(1.647278, abs=1e-6)
@@ -40,11 +41,11 @@ def test_sphere_json_is_one_object_with_the_contract_keys(group: click.Group) ->
 )
 def test_sphere_options(group: click.Group, points: str, rule: str) -> None:
     args = ["sphere", "--auvs", "20", "--sensor-range-m", "150", "--points", points, "--rule", rule, "--json"]
-    data = json.loads(CliRunner().invoke(group, args).output)
+    data = json.loads(CliRunner().invoke(group, args).stdout)
     assert data["points"] == points and data["rule"] == rule
     if (points, rule) == ("covering", "exact"):
         assert data["covering_radius_deg"] == pytest.approx(29.623, abs=1e-3)
-        assert data["radius_m"] / 150 == pytest.approx(2.0219, abs=1e-3)
+        assert data["radius_m"] / 150 == pytest.approx(1 / math.sin(math.radians(29.6231)), abs=1e-4)
     if rule == "paper":
         assert data["radius_m"] == pytest.approx(3**0.5 * 150 / data["max_edge_unit"])
 
