@@ -197,9 +197,6 @@ def main() -> int:
         variants = {"config": [], "containable": REGIONS[region][2], "slow": SLOW_FLEET}
         for key in args.variants.split(","):
             label = {"slow": "slow fleet"}.get(key, key)
-            if key == "slow" and region == "kattegat":
-                print("kattegat [slow fleet]: the config itself is the too-slow case (see [config])")
-                continue
             tally = run_variant(region, label, variants[key], args)
             report(tally)
             if key == "slow" and set(tally.get("outcomes", ())) - {"not_containable"}:

@@ -216,6 +216,8 @@ def prepare_simulation(cfg: ScenarioConfig) -> SimulationSetup:
         scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
     )
     cage = _cage_of(scn, first, arrival)
+    if first is None:
+        why = _explain_no_cage(scn, arrival, why)
     duration, step = cfg.simulate.duration_s, cfg.simulate.step_s
     scheduled = tuple(
         (t, i)
@@ -236,23 +238,41 @@ def prepare_simulation(cfg: ScenarioConfig) -> SimulationSetup:
     )
 
 
+def _explain_no_cage(scn: Scenario, arrival_s: np.ndarray, why: str) -> str:
+    """Say so when it is the fleet that is too slow: the entity outruns it to the map edge."""
+    from geocage.planner import entity_first_region
+    from geocage.reach import fleet_arrival_s
+
+    cfg = scn.config
+    fleet_s = scn.deploy_s + fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
+    first = entity_first_region(scn, arrival_s, fleet_s)
+    edge = scn.terrain.unknown.copy()
+    edge[[0, -1], :] = True
+    edge[:, [0, -1]] = True
+    if not (first & edge & ~scn.terrain.land).any():
+        return why
+    return (
+        f"{why}. The entity ({cfg.entity.speed_m_s} m/s) reaches the map edge or unknown water before any "
+        f"vehicle ({cfg.fleet.speed_m_s} m/s, deploying {scn.deploy_s:.0f} s after the sighting) could stand "
+        "in its way: the fleet is too slow or starts too far away; a faster fleet, closer starts or an "
+        "earlier deployment would make a cage"
+    )
+
+
 def _cage_of(scn: Scenario, phase: CagePhase | None, arrival_s: np.ndarray) -> Cage | None:
     """The min cut behind a containing phase.
 
-    Taken from ``phase.extra["cage"]`` when the planner keeps it, else solved
-    again exactly as the planner did (contaminated set at the design time
-    plus the entity-first region); a mismatch with the phase's wall is logged.
+    Taken from ``phase.extra["cage"]``, where the planner keeps it. A phase
+    without it gets the min cut around the contaminated set at its design
+    time; a mismatch with the phase's wall is logged (the guarantee checks
+    would then test a different cage).
     """
     if phase is None or phase.cage_type != "containing":
         return None
     cage = phase.extra.get("cage")
     if isinstance(cage, Cage):
         return cage
-    from geocage import planner
-
     mask = contaminated_mask(arrival_s, phase.design_s)
-    if hasattr(planner, "entity_first_region"):
-        mask = mask | planner.entity_first_region(scn, arrival_s)
     cage = solve_cage(scn.terrain, mask, neighbourhood=scn.config.cage.neighbourhood)
     if not math.isclose(cage.length_m, phase.cage_length_m, rel_tol=1e-6, abs_tol=1e-3):
         logger.warning(

@@ -276,7 +276,7 @@ def test_a_too_slow_fleet_is_not_containable(tmp_path):
                            fleet_speed=0.05, duration_s=1800.0)  # fmt: skip
     result = run_simulation(load_config(path), seed=0)
     assert result.outcome == "not_containable"
-    assert "fleet speed" in result.message or "no containing cage" in result.message
+    assert "fleet is too slow" in result.message or "fleet speed of at least" in result.message
     assert not any(e["event"] == "captured" for e in result.events)
     assert _violations(result) == []
 
