@@ -9,6 +9,7 @@ unless ``-v``.
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import logging
@@ -188,7 +189,7 @@ def verify(plan_dir: Path, as_json: bool) -> None:
 
 
 def _adopt(command: click.Command) -> click.Command:
-    """Give a command defined elsewhere the shared -v/-q options and exit-code mapping."""
+    """A copy of a command defined elsewhere with the shared -v/-q options and exit-code mapping."""
     callback = command.callback
     if callback is None:
         msg = f"command {command.name} has no callback"
@@ -199,9 +200,11 @@ def _adopt(command: click.Command) -> click.Command:
     def wrapped(*args: Any, **kwargs: Any) -> Any:
         return callback(*args, **kwargs)
 
-    command.params.extend(p for p in wrapped.__click_params__ if p.name in ("verbose", "quiet"))
-    command.callback = wrapped
-    return command
+    adopted = copy.copy(command)
+    extra = [p for p in wrapped.__click_params__ if p.name in ("verbose", "quiet")]
+    adopted.params = [*command.params, *extra]
+    adopted.callback = wrapped
+    return adopted
 
 
 def _register_sphere_commands() -> None:

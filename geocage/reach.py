@@ -96,15 +96,14 @@ def _locate(
             f"(x {left:.0f}..{right:.0f}, y {bottom:.0f}..{top:.0f}); {fix}"
         )
         raise InputError(msg)
-    misplaced = not allowed[row, col] or (prefer is not None and not prefer[row, col])
-    if snap and misplaced:
+    if snap and terrain.land[row, col]:
         near = [
             (prefer is not None and not prefer[r, c], math.hypot(r + 0.5 - rc[0], c + 0.5 - rc[1]), r, c)
             for r in range(row - 1, row + 2)
             for c in range(col - 1, col + 2)
             if terrain.contains(r, c) and allowed[r, c]
         ]
-        if near and (not allowed[row, col] or not min(near)[0]):
+        if near:
             return min(near)[2:]
     if not allowed[row, col]:
         kind = "land" if terrain.land[row, col] else "water of unknown depth"
