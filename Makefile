@@ -1,5 +1,6 @@
 # geocage pipeline. `make demo` and `make test` create their own environment.
 SHELL := /bin/bash
+export OPENBLAS_NUM_THREADS ?= 1
 .DELETE_ON_ERROR:
 .SUFFIXES:
 

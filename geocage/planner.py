@@ -232,7 +232,12 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
         cone_height_m=cfg.sensor.cone_height_m, max_stations=len(cfg.fleet.starts),
     )  # fmt: skip
     routes = transit_routes(
-        terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True
+        terrain,
+        scn.starts_xyz_m,
+        cover.vehicle_xyz_m,
+        speed_m_s=cfg.fleet.speed_m_s,
+        allow_unreachable=True,
+        snap_targets=True,
     )
     assignment: Assignment = assign_vehicles(routes.eta_s)
     close_s = scn.deploy_s + assignment.bottleneck_eta_s

@@ -96,7 +96,8 @@ def _locate(
             f"(x {left:.0f}..{right:.0f}, y {bottom:.0f}..{top:.0f}); {fix}"
         )
         raise InputError(msg)
-    if snap and terrain.land[row, col]:
+    stranded = allowed[row, col] and prefer is not None and not prefer[row, col]
+    if snap and (terrain.land[row, col] or stranded):
         near = [
             (prefer is not None and not prefer[r, c], math.hypot(r + 0.5 - rc[0], c + 0.5 - rc[1]), r, c)
             for r in range(row - 1, row + 2)
@@ -353,6 +354,7 @@ def transit_routes(
     *,
     speed_m_s: float,
     allow_unreachable: bool = False,
+    snap_targets: bool = False,
 ) -> TransitRoutes:
     """Shortest routes through known water from every start to every target.
 
@@ -370,6 +372,11 @@ def transit_routes(
     allow_unreachable : bool
         If False (default) a (vehicle, target) pair with no route raises
         InfeasibleError; if True its eta is ``inf`` and its path None.
+    snap_targets : bool
+        A target in a water pocket no vehicle can reach (cut off by a raster
+        corner) takes the nearest reachable cell of its 3 x 3 block instead;
+        the last leg then cuts that corner. Targets on land cells (a wall
+        ending at the shore) always snap to a water cell of their block.
 
     Returns
     -------
@@ -409,7 +416,15 @@ def transit_routes(
     start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
     reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
     target_cells = [
-        _locate(terrain, p, terrain.water, f"target {j}", fix, snap=True, prefer=reachable)
+        _locate(
+            terrain,
+            p,
+            terrain.water,
+            f"target {j}",
+            fix,
+            snap=True,
+            prefer=reachable if snap_targets else None,
+        )
         for j, p in enumerate(target_rc)
     ]
     grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
