@@ -110,7 +110,8 @@ def test_bad_toml_and_bad_override(tmp_path):
 def test_sightings_must_be_in_time_order(tmp_path):
     text = GOOD.replace(
         'time = "2026-06-01T08:00:00Z" }}',
-        'time = "2026-06-01T08:00:00Z" }}, {{ lon = 11.2, lat = 56.1, depth_m = 5, time = "2026-06-01T07:00:00Z" }}',
+        'time = "2026-06-01T08:00:00Z" }}, '
+        '{{ lon = 11.2, lat = 56.1, depth_m = 5, time = "2026-06-01T07:00:00Z" }}',
     )
     with pytest.raises(InputError, match=r"sightings\[1\].time .* not after the previous"):
         load_config(_write(tmp_path, text))
