@@ -1,0 +1,83 @@
+"""The planner on real terrain: the smallest reachable cage, its timing, and a too-slow fleet."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geocage.config import load_config
+from geocage.errors import InfeasibleError, InputError
+from geocage.planner import plan_scenario, prepare_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def firth():
+    from tests.conftest import region_paths
+
+    region_paths("firth_of_lorn")
+    return plan_scenario(load_config(ROOT / "pipelines" / "firth_of_lorn.toml"))
+
+
+def test_reachable_cage_closes_before_the_entity_reaches_its_wall(firth):
+    plan, summary = firth.plan, firth.plan.summary
+    containing = plan.phases[0]
+    assert summary["reachable"] is True
+    assert summary["containment_margin_s"] >= 0
+    etas = [s.eta_s for s in containing.stations]
+    # the bottleneck is the latest arrival, and the cage closes at deployment + bottleneck
+    cfg = load_config(ROOT / "pipelines" / "firth_of_lorn.toml")
+    deploy_s = (cfg.fleet.deploy_time - cfg.entity.sightings[0].time).total_seconds()
+    assert max(etas) == pytest.approx(firth.phases[0].close_s - deploy_s)
+    assert summary["auv_count"] == len(containing.stations) <= summary["auvs_available"]
+    assert len({s.auv_id for s in containing.stations}) == len(containing.stations)
+    # every evaluated design time is in the summary, and the chosen one is reachable
+    chosen = [t for t in summary["search"] if t["design_s"] == summary["design_time_s"]]
+    assert chosen and chosen[0]["feasible"] is True
+
+
+def test_contaminated_area_lies_inside_the_holding_cage(firth):
+    containing = firth.phases[0]
+    region = containing.extra["cage"].region
+    area = firth.plan.phases[0].contaminated_area
+    assert area.area > 0
+    assert area.difference(region.buffer(1e-6)).area == pytest.approx(0.0, abs=1e-3)
+
+
+def test_too_slow_fleet_is_unreachable_with_advice():
+    from tests.conftest import region_paths
+
+    region_paths("firth_of_lorn")
+    cfg = load_config(ROOT / "pipelines" / "firth_of_lorn.toml", overrides=["fleet.speed_m_s=0.2"])
+    try:
+        result = plan_scenario(cfg)
+    except InfeasibleError as exc:  # no design at all is an acceptable, clear answer
+        assert "contaminated set" in str(exc) or "fleet" in str(exc)
+        return
+    summary = result.plan.summary
+    assert summary["reachable"] is False
+    assert summary["containment_margin_s"] < 0
+    assert "fleet speed of at least" in summary["advice"] or "deploy earlier" in summary["advice"]
+
+
+def test_sighting_below_the_seabed_is_rejected():
+    from tests.conftest import region_paths
+
+    region_paths("firth_of_lorn")
+    cfg = load_config(
+        ROOT / "pipelines" / "firth_of_lorn.toml",
+        overrides=["entity.sightings=[{lon=-5.635, lat=56.418, depth_m=500.0, time=2026-07-10T06:00:00Z}]"],
+    )
+    with pytest.raises(InputError, match=r"sighting 0 .* below the seabed"):
+        prepare_scenario(cfg)
+
+
+def test_capture_is_attempted_at_the_later_sighting(firth):
+    capture = firth.plan.summary.get("capture")
+    assert capture is not None
+    assert np.isfinite(capture["radius_m"]) and capture["radius_m"] > 0
+    if not capture["reachable"]:
+        assert capture.get("reason") or capture.get("margin_m") is not None
