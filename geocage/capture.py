@@ -24,8 +24,8 @@ from shapely.geometry import LineString
 
 from geocage.assign import assign_vehicles
 from geocage.errors import InfeasibleError
-from geocage.model import Sphere, Transit
-from geocage.reach import contaminated_polygon, entity_arrival_s, transit_routes
+from geocage.model import Sphere
+from geocage.reach import assigned_transits, contaminated_polygon, entity_arrival_s, transit_routes
 from geocage.sphere import capture_sphere, check_capture_timing, place_sphere
 
 if TYPE_CHECKING:
@@ -128,12 +128,7 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
         sphere, entity_speed_m_s=cfg.entity.speed_m_s, close_after_s=bottleneck_s,
         fleet_speed_m_s=cfg.fleet.speed_m_s, position_error_m=cfg.cage.margin_s * cfg.entity.speed_m_s,
     )  # fmt: skip
-    transits = tuple(
-        Transit(auv_id=int(v) + 1, path_xyz_m=routes.path_xyz_m(int(v), j),
-                length_m=float(routes.length_m[v, j]), eta_s=float(routes.eta_s[v, j]))
-        for j, v in enumerate(assignment.station_vehicle)
-    )  # fmt: skip
-    etas = np.array([routes.eta_s[v, j] for j, v in enumerate(assignment.station_vehicle)])
+    transits, etas = assigned_transits(routes, assignment.station_vehicle)
     arrival = entity_arrival_s(scn.terrain, (s.x_m, s.y_m), speed_m_s=cfg.entity.speed_m_s)
     model = Sphere(s.x_m, s.y_m, s.depth_m, sphere.radius_m, time_to_capture_s=timing.time_to_capture_s)
     margin_s = timing.margin_m / cfg.entity.speed_m_s

@@ -55,6 +55,7 @@ from geocage.cut import Cage, solve_cage
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Plan, Sighting, Sphere, Station, Transit
 from geocage.reach import (
+    assigned_transits,
     contaminated_mask,
     contaminated_polygon,
     entity_arrival_s,
@@ -248,12 +249,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
     polygon = contaminated_polygon(terrain, arrival_s, close_s)
     if reachable:
         polygon = polygon.intersection(cage.region)
-    transits = tuple(
-        Transit(auv_id=int(v) + 1, path_xyz_m=routes.path_xyz_m(int(v), j),
-                length_m=float(routes.length_m[v, j]), eta_s=float(routes.eta_s[v, j]))
-        for j, v in enumerate(assignment.station_vehicle)
-    )  # fmt: skip
-    etas = np.array([routes.eta_s[v, j] for j, v in enumerate(assignment.station_vehicle)])
+    transits, etas = assigned_transits(routes, assignment.station_vehicle)
     return CagePhase(
         cage_type="containing", design_s=design_s, cage_lines=cage.lines,
         wall_area_m2=float(cage.wall_area_m2), cage_length_m=float(cage.length_m),

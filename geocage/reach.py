@@ -30,15 +30,18 @@ from shapely.geometry import MultiPolygon, Polygon, shape
 
 from geocage import _reach_kernels as kernels
 from geocage.errors import InfeasibleError, InputError
+from geocage.model import Transit
 from geocage.terrain import Terrain
 
 __all__ = [
     "ENTITY_METHODS",
     "GRID_FACTOR_16",
     "TransitRoutes",
+    "assigned_transits",
     "contaminated_mask",
     "contaminated_polygon",
     "entity_arrival_s",
+    "fleet_arrival_s",
     "transit_routes",
 ]
 
@@ -552,3 +555,23 @@ def fleet_arrival_s(terrain: Terrain, starts_xyz_m: np.ndarray, *, speed_m_s: fl
     idx = np.unique([r * n_cols + c for r, c in cells])
     dist = csgraph.dijkstra(graph, directed=True, indices=idx, min_only=True)
     return (np.asarray(dist, dtype=float) * terrain.cell_size_m / speed).reshape(terrain.shape)
+
+
+def assigned_transits(
+    routes: TransitRoutes, station_vehicle: np.ndarray
+) -> tuple[tuple[Transit, ...], np.ndarray]:
+    """The :class:`~geocage.model.Transit` of each station's assigned vehicle, and their ETAs (s).
+
+    ``station_vehicle[j]`` is the vehicle index of station j (from
+    :func:`geocage.assign.assign_vehicles`); vehicle ids are index + 1.
+    """
+    transits = tuple(
+        Transit(
+            auv_id=int(v) + 1,
+            path_xyz_m=routes.path_xyz_m(int(v), j),
+            length_m=float(routes.length_m[v, j]),
+            eta_s=float(routes.eta_s[v, j]),
+        )
+        for j, v in enumerate(station_vehicle)
+    )
+    return transits, np.array([routes.eta_s[v, j] for j, v in enumerate(station_vehicle)], dtype=float)
