@@ -118,12 +118,17 @@ def test_sightings_must_be_in_time_order(tmp_path):
 
 
 @pytest.mark.parametrize("config", sorted((ROOT / "pipelines").glob("*.toml")), ids=lambda p: p.stem)
-def test_every_pipeline_config_is_valid(config):
-    if config.stem == "sample" and not (ROOT / "out" / "sample-data" / "salish_sea.tif").exists():
-        pytest.skip("sample data not built (make demo builds it)")
-    from tests.conftest import SHARED_DATA
+def test_every_pipeline_config_is_valid(config, sample_survey):
+    overrides = []
+    if config.stem == "sample":  # its rasters are built by `make demo`; point it at a fresh copy
+        raster, coast = sample_survey
+        overrides = [f'terrain.bathymetry="{raster}"', f'terrain.coastline="{coast}"']
+    else:
+        from tests.conftest import region_paths
 
-    if config.stem != "sample" and not SHARED_DATA.exists():
-        pytest.skip("../shared/data missing")
-    cfg = load_config(config)
+        region_paths(
+            {"firth_of_lorn": "firth_of_lorn", "sandy_strait": "sandy_strait"}.get(config.stem, config.stem)
+        )
+    cfg = load_config(config, overrides=overrides)
     assert cfg.entity.sightings and cfg.fleet.starts
+    assert len(cfg.fleet.starts) >= 3
