@@ -9,6 +9,7 @@ unless ``-v``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import json
@@ -90,6 +91,23 @@ def cli() -> None:
     """
 
 
+@contextlib.contextmanager
+def _progress(what: str, *, unit: str):
+    """A tqdm bar on stderr for a library loop that reports through a callback (off with -q)."""
+    from tqdm import tqdm
+
+    quiet = logging.getLogger("geocage").getEffectiveLevel() > logging.INFO
+    with tqdm(desc=what, unit=f" {unit}", disable=quiet or not sys.stderr.isatty(), leave=False) as bar:
+
+        def step(entry: dict[str, Any]) -> None:
+            bar.update(1)
+            bar.set_postfix_str(
+                f"T={entry.get('design_s', 0):.0f} s {'ok' if entry.get('feasible') else '-'}"
+            )
+
+        yield step
+
+
 @cli.command()
 @click.option(
     "--out",
@@ -137,7 +155,8 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
 
     cfg = load_config(config, overrides=list(overrides))
     check_outputs_free(out_dir, overwrite=overwrite)
-    result = plan_scenario(cfg)
+    with _progress("cage search", unit="design time") as step:
+        result = plan_scenario(cfg, on_evaluated=lambda entry: step(entry))
     paths = write_plan_files(
         result.plan, result.terrain, out_dir, overwrite=overwrite, figures=result.figures
     )

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
@@ -261,7 +262,9 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
     )  # fmt: skip
 
 
-def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
+def search_containing_cage(
+    scn: Scenario, *, on_evaluated: Callable[[dict[str, Any]], None] | None = None
+) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
     """Find the smallest containing cage the fleet can close in time (see the module notes).
 
     Returns
@@ -273,6 +276,9 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
         Every evaluated design time with its figures, for the summary.
     why : str
         Why the search stopped (for messages).
+
+    ``on_evaluated`` (optional) is called with each trace entry as it is
+    made, e.g. to drive a progress bar.
     """
     cfg = scn.config
     s0 = scn.sightings[0]
@@ -280,7 +286,7 @@ def search_containing_cage(scn: Scenario) -> tuple[CagePhase | None, list[dict[s
         scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
     )
     fleet_s = scn.deploy_s + fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
-    search = _Search(scn, arrival, entity_first_region(scn, arrival, fleet_s), fleet_s)
+    search = _Search(scn, arrival, entity_first_region(scn, arrival, fleet_s), fleet_s, on_evaluated)
     t = max(scn.deploy_s, 60.0)
     found: list[CagePhase] = []
     for _ in range(_SCAN_STEPS):
@@ -302,9 +308,15 @@ class _Search:
     """Evaluations of design times for :func:`search_containing_cage`."""
 
     def __init__(
-        self, scn: Scenario, arrival: np.ndarray, dominance: np.ndarray, fleet_s: np.ndarray
+        self,
+        scn: Scenario,
+        arrival: np.ndarray,
+        dominance: np.ndarray,
+        fleet_s: np.ndarray,
+        on_evaluated: Callable[[dict[str, Any]], None] | None = None,
     ) -> None:
         self.scn, self.arrival, self.dominance, self.fleet_s = scn, arrival, dominance, fleet_s
+        self.on_evaluated = on_evaluated
         self.trace: list[dict[str, Any]] = []
         self.best_bad: CagePhase | None = None
         self.last_bad: float | None = None
@@ -349,11 +361,16 @@ class _Search:
         return found
 
     def _note(self, t: float, text: str, **extra: float) -> None:
-        self.trace.append({"design_s": t, "feasible": False, "note": text, **extra})
+        self._append({"design_s": t, "feasible": False, "note": text, **extra})
         logger.info("design time %.0f s: %s", t, text)
 
+    def _append(self, entry: dict[str, Any]) -> None:
+        self.trace.append(entry)
+        if self.on_evaluated is not None:
+            self.on_evaluated(entry)
+
     def _record(self, t: float, phase: CagePhase) -> None:
-        self.trace.append({
+        self._append({
             "design_s": t, "feasible": phase.reachable, "wall_area_m2": phase.wall_area_m2,
             "stations": len(phase.stations_xyz_m), "close_s": phase.close_s, "margin_s": phase.margin_s,
         })  # fmt: skip
@@ -363,7 +380,9 @@ class _Search:
         )  # fmt: skip
 
 
-def plan_scenario(cfg: ScenarioConfig) -> PlanResult:
+def plan_scenario(
+    cfg: ScenarioConfig, *, on_evaluated: Callable[[dict[str, Any]], None] | None = None
+) -> PlanResult:
     """The whole pipeline for one scenario: Algorithm 1 at each configured sighting.
 
     At sighting 0 the smallest reachable containing cage; at the last later
@@ -381,7 +400,7 @@ def plan_scenario(cfg: ScenarioConfig) -> PlanResult:
     from geocage.capture import plan_capture
 
     scn = prepare_scenario(cfg)
-    containing, trace, why = search_containing_cage(scn)
+    containing, trace, why = search_containing_cage(scn, on_evaluated=on_evaluated)
     if containing is None:
         msg = f"no containing cage can be designed: {why}"
         raise InfeasibleError(msg)
