@@ -182,12 +182,16 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
 def simulate(config: Path, out_dir: Path, seed: int, overwrite: bool, overrides: tuple[str, ...]) -> None:
     """Run the cage-and-capture loop over time on CONFIG's terrain."""
     from geocage.config import load_config
-    from geocage.simulate import run_simulation, write_simulation
+    from geocage.simulate import check_output_free, run_simulation, write_simulation
 
     cfg = load_config(config, overrides=list(overrides))
+    check_output_free(out_dir, overwrite=overwrite)
     result = run_simulation(cfg, seed=seed)
     write_simulation(result, out_dir, overwrite=overwrite)
     click.echo(f"outcome: {result.outcome}; wrote {out_dir / 'timeline.json'}")
+    if result.outcome == "not_containable":  # no plan could hold the entity: an infeasible plan
+        click.echo(f"geocage: {result.message}", err=True)
+        sys.exit(1)
 
 
 @cli.command()
