@@ -63,7 +63,7 @@ from geocage.reach import (
     fleet_arrival_s,
     transit_routes,
 )
-from geocage.terrain import Terrain, read_terrain
+from geocage.terrain import Terrain, read_terrain, sha256_file
 
 __all__ = [
     "CagePhase",
@@ -178,12 +178,7 @@ def _wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> floa
     """Earliest time the entity can reach any point of the cage lines (nearest-cell lower bound)."""
     if lines is None or lines.is_empty:
         return math.inf
-    step = terrain.cell_size_m / 4
-    parts = []
-    for line in getattr(lines, "geoms", [lines]):
-        along_m = np.linspace(0.0, line.length, max(2, math.ceil(line.length / step) + 1))
-        parts.append(shapely.get_coordinates(shapely.line_interpolate_point(line, along_m)))
-    xy = np.vstack(parts)
+    xy = shapely.get_coordinates(shapely.segmentize(lines, terrain.cell_size_m / 4))
     col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
     r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
     c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
@@ -488,7 +483,7 @@ def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why:
     t = cfg.terrain
     containing = phases[0]
     inputs = {
-        "config": {"path": str(cfg.path.resolve()), "sha256": _sha(cfg.path)},
+        "config": {"path": str(cfg.path.resolve()), "sha256": sha256_file(cfg.path)},
         "bathymetry": {"path": str(t.bathymetry), "sha256": scn.terrain.checksums.get("bathymetry")},
         "coastline": None
         if t.coastline is None
@@ -552,9 +547,3 @@ def _advice(scn: Scenario, phase: CagePhase) -> str:
         f"the best cage found closes {-phase.margin_s:.0f} s too late; a fleet speed of at least "
         f"{need:.2f} m/s (now {cfg.fleet.speed_m_s}) or vehicles starting closer would close it"
     )
-
-
-def _sha(path) -> str:
-    from geocage.terrain import sha256_file
-
-    return sha256_file(path)

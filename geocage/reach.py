@@ -335,6 +335,17 @@ class TransitRoutes:
         return path.copy()
 
 
+_KNOWN_WATER_FIX = "give a point in known (surveyed) water"
+
+
+def _start_cells(terrain: Terrain, start_rc: np.ndarray) -> list[tuple[int, int]]:
+    """Cells of the vehicle starts; InputError naming the vehicle if one is not in known water."""
+    return [
+        _locate(terrain, p, terrain.water, f"vehicle {i} start", _KNOWN_WATER_FIX)
+        for i, p in enumerate(start_rc)
+    ]
+
+
 def _check_points(points: np.ndarray, what: str) -> np.ndarray:
     pts = np.asarray(points, dtype=float)
     if pts.ndim == 1 and pts.size == 3:
@@ -410,10 +421,8 @@ def transit_routes(
     targets = _check_points(targets_xyz_m, "target")
     start_rc = _fractional_rc(terrain, starts[:, 0], starts[:, 1])
     target_rc = _fractional_rc(terrain, targets[:, 0], targets[:, 1])
-    fix = "give a point in known (surveyed) water"
-    start_cells = [
-        _locate(terrain, p, terrain.water, f"vehicle {i} start", fix) for i, p in enumerate(start_rc)
-    ]
+    fix = _KNOWN_WATER_FIX
+    start_cells = _start_cells(terrain, start_rc)
     graph = kernels.centre_graph(terrain.water)
     _, label = csgraph.connected_components(graph, directed=False)
     start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
@@ -547,9 +556,7 @@ def fleet_arrival_s(terrain: Terrain, starts_xyz_m: np.ndarray, *, speed_m_s: fl
     """
     speed = _check_speed(speed_m_s, "vehicle")
     starts = _check_points(starts_xyz_m, "start")
-    rc = _fractional_rc(terrain, starts[:, 0], starts[:, 1])
-    fix = "give a point in known (surveyed) water"
-    cells = [_locate(terrain, p, terrain.water, f"vehicle {i} start", fix) for i, p in enumerate(rc)]
+    cells = _start_cells(terrain, _fractional_rc(terrain, starts[:, 0], starts[:, 1]))
     graph = kernels.centre_graph(terrain.water)
     n_cols = terrain.shape[1]
     idx = np.unique([r * n_cols + c for r, c in cells])

@@ -360,7 +360,7 @@ def _check_choice(key: str, value: str, choices: tuple[str, ...]) -> None:
 
 def _source_crs_and_window(ds, path: Path, window_lonlat):
     from rasterio.warp import transform_bounds
-    from rasterio.windows import from_bounds
+    from rasterio.windows import Window, from_bounds
 
     if ds.crs is None:
         msg = f"{path} has no CRS; assign one first (e.g. gdal_edit.py -a_srs EPSG:32632 {path.name})"
@@ -370,15 +370,8 @@ def _source_crs_and_window(ds, path: Path, window_lonlat):
         return src_crs, None
     bounds = transform_bounds("EPSG:4326", ds.crs, *window_lonlat)
     window = from_bounds(*bounds, transform=ds.transform).round_offsets().round_lengths()
-    window = window.intersection(rasterio_full_window(ds))
+    window = window.intersection(Window(0, 0, ds.width, ds.height))
     return src_crs, window
-
-
-def rasterio_full_window(ds):
-    """The window covering the whole dataset."""
-    from rasterio.windows import Window
-
-    return Window(0, 0, ds.width, ds.height)
 
 
 def _decide_values(values: str, raw: np.ndarray, hints: str, path: Path) -> str:
