@@ -266,8 +266,65 @@ def _first_gaps(cell: np.ndarray, lo: np.ndarray, hi: np.ndarray, dbar: np.ndarr
     return gap
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class Cones:
+    """Cone sensors held with a drift: what :func:`certify` checks for ``shape="cone"``.
+
+    Station ``i``'s vehicle (the apex) is at ``apex_xy[i]`` and the station's
+    depth, looking horizontally along the unit vector ``axis[i]``; the cone
+    has height ``height`` and base radius ``slope * height``. A wall point p
+    counts as covered only if the ball of radius ``drift`` around it lies in
+    the cone, so a vehicle that drifts up to ``drift`` from where it holds
+    still senses p. With t the axial coordinate of p and q its distance from
+    the axis, that is ``t <= height - drift`` and ``q <= slope * t - offset``,
+    ``offset = drift * sqrt(1 + slope**2)`` (distance to the slanted side).
+    """
+
+    apex_xy: np.ndarray
+    axis: np.ndarray
+    height: float
+    slope: float
+    drift: float
+
+    @property
+    def offset(self) -> float:
+        """How far inside the slanted side a covered point must be."""
+        return self.drift * math.sqrt(1.0 + self.slope**2)
+
+    @property
+    def reach(self) -> float:
+        """Largest horizontal distance from a station to a point its cone may cover."""
+        return math.hypot(self.height, self.slope * self.height)
+
+
+def _cone_half(cones: Cones, sub: Cells, js: np.ndarray) -> np.ndarray:
+    """Half of the depth chord each cone covers over its whole paired cell (NaN: none).
+
+    Over a straight cell t(s) is linear and the horizontal distance w(s) from
+    the axis is |linear|, so t is smallest and w largest at a cell end: the
+    chord ``|z - z_i| <= sqrt((slope t_min - offset)**2 - w_max**2)`` holds
+    over the whole cell if also ``t_max <= height - drift``.
+    """
+    apex, axis = cones.apex_xy[js], cones.axis[js]
+    t, w = [], []
+    for end in (sub.xy_a, sub.xy_b):
+        d = end - apex
+        t.append(np.sum(d * axis, axis=1))
+        w.append(np.abs(d[:, 0] * axis[:, 1] - d[:, 1] * axis[:, 0]))
+    big_r = cones.slope * np.minimum(*t) - cones.offset
+    w_max = np.maximum(*w)
+    ok = (np.maximum(*t) <= cones.height - cones.drift) & (big_r > w_max)
+    return np.where(ok, np.sqrt(np.maximum(big_r * big_r - w_max * w_max, 0.0)), np.nan)
+
+
 def hole_depths(
-    geom: Geom, cells: Cells, st: Pts, radius: float, *, mid_depth: np.ndarray | None = None
+    geom: Geom,
+    cells: Cells,
+    st: Pts,
+    radius: float,
+    *,
+    mid_depth: np.ndarray | None = None,
+    cones: Cones | None = None,
 ) -> np.ndarray:
     """Depth of a point not shown covered over each cell, NaN where the cell is covered.
 
@@ -275,10 +332,11 @@ def hole_depths(
     over the whole cell (at its largest reach) cover ``[0, dbar]``. Given
     ``mid_depth``, the exact chords at each cell's mid point must cover
     ``[0, mid_depth]`` instead: a hole found so is a real hole.
+    With ``cones`` the chords are those of :class:`Cones` instead.
     """
     n = cells.s_a.size
     gap = np.where(cells.dbar > 0, 0.5 * cells.dbar, np.nan)
-    ic, js = cell_pairs(geom, cells, st, radius)
+    ic, js = cell_pairs(geom, cells, st, radius if cones is None else cones.reach)
     sub, sts = cells.take(ic), st.take(js)
     if mid_depth is not None:
         mid = cell_mid(sub)
@@ -286,10 +344,13 @@ def hole_depths(
         sub = Cells(sub.part, mid.s, mid.s, mid.xy, mid.xy, d, d)
         cells = Cells(cells.part, cells.s_a, cells.s_b, cells.xy_a, cells.xy_b, mid_depth, mid_depth)
         gap = np.where(cells.dbar > 0, 0.5 * cells.dbar, np.nan)
-    u = reach_max(geom, sub, sts)
-    ok = u <= radius
-    ic, u, zc = ic[ok], u[ok], sts.z[ok]
-    half = np.sqrt(np.maximum(radius * radius - u * u, 0.0))
+    if cones is None:
+        u = reach_max(geom, sub, sts)
+        half = np.where(u <= radius, np.sqrt(np.maximum(radius * radius - u * u, 0.0)), np.nan)
+    else:
+        half = _cone_half(cones, sub, js)
+    ok = ~np.isnan(half)
+    ic, half, zc = ic[ok], half[ok], sts.z[ok]
     lo, hi = zc - half, zc + half
     order = np.lexsort((lo, ic))
     has = np.zeros(n, bool)
@@ -317,6 +378,7 @@ def certify(
     depth_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
     *,
     levels: int = 14,
+    cones: Cones | None = None,
 ) -> Pts:
     """Points of the wall not proven covered by the stations (none: the wall is covered).
 
@@ -330,7 +392,7 @@ def certify(
     for level in range(levels + 1):
         if active.s_a.size == 0:
             break
-        gap = hole_depths(geom, active, st, radius)
+        gap = hole_depths(geom, active, st, radius, cones=cones)
         bad = np.flatnonzero(~np.isnan(gap))
         if bad.size == 0:
             break
@@ -338,7 +400,7 @@ def certify(
         mid = cell_mid(act)
         d_mid = np.maximum(np.nan_to_num(depth_at(mid.xy[:, 0], mid.xy[:, 1]), nan=0.0), 0.0)
         d_mid = np.clip(d_mid, np.minimum(act.d_a, act.d_b), act.dbar)
-        real = hole_depths(geom, act, st, radius, mid_depth=d_mid)
+        real = hole_depths(geom, act, st, radius, mid_depth=d_mid, cones=cones)
         is_real = ~np.isnan(real)
         if level == levels:
             is_real = np.ones(bad.size, bool)

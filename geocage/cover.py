@@ -9,11 +9,19 @@ not only sample points, is covered, proves it, and bounds how far the count
 can be from optimal.
 
 Coverage claim. Unroll a part of the line by arc length s; a wall point is
-(P(s), z) with 0 <= z <= D(s). A station at (P(s_i), z_i) covers it when
-``u_i(s)**2 + (z - z_i)**2 <= r**2``, where the reach u_i is the horizontal
-distance |P(s) - P(s_i)| for a sphere (exactly the ball) or the arc length
-|s - s_i| for a cone (its disc rolled onto the wall; conservative, since a
-chord is never longer than the arc).
+(P(s), z) with 0 <= z <= D(s). Vehicles drift up to the station keeping δ
+from where they hold, so a point counts as covered only if the sensor covers
+it after any such drift. A sphere station at (P(s_i), z_i) covers it when
+``u_i(s)**2 + (z - z_i)**2 <= (r - δ)**2`` with u_i the horizontal distance
+|P(s) - P(s_i)| (exactly the ball). A cone (apex at its vehicle, axis
+horizontal towards the station, base a disc of radius r at the cone height
+h) covers it when the ball of radius δ around it lies in the cone. Its
+vehicle holds h - δ off the wall less how far the wall bends away from it
+over the disc, so the wall stays in front of the base; stations are placed
+for the disc the cone then covers on the wall (arc length, radius r less
+what the wall's bend and δ cost) and the exact cones are proven at the end,
+with a station added at any hole (:func:`_cone_repair`). Sphere and cone are
+the models ``geocage verify`` checks in 3-D.
 
 Proof. :func:`sample_wall` puts nodes at every vertex, every crossing of a
 line through cell centres (the bilinear seabed changes formula there) and
@@ -65,6 +73,7 @@ SHAPES = ("sphere", "cone")
 METHODS = ("auto", "milp", "dp", "greedy")
 _R_OPT = 1.0 - 1e-4  # stations are placed for a radius this much smaller, then proven at the full one
 _MILP_MAX_STATIONS = 24  # "auto" solves the whole wall exactly up to about this many stations
+_CONE_BAND_QUANTILE = 0.9  # cones are placed for the wall's bend over a disc at this quantile
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -118,16 +127,22 @@ class WallCover:
     stations_xyz_m : ndarray, shape (n, 3)
         Disc centres (x_m, y_m, depth_m) on the wall, in water.
     vehicle_xyz_m : ndarray, shape (n, 3)
-        Where each vehicle holds: the station for a sphere; ``cone_height_m``
-        off the wall, horizontally along the wall's normal, for a cone.
+        Where each vehicle holds: the station for a sphere; for a cone, off
+        the wall along the wall's normal at the station's depth, up to
+        ``cone_height_m - station_keeping_m`` away (less where the wall bends
+        away from it), looking at the station.
     station_part : ndarray of int, shape (n,)
         Index of the part (LineString) of the cage lines each station stands on.
     station_s_m : ndarray, shape (n,)
         Arc length of each station along its part.
     sensor_range_m : float
+        The sensor's range r (a sphere's radius, a cone's base radius).
     shape : str
         "sphere" or "cone".
     cone_height_m : float or None
+        The cone's height (vehicle to base); the vehicle holds closer.
+    station_keeping_m : float
+        The drift every covered wall point stays covered under.
     station_count : int
     lower_bound : float
         No set of stations on the wall, anywhere in the water, covers it with
@@ -151,6 +166,7 @@ class WallCover:
     sensor_range_m: float
     shape: str
     cone_height_m: float | None
+    station_keeping_m: float
     station_count: int
     lower_bound: float
     gap: float
@@ -273,6 +289,88 @@ def _vehicle_depths(terrain: Terrain, xy: np.ndarray, normal: np.ndarray, height
 # ---------------------------------------------------------------- the problem
 
 
+@dataclass(frozen=True, slots=True)
+class _ConeSpec:
+    """A cone sensor (height h, base radius r) held within ``drift_m`` of where it holds.
+
+    A wall point counts as covered if the ball of ``drift_m`` around it lies in
+    the cone (:class:`geocage._cover_kernels.Cones`). Over its disc the wall
+    leaves the plane through the station by up to ``band_m`` in all (towards
+    and away from the vehicle): the vehicle holds off the wall by ``h - drift``
+    less how far the wall bends away from it, so the wall stays in front of
+    the cone's base, and the cone then covers at least a disc of ``radius_m``
+    around the station. That disc is what stations are placed for; the exact
+    cones are proven at the end.
+    """
+
+    height_m: float
+    range_m: float
+    drift_m: float
+    band_m: float = 0.0
+
+    @property
+    def slope(self) -> float:
+        return self.range_m / self.height_m
+
+    @property
+    def reach_m(self) -> float:
+        """Largest standoff: the wall must lie at least ``drift_m`` in front of the base."""
+        return self.height_m - self.drift_m
+
+    @property
+    def radius_m(self) -> float:
+        return self.slope * (self.reach_m - self.band_m) - self.drift_m * math.sqrt(1.0 + self.slope**2)
+
+    def cones(self, st: ck.Pts, vehicles: np.ndarray) -> ck.Cones:
+        axis = st.xy - vehicles[:, :2]
+        axis /= np.maximum(np.hypot(*axis.T), 1e-300)[:, None]
+        return ck.Cones(vehicles[:, :2].copy(), axis, self.height_m, self.slope, self.drift_m)
+
+
+def _wall_offsets(s: np.ndarray, xy: np.ndarray, closed: bool, s_q: np.ndarray, radius: float):
+    """Chord normals at arc lengths ``s_q`` and how far the wall within ``radius`` lies on each side.
+
+    The normal is that of the chord over half a radius either side, so a
+    kink tilts it by half the kink. Returns (normal, e_plus, e_minus): the
+    largest offset of the line's nodes within ``radius`` of arc along +normal
+    and along -normal.
+    """
+    length = float(s[-1])
+
+    def at(q):
+        q = np.mod(q, length) if closed else np.clip(q, 0.0, length)
+        return np.column_stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])])
+
+    tan = at(s_q + 0.5 * radius) - at(s_q - 0.5 * radius)
+    tan /= np.maximum(np.hypot(*tan.T), 1e-300)[:, None]
+    normal = np.column_stack([-tan[:, 1], tan[:, 0]])
+    here = at(s_q)
+    e_plus, e_minus = np.zeros(s_q.size), np.zeros(s_q.size)
+    for k in range(s_q.size):
+        near = np.abs(s - s_q[k])
+        if closed:
+            near = np.minimum(near, length - near)
+        dev = (xy[near <= radius] - here[k]) @ normal[k]
+        e_plus[k], e_minus[k] = max(float(dev.max(initial=0.0)), 0.0), max(float(-dev.min(initial=0.0)), 0.0)
+    return normal, e_plus, e_minus
+
+
+def _fit_band(cone: _ConeSpec, wall: tuple[WallProfile, ...]) -> _ConeSpec:
+    """The cone with the band most of the wall stays within over a disc (the rest is repaired)."""
+    r = cone.radius_m
+    bands = []
+    for p in wall:
+        wet = np.flatnonzero(p.depth_m > 0)
+        if wet.size:
+            _, e_plus, e_minus = _wall_offsets(p.s_m, p.xy_m, p.closed, p.s_m[wet], r)
+            bands.append(e_plus + e_minus)
+    if not bands:
+        return cone
+    band = float(np.quantile(np.concatenate(bands), _CONE_BAND_QUANTILE))
+    fitted = _ConeSpec(cone.height_m, cone.range_m, cone.drift_m, min(band, 0.5 * cone.reach_m))
+    return fitted if fitted.radius_m > 0.25 * r else _ConeSpec(cone.height_m, cone.range_m, cone.drift_m, 0.0)
+
+
 @dataclass(slots=True, eq=False)
 class _Problem:
     """Everything the solvers share; ``witnesses`` grows as certificates find holes."""
@@ -282,9 +380,10 @@ class _Problem:
     lines: list[ck.PartLine]
     cells: ck.Cells
     radius: float
-    height: float | None
+    height: float | None  # a cone's standoff: how far its vehicle holds off the wall
     base: ck.Pts
     witnesses: list[ck.Pts]
+    cone: _ConeSpec | None = None
 
     def depth_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return self.terrain.depth_at(x, y)
@@ -297,13 +396,13 @@ class _Problem:
 
 
 def _build(
-    terrain: Terrain, wall: tuple[WallProfile, ...], shape: str, radius: float, height: float | None
+    terrain: Terrain, wall: tuple[WallProfile, ...], shape: str, radius: float, cone: _ConeSpec | None
 ) -> _Problem:
     lines = []
     for i, p in enumerate(wall):
         vlim = np.full(p.s_m.size, np.inf)
         if shape == "cone":
-            vlim = _vehicle_depths(terrain, p.xy_m, _normals(p.xy_m, p.closed), float(height)).max(axis=1)
+            vlim = _vehicle_depths(terrain, p.xy_m, _normals(p.xy_m, p.closed), cone.reach_m).max(axis=1)
         lines.append(ck.PartLine(i, p.s_m, p.xy_m, p.depth_m, p.depth_mid_m, vlim, p.closed))
     geom = ck.Geom(
         "3d" if shape == "sphere" else "wall",
@@ -311,7 +410,8 @@ def _build(
         np.array([ln.closed for ln in lines], bool),
     )
     cells = ck.Cells(*(np.concatenate(v) for v in zip(*(_cell_tuple(ln) for ln in lines), strict=True)))
-    prob = _Problem(terrain, geom, lines, cells, radius, height, _EMPTY, [])
+    height = None if cone is None else cone.reach_m
+    prob = _Problem(terrain, geom, lines, cells, radius, height, _EMPTY, [], cone)
     prob.base = _sample_grid(prob, radius / 5.0)
     return prob
 
@@ -400,7 +500,7 @@ def _dp_stations(prob: _Problem) -> ck.Pts:
             where = f"({xy[0, 0]:.1f}, {xy[0, 1]:.1f}) (seabed {d[0]:.1f} m)"
             if prob.height is not None:
                 msg = (
-                    f"cone_height_m = {prob.height} puts the vehicle of every station near {where} on "
+                    f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
                 )
             else:
@@ -417,15 +517,31 @@ def _repair(prob: _Problem, st: ck.Pts) -> ck.Pts:
         wit = prob.certify(st)
         if len(wit) == 0:
             return st
-        add = []
-        for part in np.unique(wit.part):
-            w = wit.take(np.flatnonzero(wit.part == part))
-            _, _, dl = prob.lines[part].at(w.s)
-            eps = ck.clearance(dl, prob.radius)
-            add.append(prob.lines[part].pts(w.s, np.clip(w.z, eps, np.maximum(dl - eps, eps))))
-        st = ck.Pts.concat([st, *add])
+        st = ck.Pts.concat([st, _stations_at(prob, wit)])
     msg = "internal error: the wall cover could not be repaired"  # pragma: no cover
     raise RuntimeError(msg)  # pragma: no cover
+
+
+def _thin(pts: ck.Pts, spacing_m: float) -> ck.Pts:
+    """A subset of the points, at least ``spacing_m`` apart in arc length along each part."""
+    order = np.lexsort((pts.s, pts.part))
+    keep, last = [], (-1, -math.inf)
+    for k in order:
+        if pts.part[k] != last[0] or pts.s[k] - last[1] >= spacing_m:
+            keep.append(k)
+            last = (pts.part[k], pts.s[k])
+    return pts.take(np.array(keep, int))
+
+
+def _stations_at(prob: _Problem, holes: ck.Pts) -> ck.Pts:
+    """A station at every hole, kept off the surface and the seabed (and a cone's vehicle's seabed)."""
+    add = []
+    for part in np.unique(holes.part):
+        w = holes.take(np.flatnonzero(holes.part == part))
+        _, _, dl = prob.lines[part].at(w.s)
+        eps = ck.clearance(dl, prob.radius)
+        add.append(prob.lines[part].pts(w.s, np.clip(w.z, eps, np.maximum(dl - eps, eps))))
+    return ck.Pts.concat(add)
 
 
 def _resolve(prob: _Problem, st: ck.Pts, rm: np.ndarray, cand: ck.Pts, limit_s: float) -> ck.Pts | None:
@@ -711,31 +827,58 @@ def _lower_bound(prob: _Problem, deadline: float, *, step_frac: float = 1 / 3, s
 
 
 def _place_vehicles(prob: _Problem, st: ck.Pts) -> np.ndarray:
-    """Vehicle positions: the station (sphere) or ``height`` off the wall on a side in water (cone)."""
+    """Vehicle positions: the station (sphere) or off the wall on a side in water (cone).
+
+    A cone's vehicle looks along the chord normal of the wall over its disc
+    and holds ``reach_m`` off the wall less how far the wall within a radius
+    bends away from it (so the wall stays in front of the cone's base); of
+    the sides in water it takes the one the wall bends towards.
+    """
     xyz = np.column_stack([st.xy, st.z])
     if prob.height is None or len(st) == 0:
         return xyz.copy()
-    normal = np.zeros((len(st), 2))
+    normal, away = np.zeros((len(st), 2)), np.zeros((len(st), 2))
     for line in prob.lines:
         sel = np.flatnonzero(st.part == line.index)
-        _, k, _ = line._cell(st.s[sel])
-        tan = line.xy[k + 1] - line.xy[k]
-        tan /= np.hypot(*tan.T)[:, None]
-        normal[sel] = np.column_stack([-tan[:, 1], tan[:, 0]])
-    dv = _vehicle_depths(prob.terrain, st.xy, normal, prob.height)
-    ok = dv > st.z[:, None]
-    side = np.where(ok[:, 0] & (~ok[:, 1] | (dv[:, 0] >= dv[:, 1])), 0, 1)
+        if sel.size:
+            normal[sel], e_plus, e_minus = _wall_offsets(line.s, line.xy, line.closed, st.s[sel], prob.radius)
+            # a vehicle on +normal sees the wall bend away from it by e_minus
+            away[sel] = np.column_stack([e_minus, e_plus])
+    standoff = prob.cone.reach_m * _R_OPT - away  # the wall's farthest point stays in front of the base
+    apex = [st.xy + standoff[:, k : k + 1] * sign * normal for k, sign in ((0, 1.0), (1, -1.0))]
+    dv = np.column_stack([np.nan_to_num(prob.terrain.depth_at(*a.T), nan=0.0) for a in apex])
+    ok = (dv > st.z[:, None]) & (standoff > 0)
     bad = np.flatnonzero(~ok.any(axis=1))
     if bad.size:
         i = bad[0]
         msg = (
-            f"cone_height_m = {prob.height} puts the vehicle of station ({st.xy[i, 0]:.1f}, "
-            f"{st.xy[i, 1]:.1f}, depth {st.z[i]:.1f} m) on land or into the seabed on both sides of "
-            f"the wall (seabed {dv[i, 0]:.1f} m and {dv[i, 1]:.1f} m there); use a smaller cone_height_m"
+            f"cone_height_m = {prob.cone.height_m} puts the vehicle of station ({st.xy[i, 0]:.1f}, "
+            f"{st.xy[i, 1]:.1f}, depth {st.z[i]:.1f} m) on land or into the seabed on both sides of the "
+            f"wall (seabed {dv[i, 0]:.1f} m and {dv[i, 1]:.1f} m there); use a smaller cone_height_m"
         )
         raise InputError(msg)
-    sign = np.where(side == 0, 1.0, -1.0)
-    return np.column_stack([st.xy + (sign * prob.height)[:, None] * normal, st.z])
+    first = ok[:, 0] & (~ok[:, 1] | (away[:, 0] <= away[:, 1]))
+    return np.column_stack([np.where(first[:, None], apex[0], apex[1]), st.z])
+
+
+def _cone_repair(prob: _Problem, st: ck.Pts) -> tuple[ck.Pts, np.ndarray]:
+    """Place the vehicles, prove the exact cones, add a station at every hole until none is left.
+
+    The stations were placed for the disc a cone covers on a straight wall;
+    where the wall bends away from a vehicle its cone covers less, and the
+    proof (:func:`geocage._cover_kernels.certify` with the cones) finds it.
+    """
+    vehicles = _place_vehicles(prob, st)
+    for _ in range(100):
+        cones = prob.cone.cones(st, vehicles)
+        holes = ck.certify(prob.geom, prob.cells, st, prob.radius, prob.depth_at, cones=cones)
+        if len(holes) == 0:
+            return st, vehicles
+        add = _stations_at(prob, _thin(holes, 0.5 * prob.radius))
+        st = ck.Pts.concat([st, add])
+        vehicles = np.vstack([vehicles, _place_vehicles(prob, add)])
+    msg = "internal error: the cone cover could not be repaired"  # pragma: no cover
+    raise RuntimeError(msg)  # pragma: no cover
 
 
 def _check_args(
@@ -758,6 +901,24 @@ def _check_args(
     if max_stations is not None and not (isinstance(max_stations, int) and max_stations >= 0):
         msg = f"max_stations = {max_stations!r}; must be a whole number >= 0"
         raise InputError(msg)
+
+
+def _sensor_model(shape: str, range_m: float, height_m: float | None, keeping_m: float) -> _ConeSpec | None:
+    """The cone of a cone sensor (None for a sphere), after checking the station keeping fits."""
+    if not (isinstance(keeping_m, int | float) and math.isfinite(keeping_m) and 0 <= keeping_m < range_m):
+        msg = f"sensor station_keeping_m = {keeping_m!r}; must be >= 0 and less than range_m = {range_m:g}"
+        raise InputError(msg)
+    if shape != "cone":
+        return None
+    cone = _ConeSpec(float(height_m), range_m, float(keeping_m))
+    if not cone.radius_m > 0:
+        msg = (
+            f"sensor station_keeping_m = {keeping_m:g} is too large for a cone of height {height_m:g} m "
+            f"and range {range_m:g} m: drifting that far its disc may leave the wall; use a smaller "
+            "station_keeping_m or a taller cone"
+        )
+        raise InputError(msg)
+    return cone
 
 
 def _find_stations(prob: _Problem, method: str, search_end: float) -> tuple[ck.Pts, str]:
@@ -795,6 +956,7 @@ def cover_wall(
     shape: str = "sphere",
     range_m: float,
     cone_height_m: float | None = None,
+    station_keeping_m: float = 0.0,
     max_stations: int | None = None,
     method: str = "auto",
     time_limit_s: float = 3.0,
@@ -810,14 +972,23 @@ def cover_wall(
         Surface trace of the containing wall in the work CRS.
     shape : {"sphere", "cone"}
         Sensor model. A sphere covers the wall points within ``range_m`` (3-D
-        distance) of the station. A cone looks at a disc of radius ``range_m``
-        on the wall from ``cone_height_m`` off it; on a bent wall only the
-        points within ``range_m`` *along the wall* are claimed (the flat disc
-        rolled onto the wall: conservative, as the 3-D distance is never longer).
+        distance) of the station. A cone (apex at the vehicle, base a disc of
+        radius ``range_m`` at ``cone_height_m``) covers the points inside it;
+        its vehicle holds close enough that the base lies behind the wall.
+        Both models are proven exactly in 3-D, the same models as
+        ``geocage verify`` checks.
     range_m : float
         Sensor range r, metres (> 0).
     cone_height_m : float, optional
-        Cone only: how far the vehicle stands off the wall, metres.
+        Cone only: the cone's height h (vehicle to disc), metres. The
+        vehicle holds a little closer to the wall than h (its standoff: h
+        less the station keeping and at least 5 % of h) so that its disc lies
+        behind the wall however the vehicle drifts or the wall bends.
+    station_keeping_m : float
+        How far a vehicle may drift from where it holds, metres (>= 0). A
+        wall point counts as covered only if the sensor still covers it after
+        any such drift: a sphere covers within ``range_m - station_keeping_m``;
+        a cone covers p if the ball of this radius around p lies in the cone.
     max_stations : int, optional
         Fleet size; more stations needed raises :class:`InfeasibleError`.
     method : {"auto", "milp", "dp", "greedy"}
@@ -871,17 +1042,26 @@ def cover_wall(
         msg = f"time_limit_s = {time_limit_s!r}; must be a number of seconds >= 0"
         raise InputError(msg)
     started = time.monotonic()
-    r = float(range_m)
+    cone = _sensor_model(shape, float(range_m), cone_height_m, station_keeping_m)
+    r = float(range_m) - float(station_keeping_m) if cone is None else cone.radius_m
     step = min(r / 16.0, terrain.cell_size_m / 2.0)
     wall = sample_wall(terrain, cage_lines, step_m=step)
-    prob = _build(terrain, wall, shape, r, cone_height_m if shape == "cone" else None)
+    if cone is not None:
+        cone = _fit_band(cone, wall)
+        r = cone.radius_m
+    prob = _build(terrain, wall, shape, r, cone)
     st, used = _find_stations(prob, method, started + 0.25 * time_limit_s)
+    vehicles = _place_vehicles(prob, st) if cone is None or not len(st) else None
+    if vehicles is None:
+        n_model = len(st)
+        st, vehicles = _cone_repair(prob, st)
+        if len(st) > n_model:
+            logger.info("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
     bound = 0.0 if not len(st) else math.nan
     if compute_bound and len(st):
         bound = _lower_bound(prob, started + time_limit_s)
     count = len(st)
     _check_fleet(count, bound, max_stations)
-    vehicles = _place_vehicles(prob, st)
     gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)
     logger.info(
         "cover: %d stations (%s) on %.0f m of wall, %.0f m2; lower bound %.1f, gap %.1f%%, %.1f s",
@@ -898,9 +1078,10 @@ def cover_wall(
         vehicle_xyz_m=vehicles,
         station_part=np.array([wall[i].part_index for i in st.part], int),
         station_s_m=st.s.copy(),
-        sensor_range_m=r,
+        sensor_range_m=float(range_m),
         shape=shape,
         cone_height_m=cone_height_m if shape == "cone" else None,
+        station_keeping_m=float(station_keeping_m),
         station_count=count,
         lower_bound=bound,
         gap=gap,

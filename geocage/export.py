@@ -326,7 +326,10 @@ def _station_features(tf: Transformer, plan: Plan) -> list[dict]:
         if shape == "cone" and s.vehicle_xyz_m is not None:
             vx, vy, vd = s.vehicle_xyz_m
             props["vehicle"] = _position(tf, vx, vy, vd, f"vehicle {s.auv_id} position")
-            props["cone_height_m"] = round(math.dist((s.x_m, s.y_m, s.depth_m), (vx, vy, vd)), 2)
+            height = plan.summary.get("cone_height_m")
+            if not isinstance(height, int | float):  # an older plan: the vehicle stood on the cone's base
+                height = math.dist((s.x_m, s.y_m, s.depth_m), (vx, vy, vd))
+            props["cone_height_m"] = round(float(height), 2)
         point = {"type": "Point", "coordinates": _position(tf, s.x_m, s.y_m, s.depth_m, what)}
         features.append(_feature(point, props))
     return features

@@ -225,8 +225,9 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
             auv_lower_bound=0.0, extra={"closed_basin": True, "cage": cage},
         )  # fmt: skip
     cover: WallCover = cover_wall(
-        terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.planning_range_m,
-        cone_height_m=cfg.sensor.cone_height_m, max_stations=len(cfg.fleet.starts),
+        terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
+        cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
+        max_stations=len(cfg.fleet.starts),
     )  # fmt: skip
     routes = transit_routes(
         terrain,

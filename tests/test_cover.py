@@ -58,21 +58,29 @@ def wall_points(terrain, lines, count: int, seed: int = 0):
 
 
 def uncovered_distance(cover: WallCover, terrain, lines, count: int = 20_000) -> float:
-    """Largest distance from a random wall point to its nearest station, minus the range."""
-    part, s, xy, z = wall_points(terrain, lines, count)
+    """How far a random wall point falls short of being covered whatever the drift (<= 0: covered).
+
+    A sphere must hold the point within ``range - station_keeping``; a cone
+    must hold the ball of radius ``station_keeping`` around it (apex at the
+    vehicle, axis towards the station, height ``cone_height_m``).
+    """
+    _, _, xy, z = wall_points(terrain, lines, count)
+    p = np.column_stack([xy, z])
+    drift = cover.station_keeping_m
     if cover.shape == "sphere":
-        dist, _ = cKDTree(cover.stations_xyz_m).query(np.column_stack([xy, z]))
-        return float(dist.max() - cover.sensor_range_m)
-    parts = list(lines.geoms) if isinstance(lines, MultiLineString) else [lines]
-    worst = 0.0
-    for p, line in enumerate(parts):
-        on, mine = part == p, cover.station_part == p
-        ds = np.abs(s[on, None] - cover.station_s_m[None, mine])
-        if line.is_closed:
-            ds = np.minimum(ds, line.length - ds)
-        dz = z[on, None] - cover.stations_xyz_m[None, mine, 2]
-        worst = max(worst, float(np.hypot(ds, dz).min(axis=1).max(initial=0.0)))
-    return worst - cover.sensor_range_m
+        dist, _ = cKDTree(cover.stations_xyz_m).query(p)
+        return float(dist.max() - (cover.sensor_range_m - drift))
+    h, slope = cover.cone_height_m, cover.sensor_range_m / cover.cone_height_m
+    axis = cover.stations_xyz_m - cover.vehicle_xyz_m
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    worst = -math.inf
+    for chunk in np.array_split(np.arange(len(p)), max(1, len(p) // 2000)):
+        d = p[chunk, None, :] - cover.vehicle_xyz_m[None]
+        t = np.einsum("pck,ck->pc", d, axis)
+        q = np.sqrt(np.maximum(np.einsum("pck,pck->pc", d, d) - t * t, 0.0))
+        inside = np.minimum(h - t, (slope * t - q) / math.hypot(1.0, slope))  # distance to the cone's sides
+        worst = max(worst, float(np.max(drift - inside.max(axis=1))))
+    return worst
 
 
 def assert_in_water(terrain, xyz: np.ndarray) -> None:
@@ -196,10 +204,15 @@ def test_every_wall_point_is_covered(name, shape):
         assert np.array_equal(cover.vehicle_xyz_m, cover.stations_xyz_m)
 
 
-def test_a_missing_station_leaves_a_hole():
+@pytest.mark.parametrize("shape", ["sphere", "cone"])
+def test_a_missing_station_leaves_a_hole(shape):
     """The coverage test above can fail: drop a station and a point goes uncovered."""
     terrain, line = strip_terrain(), WALLS["strip"][1]()
-    cover = cover_wall(terrain, line, range_m=R, method="dp", time_limit_s=0.2)
+    height = 20.0 if shape == "cone" else None
+    cover = cover_wall(
+        terrain, line, shape=shape, range_m=R, cone_height_m=height, station_keeping_m=1.0, time_limit_s=0.2
+    )
+    assert uncovered_distance(cover, terrain, line) <= 1e-6
     keep = np.arange(cover.station_count) != cover.station_count // 2
     holed = WallCover(
         **{
@@ -215,16 +228,26 @@ def test_a_missing_station_leaves_a_hole():
 def test_cone_vehicles_stand_off_the_wall_in_water():
     terrain = bowl_terrain()
     ring = Point(500_500, 6_000_500).buffer(200, quad_segs=16).exterior
-    height = 12.0
-    cover = cover_wall(terrain, ring, shape="cone", range_m=R, cone_height_m=height, time_limit_s=0.3)
+    height, drift = 12.0, 0.6
+    cover = cover_wall(
+        terrain,
+        ring,
+        shape="cone",
+        range_m=R,
+        cone_height_m=height,
+        station_keeping_m=drift,
+        time_limit_s=0.5,
+    )
+    assert uncovered_distance(cover, terrain, ring) <= 1e-6  # whatever the drift, on a bent wall
     off = cover.vehicle_xyz_m - cover.stations_xyz_m
-    assert np.allclose(np.hypot(off[:, 0], off[:, 1]), height)
+    standoff = np.hypot(off[:, 0], off[:, 1])
+    assert np.all(standoff <= height - drift) and np.all(standoff > 0.8 * height)  # less the wall's bend
     assert np.allclose(off[:, 2], 0.0)
     ahead = np.array([ring.interpolate(s + 0.01).coords[0] for s in cover.station_s_m])
     behind = np.array([ring.interpolate(max(s - 0.01, 0.0)).coords[0] for s in cover.station_s_m])
     tangent = ahead - behind
-    cos = np.abs(np.sum(tangent * off[:, :2], axis=1)) / np.hypot(*tangent.T) / height
-    assert np.all(cos < 0.05)
+    cos = np.abs(np.sum(tangent * off[:, :2], axis=1)) / np.hypot(*tangent.T) / standoff
+    assert np.all(cos < 0.06)  # along the chord normal over the disc: half a 5.6 degree kink at most
     assert_in_water(terrain, cover.vehicle_xyz_m)
 
 
@@ -370,6 +393,8 @@ def test_kattegat_ring_near_samso_with_cones():
     cover = cover_wall(terrain, ring, shape="cone", range_m=150.0, cone_height_m=50.0, time_limit_s=1.0)
     assert uncovered_distance(cover, terrain, ring) <= 1e-6
     assert_in_water(terrain, cover.vehicle_xyz_m)
-    # a single row suffices (depth < sqrt(3) r): about one station per 2 r of ring
-    assert cover.station_count <= math.ceil(ring.length / (2 * math.sqrt(150**2 - 14**2))) + 1
+    # a single row suffices (depth < sqrt(3) r): about one station per 2 r of ring, where r is
+    # what a cone (slope 3) covers once the ring bends off its disc's plane by r**2 / (2 * 3000)
+    r_bent = 150.0 - 3.0 * 150.0**2 / (2 * 3000.0)
+    assert cover.station_count <= math.ceil(ring.length / (2 * math.sqrt(r_bent**2 - 14**2))) + 1
     assert cover.lower_bound <= cover.station_count
