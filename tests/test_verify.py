@@ -709,3 +709,53 @@ def test_real_plan_without_one_station_leaks_there(name, tmp_path_factory):
         gx, gy = to_work.transform(*gone["geometry"]["coordinates"][:2])
         lx, ly = to_work.transform(result.leak_lon, result.leak_lat)
         assert math.hypot(lx - gx, ly - gy) < 2 * gone["properties"]["sensor_range_m"], result.message
+
+
+def _shift_stations(folder: Path, out: Path, shifts_m: dict[int, np.ndarray]) -> None:
+    """Copy a plan folder, moving station features (and a cone's vehicle) by 3-D shifts in metres."""
+    summary = json.loads((folder / "summary.json").read_text())
+    to_work = Transformer.from_crs(4326, summary["work_crs"], always_xy=True)
+    to_lonlat = Transformer.from_crs(summary["work_crs"], 4326, always_xy=True)
+
+    def shifted(coords: list[float], d: np.ndarray) -> list[float]:
+        x, y = to_work.transform(*coords[:2])
+        lon, lat = to_lonlat.transform(x + d[0], y + d[1])
+        return [lon, lat, coords[2] - d[2]]
+
+    for item in folder.iterdir():
+        if item.is_file():
+            (out / item.name).write_bytes(item.read_bytes())
+    doc, stations = _stations_of(folder)
+    for k, d in shifts_m.items():
+        f = stations[k]
+        f["geometry"]["coordinates"] = shifted(f["geometry"]["coordinates"], d)
+        f["properties"]["depth_m"] = -f["geometry"]["coordinates"][2]
+        if "vehicle" in f["properties"]:
+            f["properties"]["vehicle"] = shifted(f["properties"]["vehicle"], d)
+    (out / "plan.geojson").write_text(json.dumps(doc))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REAL_SCENARIOS)
+def test_real_plan_holds_under_station_keeping_drift_and_not_beyond(name, tmp_path_factory):
+    """Every vehicle drifting half its station keeping (random 3-D directions) leaves the
+    cage closed; one station moved well beyond it, out of reach of its wall patch, opens it."""
+    folder = real_plan(name, tmp_path_factory.getbasetemp())
+    summary = json.loads((folder / "summary.json").read_text())
+    if summary["cage_type"] != "containing" or not summary.get("reachable"):
+        pytest.skip(f"{name}: no reachable containing cage to drift")
+    _, stations = _stations_of(folder)
+    rng = np.random.default_rng(7)
+    unit = rng.normal(size=(len(stations), 3))
+    unit /= np.linalg.norm(unit, axis=1)[:, None]
+    drift = 0.5 * summary["station_keeping_m"]
+    out = tmp_path_factory.mktemp(f"{name}-drift")
+    _shift_stations(folder, out, {k: drift * unit[k] for k in range(len(stations))})
+    result = verify_plan(out)
+    assert result.closed, result.message
+    k = len(stations) // 2
+    away = 2.5 * stations[k]["properties"]["sensor_range_m"]
+    out = tmp_path_factory.mktemp(f"{name}-moved")
+    _shift_stations(folder, out, {k: np.array([away, 0.0, 0.0])})
+    result = verify_plan(out)
+    assert not result.closed, result.message
