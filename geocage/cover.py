@@ -186,6 +186,16 @@ class WallCover:
         """Total wall area."""
         return sum(p.area_m2 for p in self.wall)
 
+    @property
+    def disc_centres_xyz_m(self) -> np.ndarray:
+        """Where each sensor disc is centred: the station (sphere), or ``cone_height_m``
+        from the vehicle through the station (cone: just behind the wall)."""
+        if self.shape != "cone" or self.station_count == 0:
+            return self.stations_xyz_m.copy()
+        axis = self.stations_xyz_m - self.vehicle_xyz_m
+        axis /= np.linalg.norm(axis, axis=1)[:, None]
+        return self.vehicle_xyz_m + self.cone_height_m * axis
+
 
 # ---------------------------------------------------------------- the wall
 

@@ -250,7 +250,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
     return CagePhase(
         cage_type="containing", design_s=design_s, cage_lines=cage.lines,
         wall_area_m2=float(cage.wall_area_m2), cage_length_m=float(cage.length_m),
-        stations_xyz_m=np.asarray(cover.stations_xyz_m),
+        stations_xyz_m=np.asarray(cover.disc_centres_xyz_m),
         vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(assignment.station_vehicle),
         etas_s=etas, transits=transits, close_s=close_s, wall_arrival_s=wall_arrival, margin_s=margin,
         reachable=reachable, contaminated=polygon, auv_lower_bound=float(cover.lower_bound),

@@ -242,6 +242,9 @@ def test_cone_vehicles_stand_off_the_wall_in_water():
     off = cover.vehicle_xyz_m - cover.stations_xyz_m
     standoff = np.hypot(off[:, 0], off[:, 1])
     assert np.all(standoff <= height - drift) and np.all(standoff > 0.8 * height)  # less the wall's bend
+    disc = cover.disc_centres_xyz_m  # the cone's base, just behind the wall
+    assert np.allclose(np.linalg.norm(disc - cover.vehicle_xyz_m, axis=1), height)
+    assert np.allclose(np.cross(disc - cover.vehicle_xyz_m, off), 0.0)
     assert np.allclose(off[:, 2], 0.0)
     ahead = np.array([ring.interpolate(s + 0.01).coords[0] for s in cover.station_s_m])
     behind = np.array([ring.interpolate(max(s - 0.01, 0.0)).coords[0] for s in cover.station_s_m])
