@@ -93,31 +93,15 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
     )
     model = Sphere(centre_x_m=s.x_m, centre_y_m=s.y_m, centre_depth_m=s.depth_m, radius_m=sphere.radius_m)
     equator = LineString(model.equator_xy_m())
-    empty = np.zeros((0, 3))
     base = {"radius_m": sphere.radius_m, "enclosed_radius_m": sphere.enclosed_radius_m, "sighting": s.index}
     try:
         placed = place_sphere(sphere, (s.x_m, s.y_m, s.depth_m), scn.terrain)
     except InfeasibleError as exc:
         logger.info("capture at sighting %d: %s", s.index, exc)
-        return CagePhase(
-            "capturing",
-            t_s,
-            equator,
-            0.0,
-            equator.length,
-            empty,
-            empty,
-            np.zeros(0, int),
-            np.zeros(0),
-            (),
-            math.inf,
-            math.inf,
-            -math.inf,
-            False,
-            None,
-            sphere=model,
-            extra={**base, "reason": str(exc)},
-        )
+        return CagePhase.empty(
+            "capturing", t_s, equator, reachable=False, margin_s=-math.inf, cage_length_m=equator.length,
+            sphere=model, extra={**base, "reason": str(exc)},
+        )  # fmt: skip
     stations = placed.stations_xyd_m
     routes = transit_routes(
         scn.terrain, positions, stations, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True

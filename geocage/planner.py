@@ -116,6 +116,34 @@ class CagePhase:
     sphere: Sphere | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def empty(
+        cls,
+        cage_type: str,
+        design_s: float,
+        cage_lines: Any,
+        *,
+        reachable: bool,
+        close_s: float = math.inf,
+        margin_s: float = math.inf,
+        cage_length_m: float = 0.0,
+        contaminated: Any = None,
+        auv_lower_bound: float = float("nan"),
+        sphere: Sphere | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> CagePhase:
+        """A phase without stations: nothing to man (a closed basin) or a cage that cannot be placed.
+
+        No stations, vehicles, transits or wall area; the entity never reaches
+        the (absent) wall (``wall_arrival_s`` inf).
+        """
+        none = np.zeros((0, 3))
+        return cls(
+            cage_type, design_s, cage_lines, 0.0, cage_length_m, none, none, np.zeros(0, int),
+            np.zeros(0), (), close_s, math.inf, margin_s, reachable, contaminated, auv_lower_bound,
+            sphere, {} if extra is None else extra,
+        )  # fmt: skip
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class PlanResult:
@@ -216,13 +244,10 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
     cfg = scn.config
     terrain = scn.terrain
     if cage.closed_basin or cage.lines.is_empty:
-        empty = np.zeros((0, 3))
-        return CagePhase(
-            cage_type="containing", design_s=design_s, cage_lines=cage.lines, wall_area_m2=0.0,
-            cage_length_m=0.0, stations_xyz_m=empty, vehicle_xyz_m=empty, station_vehicle=np.zeros(0, int),
-            etas_s=np.zeros(0), transits=(), close_s=scn.deploy_s, wall_arrival_s=math.inf, margin_s=math.inf,
-            reachable=True, contaminated=contaminated_polygon(terrain, arrival_s, design_s),
-            auv_lower_bound=0.0, extra={"closed_basin": True, "cage": cage},
+        return CagePhase.empty(
+            "containing", design_s, cage.lines, reachable=True, close_s=scn.deploy_s,
+            contaminated=contaminated_polygon(terrain, arrival_s, design_s), auv_lower_bound=0.0,
+            extra={"closed_basin": True, "cage": cage},
         )  # fmt: skip
     cover: WallCover = cover_wall(
         terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.planning_range_m,
