@@ -358,6 +358,18 @@ def _stations_by_position(fc: dict[str, Any]) -> dict[tuple[float, float], list[
     return groups
 
 
+_MARKERS = {"sighting": (6, "#7a5c00", 1.0), "station": (7, "#003b6f", 0.95)}  # radius px, edge, opacity
+
+
+def _marker(group: folium.FeatureGroup, kind: str, lat: float, lon: float, **options: Any) -> None:
+    """A filled circle marker in the style of ``kind`` (tooltip, popup, class name in ``options``)."""
+    radius, edge, opacity = _MARKERS[kind]
+    folium.CircleMarker(
+        [lat, lon], radius=radius, color=edge, weight=2, fill=True, fill_color=COLOURS[kind],
+        fill_opacity=opacity, **options,
+    ).add_to(group)  # fmt: skip
+
+
 def _add_points(m: folium.Map, plan: Plan, fc: dict[str, Any]) -> None:
     # drawn in this order, so stations (the markers users click) are on top
     if plan.sphere is not None:
@@ -377,32 +389,17 @@ def _add_points(m: folium.Map, plan: Plan, fc: dict[str, Any]) -> None:
     for f in _features(fc, "sighting"):
         p = f["properties"]
         lon, lat, _ = f["geometry"]["coordinates"]
-        folium.CircleMarker(
-            [lat, lon],
-            radius=6,
-            color="#7a5c00",
-            weight=2,
-            fill=True,
-            fill_color=COLOURS["sighting"],
-            fill_opacity=1.0,
-            tooltip=f"Sighting {p['index']}: {p['time']}, depth {p['depth_m']:.1f} m",
-        ).add_to(sightings)
+        tooltip = f"Sighting {p['index']}: {p['time']}, depth {p['depth_m']:.1f} m"
+        _marker(sightings, "sighting", lat, lon, tooltip=tooltip)
     stations = folium.FeatureGroup(name="Stations").add_to(m)
     for (lon, lat), group in _stations_by_position(fc).items():
         ids = [p["auv_id"] for p in group]
         body = "<hr style='margin:4px 0'>".join(_station_popup(p) for p in group)
-        folium.CircleMarker(
-            [lat, lon],
-            radius=7,
-            color="#003b6f",
-            weight=2,
-            fill=True,
-            fill_color=COLOURS["station"],
-            fill_opacity=0.95,
+        _marker(
+            stations, "station", lat, lon,
             class_name=" ".join(["geocage-station", *(f"geocage-auv-{k}" for k in ids)]),
-            popup=folium.Popup(body, max_width=260),
-            tooltip="AUV " + ", ".join(str(k) for k in ids),
-        ).add_to(stations)
+            popup=folium.Popup(body, max_width=260), tooltip="AUV " + ", ".join(str(k) for k in ids),
+        )  # fmt: skip
 
 
 def _build_map(plan: Plan, terrain: Terrain, fc: dict[str, Any], title: str) -> tuple[Figure, folium.Map]:
