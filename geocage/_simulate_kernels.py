@@ -12,7 +12,9 @@ The moving parts of a simulated run, kept apart from the scenario logic:
 * :func:`next_hop_field` -- a descent field (Dijkstra from a target set on the
   16-neighbour centre graph) that the adversary follows.
 * timed routes of the vehicles and point-to-segment distances for the
-  detection and guarantee checks.
+  detection and guarantee checks;
+* the run's geometry: the entity's first heading, the exits and descent
+  fields the adversary follows, where a step crosses a cage line.
 
 Nothing here validates input or logs.
 """
@@ -23,8 +25,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 from affine import Affine
 from scipy.sparse import csgraph
+from shapely.geometry import LineString, Point
 
 from geocage._reach_kernels import centre_graph, segment_clear
 from geocage.terrain import Terrain
@@ -33,6 +37,11 @@ __all__ = [
     "EntityState",
     "WaterMap",
     "crop_terrain",
+    "exit_field",
+    "exit_mask",
+    "first_crossing",
+    "hole_field",
+    "initial_heading",
     "move_entity",
     "next_hop_field",
     "route_knots",
@@ -313,3 +322,67 @@ def crop_terrain(terrain: Terrain, rows: tuple[int, int], cols: tuple[int, int])
         source=f"{terrain.source} [rows {r0}:{r1}, cols {c0}:{c1}]",
         checksums=terrain.checksums,
     )
+
+
+# --------------------------------------------------------------------------- run geometry
+
+
+def initial_heading(wm: WaterMap, model: str, rng: np.random.Generator, x_m: float, y_m: float) -> float:
+    """Random for the random walk; towards the nearest open-sea exit (with scatter) for a straight run."""
+    if model != "straight":
+        return float(rng.uniform(0.0, 2.0 * math.pi))
+    exits = np.flatnonzero(exit_mask(wm).ravel())
+    if exits.size == 0:
+        return float(rng.uniform(0.0, 2.0 * math.pi))
+    r, c = np.divmod(exits, wm.cols)
+    x = wm.x0 + (c + 0.5) * wm.cell_m
+    y = wm.y0 - (r + 0.5) * wm.cell_m
+    k = int(np.argmin(np.hypot(x - x_m, y - y_m)))
+    return math.atan2(y[k] - y_m, x[k] - x_m) + float(rng.normal(0.0, 0.35))
+
+
+def exit_mask(wm: WaterMap) -> np.ndarray:
+    """Where the entity escapes: unknown water and the free cells of the map frame."""
+    mask = wm.unknown.copy()
+    frame = np.zeros_like(mask)
+    frame[[0, -1], :] = True
+    frame[:, [0, -1]] = True
+    return mask | (frame & wm.passable)
+
+
+def exit_field(wm: WaterMap, fields: dict) -> np.ndarray:
+    """The descent field to the nearest exit (kept in ``fields``)."""
+    if "exit" not in fields:
+        fields["exit"] = next_hop_field(wm, exit_mask(wm))
+    return fields["exit"]
+
+
+def hole_field(wm: WaterMap, fields: dict, cell: int) -> np.ndarray:
+    """The descent field to one cell (flat index), kept in ``fields``."""
+    key = ("hole", cell)
+    if key not in fields:
+        target = np.zeros(wm.rows * wm.cols, dtype=bool)
+        target[cell] = True
+        fields[key] = next_hop_field(wm, target.reshape(wm.rows, wm.cols))
+    return fields[key]
+
+
+def first_crossing(lines, region, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, float]:
+    """First point where the step p0-p1 crosses ``lines`` (else the region's boundary), and its fraction.
+
+    The point is (x, y, depth interpolated along the step); p1 and 1.0 if the
+    step crosses neither.
+    """
+    seg = LineString([tuple(p0[:2]), tuple(p1[:2])])
+    pts = np.zeros((0, 2))
+    for geom in (lines, region.boundary):
+        if geom is not None and not geom.is_empty and seg.length > 0:
+            pts = shapely.get_coordinates(seg.intersection(geom))
+            if len(pts):
+                break
+    if not len(pts):
+        return p1.copy(), 1.0
+    along = np.array([seg.project(Point(*xy)) for xy in pts])
+    k = int(np.argmin(along))
+    frac = float(along[k] / seg.length)
+    return np.array([pts[k, 0], pts[k, 1], p0[2] + frac * (p1[2] - p0[2])]), frac
