@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -81,3 +82,26 @@ def test_capture_is_attempted_at_the_later_sighting(firth):
     assert np.isfinite(capture["radius_m"]) and capture["radius_m"] > 0
     if not capture["reachable"]:
         assert capture.get("reason") or capture.get("margin_m") is not None
+
+
+def test_empty_phase_has_no_stations_and_its_own_extra():
+    from shapely.geometry import MultiLineString
+
+    from geocage.planner import CagePhase
+
+    a = CagePhase.empty("containing", 120.0, MultiLineString(), reachable=True, close_s=30.0)
+    b = CagePhase.empty("capturing", 60.0, None, reachable=False, margin_s=-math.inf, extra={"reason": "x"})
+    for phase in (a, b):
+        assert phase.stations_xyz_m.shape == phase.vehicle_xyz_m.shape == (0, 3)
+        assert phase.station_vehicle.shape == phase.etas_s.shape == (0,) and phase.transits == ()
+        assert phase.wall_area_m2 == 0.0 and phase.wall_arrival_s == math.inf
+    assert (a.close_s, a.margin_s, a.reachable, b.close_s, b.reachable) == (
+        30.0,
+        math.inf,
+        True,
+        math.inf,
+        False,
+    )
+    a.extra["note"] = 1  # each phase gets its own dict
+    assert "note" not in CagePhase.empty("containing", 0.0, None, reachable=True).extra
+    assert b.extra == {"reason": "x"}
