@@ -10,12 +10,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 from datetime import timedelta
-from pathlib import Path
 
 import numpy as np
 import pytest
-import rasterio
-from rasterio.transform import from_origin
 
 from geocage.capture import (
     PLAN_CAPTURE,
@@ -28,8 +25,9 @@ from geocage.config import load_config
 from geocage.errors import InputError
 from geocage.model import Sighting
 from geocage.planner import CagePhase, prepare_scenario
+from tests.test_simulate import X0, Y0, _write_scenario
 
-X0, Y0, CELL_M = 500_000.0, 6_200_000.0, 50.0
+CELL_M = 50.0
 ROWS = COLS = 60
 SIGHT_RC = (30, 34)
 DEPTH_M = 400.0
@@ -43,41 +41,14 @@ def _xy(r: float, c: float) -> tuple[float, float]:
 
 @pytest.fixture(scope="module")
 def scn(tmp_path_factory):
-    from pyproj import Transformer
-
-    folder: Path = tmp_path_factory.mktemp("basin")
     depth = np.full((ROWS, COLS), DEPTH_M)
     depth[22:38, 20:26] = -4.0  # an island west of the sighting
-    with rasterio.open(
-        folder / "bathy.tif", "w", driver="GTiff", height=ROWS, width=COLS, count=1, dtype="float32",
-        crs="EPSG:32632", transform=from_origin(X0, Y0, CELL_M, CELL_M), nodata=-9999.0,
-    ) as ds:  # fmt: skip
-        ds.write((-depth).astype("float32"), 1)
-    tf = Transformer.from_crs(32632, 4326, always_xy=True)
-    lon, lat = tf.transform(*_xy(*SIGHT_RC))
-    starts = ", ".join(
-        "{{ lon = {!r}, lat = {!r}, depth_m = 0.0 }}".format(*tf.transform(*_xy(r, c)))
-        for r, c in [(5 + 2 * k, 50) for k in range(12)]
-    )
-    (folder / "scenario.toml").write_text(
-        f"""name = "basin"
-[terrain]
-bathymetry = "bathy.tif"
-values = "elevation"
-[entity]
-sightings = [ {{ lon = {lon}, lat = {lat}, depth_m = 100.0, time = "2026-06-01T08:00:00Z" }} ]
-speed_m_s = {V_E}
-[fleet]
-speed_m_s = {V_P}
-deploy_time = "2026-06-01T08:00:00Z"
-starts = [ {starts} ]
-[sensor]
-shape = "sphere"
-range_m = {RANGE_M}
-""",
-        encoding="utf-8",
-    )
-    return prepare_scenario(load_config(folder / "scenario.toml"))
+    starts = [(5 + 2 * k, 50) for k in range(12)]
+    path = _write_scenario(
+        tmp_path_factory.mktemp("basin"), depth, CELL_M, SIGHT_RC, starts,
+        entity_speed=V_E, fleet_speed=V_P, deploy="00:00", range_m=RANGE_M,
+    )  # fmt: skip
+    return prepare_scenario(load_config(path))
 
 
 def _sighting(scn, depth_m: float = 100.0) -> Sighting:
