@@ -10,7 +10,8 @@ size for metres):
   this gives a provable lower bound);
 * the *centre graph* (nodes at cell centres) used for vehicle transit: a move
   is an edge when its segment touches no cell that is not known water, not
-  even at a corner.
+  even at a corner; :func:`water_graph` keeps it (and its connected
+  components) per water mask, so a plan builds it once.
 
 Coordinates in this module are fractional (row, col) grid units: the cell
 ``(r, c)`` is the square ``[r, r + 1] x [c, c + 1]`` and its centre is
@@ -19,10 +20,14 @@ Coordinates in this module are fractional (row, col) grid units: the cell
 
 from __future__ import annotations
 
+import hashlib
 import math
+import weakref
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
+from scipy.sparse import csgraph
 
 # Worst ratio of the shortest 16-neighbour path to the straight line: the
 # widest angle between neighbouring moves is atan(1/2) (between (1, 0) and
@@ -142,6 +147,44 @@ def centre_graph(water: np.ndarray) -> sparse.csr_array:
             ok &= _shifted(padded, a, b, shape)
         edges.append((d_row, d_col, ok))
     return _assemble(shape, edges)
+
+
+@dataclass(slots=True, eq=False)
+class WaterGraph:
+    """The centre graph of one water mask and, once asked for, its connected components."""
+
+    digest: bytes
+    graph: sparse.csr_array
+    _labels: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def labels(self) -> np.ndarray:
+        if self._labels is None:
+            _, self._labels = csgraph.connected_components(self.graph, directed=False)
+        return self._labels
+
+
+_GRAPHS: dict[int, tuple[weakref.ref, WaterGraph]] = {}
+
+
+def water_graph(water: np.ndarray) -> WaterGraph:
+    """The 16-neighbour centre graph of ``water``, built once per mask.
+
+    A design-time search routes the fleet on the same terrain many times
+    (:func:`geocage.reach.transit_routes`, :func:`geocage.reach.fleet_arrival_s`);
+    the graph is kept as long as the mask array lives (a weak reference to
+    it, so a terrain's graph goes with the terrain) and rebuilt if the mask
+    was changed in place (a digest of its bits is checked on every use).
+    """
+    bits = np.packbits(water).tobytes() + repr(water.shape).encode()
+    digest = hashlib.blake2b(bits, digest_size=16).digest()
+    key = id(water)
+    entry = _GRAPHS.get(key)
+    if entry is not None and entry[0]() is water and entry[1].digest == digest:
+        return entry[1]
+    built = WaterGraph(digest, centre_graph(water))
+    _GRAPHS[key] = (weakref.ref(water, lambda _ref, key=key: _GRAPHS.pop(key, None)), built)
+    return built
 
 
 def segment_clear(water: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray, eps: float = 1e-9) -> bool:

@@ -18,16 +18,13 @@ graphs built in :mod:`geocage._reach_kernels`.
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import logging
 import math
-import weakref
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import rasterio.features
-from scipy import sparse
 from scipy.sparse import csgraph
 from shapely.geometry import MultiPolygon, Polygon, shape
 
@@ -341,44 +338,6 @@ class TransitRoutes:
 _KNOWN_WATER_FIX = "give a point in known (surveyed) water"
 
 
-@dataclass(slots=True, eq=False)
-class _WaterGraph:
-    """The centre graph of one water mask and, once asked for, its connected components."""
-
-    digest: bytes
-    graph: sparse.csr_array
-    _labels: np.ndarray | None = field(default=None, repr=False)
-
-    @property
-    def labels(self) -> np.ndarray:
-        if self._labels is None:
-            _, self._labels = csgraph.connected_components(self.graph, directed=False)
-        return self._labels
-
-
-_GRAPHS: dict[int, tuple[weakref.ref, _WaterGraph]] = {}
-
-
-def _water_graph(water: np.ndarray) -> _WaterGraph:
-    """The 16-neighbour centre graph of ``water``, built once per mask.
-
-    A design-time search routes the fleet on the same terrain many times
-    (:func:`transit_routes`, :func:`fleet_arrival_s`); the graph is kept as
-    long as the mask array lives (a weak reference to it, so a terrain's
-    graph goes with the terrain) and rebuilt if the mask was changed in place
-    (a digest of its bits is checked on every use).
-    """
-    bits = np.packbits(water).tobytes() + repr(water.shape).encode()
-    digest = hashlib.blake2b(bits, digest_size=16).digest()
-    key = id(water)
-    entry = _GRAPHS.get(key)
-    if entry is not None and entry[0]() is water and entry[1].digest == digest:
-        return entry[1]
-    built = _WaterGraph(digest, kernels.centre_graph(water))
-    _GRAPHS[key] = (weakref.ref(water, lambda _ref, key=key: _GRAPHS.pop(key, None)), built)
-    return built
-
-
 def _start_cells(terrain: Terrain, start_rc: np.ndarray) -> list[tuple[int, int]]:
     """Cells of the vehicle starts; InputError naming the vehicle if one is not in known water."""
     return [
@@ -464,7 +423,7 @@ def transit_routes(
     target_rc = _fractional_rc(terrain, targets[:, 0], targets[:, 1])
     fix = _KNOWN_WATER_FIX
     start_cells = _start_cells(terrain, start_rc)
-    water_graph = _water_graph(terrain.water)
+    water_graph = kernels.water_graph(terrain.water)
     graph, label = water_graph.graph, water_graph.labels
     start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
     reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
@@ -598,7 +557,7 @@ def fleet_arrival_s(terrain: Terrain, starts_xyz_m: np.ndarray, *, speed_m_s: fl
     speed = _check_speed(speed_m_s, "vehicle")
     starts = _check_points(starts_xyz_m, "start")
     cells = _start_cells(terrain, _fractional_rc(terrain, starts[:, 0], starts[:, 1]))
-    graph = _water_graph(terrain.water).graph
+    graph = kernels.water_graph(terrain.water).graph
     n_cols = terrain.shape[1]
     idx = np.unique([r * n_cols + c for r, c in cells])
     dist = csgraph.dijkstra(graph, directed=True, indices=idx, min_only=True)

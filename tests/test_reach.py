@@ -17,7 +17,7 @@ from shapely.geometry import LineString, shape
 from shapely.ops import unary_union
 
 from geocage import reach
-from geocage._reach_kernels import GRID_FACTOR_16, segment_clear
+from geocage._reach_kernels import _GRAPHS, GRID_FACTOR_16, segment_clear, water_graph
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain
 from tests.conftest import region_terrain
@@ -383,23 +383,23 @@ def test_centre_graph_is_built_once_per_water_mask_and_follows_it():
     terrain = wall_with_gap()
     starts = np.array([[*xy(10.5, 10.5), 5.0], [*xy(50.5, 5.5), 5.0]])
     targets = np.array([[*xy(10.5, 50.5), 5.0]])
-    first = reach._water_graph(terrain.water)
+    first = water_graph(terrain.water)
     before = reach.transit_routes(terrain, starts, targets, speed_m_s=2.0)
-    assert reach._water_graph(terrain.water) is first  # reused, not rebuilt
+    assert water_graph(terrain.water) is first  # reused, not rebuilt
     again = reach.transit_routes(terrain, starts, targets, speed_m_s=2.0)
     assert np.array_equal(before.eta_s, again.eta_s)
     # closing the gap in place: the digest changes, the graph is rebuilt and the route is gone
     terrain.water[44:, 30] = False
     terrain.land[44:, 30] = True
-    rebuilt = reach._water_graph(terrain.water)
+    rebuilt = water_graph(terrain.water)
     assert rebuilt is not first and rebuilt.graph.nnz < first.graph.nnz
     closed = reach.transit_routes(terrain, starts, targets, speed_m_s=2.0, allow_unreachable=True)
     assert np.isinf(closed.eta_s).all()
     # the cache lets go of a mask with its terrain
     key = id(terrain.water)
-    assert key in reach._GRAPHS
+    assert key in _GRAPHS
     del terrain
     import gc
 
     gc.collect()
-    assert key not in reach._GRAPHS
+    assert key not in _GRAPHS
