@@ -423,8 +423,8 @@ def transit_routes(
     target_rc = _fractional_rc(terrain, targets[:, 0], targets[:, 1])
     fix = _KNOWN_WATER_FIX
     start_cells = _start_cells(terrain, start_rc)
-    graph = kernels.centre_graph(terrain.water)
-    _, label = csgraph.connected_components(graph, directed=False)
+    water_graph = kernels.water_graph(terrain.water)
+    graph, label = water_graph.graph, water_graph.labels
     start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
     reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
     target_cells = [
@@ -557,7 +557,7 @@ def fleet_arrival_s(terrain: Terrain, starts_xyz_m: np.ndarray, *, speed_m_s: fl
     speed = _check_speed(speed_m_s, "vehicle")
     starts = _check_points(starts_xyz_m, "start")
     cells = _start_cells(terrain, _fractional_rc(terrain, starts[:, 0], starts[:, 1]))
-    graph = kernels.centre_graph(terrain.water)
+    graph = kernels.water_graph(terrain.water).graph
     n_cols = terrain.shape[1]
     idx = np.unique([r * n_cols + c for r, c in cells])
     dist = csgraph.dijkstra(graph, directed=True, indices=idx, min_only=True)
