@@ -99,8 +99,7 @@ class CapturePolicy:
         skipped. False: routes on the whole terrain, and an unassignable
         sphere raises InfeasibleError.
     executable : bool
-        Keep only spheres that can be flown as planned: the centre is moved
-        into the water column (the move joins the position error), the kept
+        Keep only spheres that can be flown as planned: the kept
         stations must still close the cage at smaller radii of the shrink,
         and the shrink ends at :func:`capture_radius_m`.
     """
@@ -275,14 +274,13 @@ def plan_capture_from(
     Raises
     ------
     InputError
-        Fewer than 4 vehicles for a whole-fleet sphere; with
-        ``policy.executable`` off, a sighting that is not in water.
+        Fewer than 4 vehicles for a whole-fleet sphere.
     InfeasibleError
         With ``policy.quick_routes`` off, a station no vehicle can reach.
     """
     veh = np.asarray(vehicle_xyz_m, dtype=float)
     depart = float(sighting_s if depart_s is None else depart_s)
-    centre, shift_m = _sphere_centre(scn.terrain, sighting, fit=policy.executable)
+    centre, shift_m = _sphere_centre(scn.terrain, sighting)
     options: list[CaptureOption] = []
     if centre is not None:
         sizes = (len(veh),) if policy.sizes is None else tuple(k for k in policy.sizes if k <= len(veh))
@@ -309,16 +307,13 @@ def _sphere(n: int, sensor_range_m: float, points: str, rule: str) -> CaptureSph
     return capture_sphere(n, sensor_range_m, points=points, rule=rule)
 
 
-def _sphere_centre(
-    terrain: Terrain, s: Sighting, *, fit: bool
-) -> tuple[tuple[float, float, float] | None, float]:
+def _sphere_centre(terrain: Terrain, s: Sighting) -> tuple[tuple[float, float, float] | None, float]:
     """Centre of a sphere at a sighting, and how far it moved.
 
-    With ``fit`` the depth moves just inside the water column (None where
-    the bilinear seabed leaves none); else the sighting itself.
+    The depth moves just inside the water column (a sighting at the surface,
+    or at the bilinear seabed under it); None where the seabed leaves none.
+    The move joins the position error of the timing.
     """
-    if not fit:
-        return (s.x_m, s.y_m, s.depth_m), 0.0
     seabed = float(terrain.depth_at(s.x_m, s.y_m)[0])
     if not (math.isfinite(seabed) and seabed > 0):
         return None, 0.0

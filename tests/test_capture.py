@@ -22,7 +22,6 @@ from geocage.capture import (
     plan_capture_from,
 )
 from geocage.config import load_config
-from geocage.errors import InputError
 from geocage.model import Sighting
 from geocage.planner import CagePhase, prepare_scenario
 from tests.test_simulate import X0, Y0, _write_scenario
@@ -121,10 +120,19 @@ def test_plan_policy_uses_one_whole_fleet_sphere_on_the_planning_range(scn):
     assert found.reachable == option.timing.closes_in_time
 
 
+@pytest.mark.parametrize("depth_m", [0.0, 1000.0])
+def test_a_sighting_at_the_surface_or_seabed_is_planned_inside_the_water(scn, depth_m):
+    """A whale seen at the surface (or a depth below the seabed) still gets a capture plan."""
+    veh = _around(scn, 12, 60.0)
+    found = plan_capture_from(scn, veh, _sighting(scn, depth_m=depth_m), sighting_s=600.0)
+    (option,) = found.options
+    x, y, d = option.centre_xyz_m
+    assert 0.0 < d < float(scn.terrain.depth_at(x, y)[0])
+    assert option.timing is not None or "capture sphere leaks" in option.reason  # judged, not refused
+
+
 def test_a_surface_sighting_moves_the_run_sphere_into_the_water(scn):
     veh = _around(scn, 12, 60.0)
-    with pytest.raises(InputError, match="not in water"):
-        plan_capture_from(scn, veh, _sighting(scn, depth_m=0.0), sighting_s=600.0)
     surface = plan_capture_from(scn, veh, _sighting(scn, depth_m=0.0), sighting_s=600.0, policy=RUN_CAPTURE)
     inside = plan_capture_from(scn, veh, _sighting(scn, depth_m=0.5), sighting_s=600.0, policy=RUN_CAPTURE)
     routed = 0
