@@ -19,9 +19,12 @@ shrinks radially at fleet speed until it has swept its inside.
   for the planning range, routed on the whole terrain;
 * :data:`RUN_CAPTURE` (the simulator, from the vehicles' true positions in a
   run): spheres of 4 ... fleet-size vehicles sized for the true range, timed
-  on quick routes, and only spheres that can be flown as planned (centre in
-  the water column, a hole-free shrink, a capture radius that allows for
-  dropped stations); the reachable one with the largest margin wins.
+  on quick routes; the reachable one with the largest margin wins.
+
+Both claim only spheres that can be flown as planned: the centre is moved
+into the water column (a sighting at the surface), the shrink stays
+hole-free with the stations kept in water, and the capture radius allows for
+dropped stations.
 """
 
 from __future__ import annotations
@@ -110,7 +113,7 @@ class CapturePolicy:
     executable: bool = False
 
 
-PLAN_CAPTURE = CapturePolicy()
+PLAN_CAPTURE = CapturePolicy(executable=True)  # claim only captures that can be flown as planned
 RUN_CAPTURE = CapturePolicy(
     sizes=(4, 5, 6, 8, 10, 12, 14, 16, 20, 24, 32, 48, 64),
     planning_range=False,
