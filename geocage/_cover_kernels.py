@@ -718,14 +718,18 @@ def piece_matrix(geom: Geom, pieces: Pieces, cands: Pts, radius: float) -> spars
     return sparse.csr_matrix((share[keep], (i[keep], j[keep])), shape=(len(pieces), len(cands)))
 
 
-def _max_trapezoids(cell, za, zb, half, dens, zmax, n):
-    """Per cell, max over z in [0, zmax] of sum dens * |[za, zb] & [z - half, z + half]|, and the z."""
+def _max_trapezoids(cell, za, zb, half, dens, zmax, n, zmin=None):
+    """Per cell, max over z in [zmin, zmax] of sum dens * |[za, zb] & [z - half, z + half]|, and the z.
+
+    ``zmin`` is 0 by default.
+    """
     best, at = np.zeros(n), np.zeros(n)
     if cell.size == 0:
         return best, at
+    zmin = np.zeros(n) if zmin is None else zmin
     probes = np.arange(n)
     cc = np.concatenate([cell] * 4 + [probes, probes])
-    pos = np.concatenate([za - half, za + half, zb - half, zb + half, np.zeros(n), zmax])
+    pos = np.concatenate([za - half, za + half, zb - half, zb + half, zmin, zmax])
     slope = np.concatenate([dens, -dens, -dens, dens, np.zeros(2 * n)])
     lo_pos = float(pos.min())
     span = float(pos.max()) - lo_pos + 1.0
@@ -738,7 +742,7 @@ def _max_trapezoids(cell, za, zb, half, dens, zmax, n):
     s_prev = s_cum - slope - (s_cum[first] - slope[first])[seg]
     p_prev = p_cum - slope * pos - (p_cum[first] - slope[first] * pos[first])[seg]
     val = pos * s_prev - p_prev
-    inside = (pos >= -1e-12) & (pos <= zmax[cc] + 1e-12)
+    inside = (pos >= zmin[cc] - 1e-12) & (pos <= zmax[cc] + 1e-12)
     val = np.where(inside, val, -np.inf)
     peak = np.maximum.reduceat(val, first)
     hit = np.flatnonzero(val >= peak[seg] - 1e-12)

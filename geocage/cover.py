@@ -33,11 +33,13 @@ model); small walls are then solved as one MILP over a candidate grid
 (HiGHS), long ones improved by re-solving windows exactly (LNS). Holes the
 proof finds in a MILP's answer are added as rows until none is left.
 
-Lower bound. Weak duality: any weights y >= 0 on wall pieces give
-``n >= sum(y) / L`` for every cover of n stations, with L the most weight one
-station anywhere on the wall can cover (bounded by branch and bound, see
-:func:`geocage._cover_kernels.max_load`). The weights come from the covering
-LP solved in windows along the wall.
+Lower bound. Weak duality: weights y >= 0 on wall pieces such that no
+station anywhere on the wall covers more than 1 give ``n >= sum(y)`` for
+every cover of n stations. The weights come from the covering LP solved in
+windows along the wall; they are made feasible for stations at any position
+by dividing either all of them by the most weight one station can cover or
+each by the most weight a station reaching it can cover (both bounded by
+branch and bound, see :mod:`geocage._cover_bound`).
 """
 
 from __future__ import annotations
@@ -49,11 +51,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from pyproj import CRS
-from scipy import sparse
 from shapely.geometry import LinearRing, LineString, MultiLineString
 from shapely.geometry.base import BaseGeometry
 
 from geocage import _cover_kernels as ck
+from geocage._cover_bound import lower_bound
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import Terrain
 
@@ -538,173 +540,13 @@ def _solve_greedy(prob: _Problem) -> ck.Pts:
     return _repair(prob, cand.take(chosen))
 
 
-def _pieces(prob: _Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, np.ndarray]:
-    """Wall pieces carrying the dual weights, and the weight group of each.
+def _bound_candidates(prob: _Problem):
+    """Candidate stations for the bound's LP: (step, part, lo, hi) -> grid, in the water or not."""
 
-    The wall is cut into columns ``step`` wide; a column's rows (thinner at
-    the surface and the seabed) are groups, each spread evenly over
-    ``spread`` vertical sub-pieces across the column, every sub-piece
-    splitting its own depth. Spreading keeps the load of a station nearly
-    continuous in its position, which keeps the bound tight.
-    """
-    out, za, zb, group, meta = [], [], [], [], []
-    g = 0
-    for line in prob.lines:
-        n = max(math.ceil(line.length / step), 1)
-        width = line.length / n
-        centre = (np.arange(n) + (0.0 if line.closed else 0.5)) * width
-        sub = centre[:, None] + ((np.arange(spread) + 0.5) / spread - 0.5)[None, :] * width
-        _, d, _ = line.at(sub.ravel())
-        d = d.reshape(sub.shape)
-        for k in range(n):
-            dk = float(d[k].max())
-            if dk <= 0:
-                continue
-            rows = max(math.ceil(dk / step), 1)
-            frac = np.unique(np.r_[0.0, 0.125 / rows, np.linspace(0.0, 1.0, rows + 1), 1 - 0.125 / rows, 1.0])
-            z = d[k][:, None] * frac[None, :]
-            ok = d[k] > 0
-            m = frac.size - 1
-            out.append(line.pts(np.repeat(sub[k][ok], m), z[ok, :-1].ravel()))
-            za.append(z[ok, :-1].ravel())
-            zb.append(z[ok, 1:].ravel())
-            group.append(np.tile(g + np.arange(m), int(ok.sum())))
-            meta.append(
-                np.column_stack([np.full(m, line.index), np.full(m, k), 0.5 * (frac[:-1] + frac[1:])])
-            )
-            g += m
-    if not out:
-        return ck.Pieces(_EMPTY, np.zeros(0), np.zeros(0)), np.zeros(0, int), np.zeros((0, 3))
-    pieces = ck.Pieces(ck.Pts.concat(out), np.concatenate(za), np.concatenate(zb))
-    return pieces, np.concatenate(group), np.concatenate(meta)
+    def cands(step: float, part: int, lo: float, hi: float) -> ck.Pts:
+        return _candidate_grid(prob, step, part=part, lo=lo, hi=hi, in_water=False)
 
-
-def _diffusion(prob: _Problem, meta: np.ndarray) -> sparse.csr_matrix:
-    """Mass-preserving smoothing of group weights: half to the matching rows of the two neighbour columns.
-
-    ``meta`` rows are (part, column, mid depth fraction) per group; a row is
-    matched to the row of the next column whose mid fraction is nearest.
-    """
-    n = meta.shape[0]
-    src, dst = [], []
-    for line in prob.lines:
-        on = np.flatnonzero(meta[:, 0] == line.index)
-        cols = np.unique(meta[on, 1]).astype(int)
-        by_col = {c: on[meta[on, 1] == c] for c in cols}
-        for i, c in enumerate(cols):
-            nxt = cols[(i + 1) % cols.size] if line.closed or i + 1 < cols.size else None
-            if nxt is None or nxt == c:
-                continue
-            a, b = by_col[c], by_col[nxt]
-            fa, fb = meta[a, 2], meta[b, 2]
-            j = np.clip(np.searchsorted(fb, fa), 1, fb.size - 1) if fb.size > 1 else np.zeros(fa.size, int)
-            if fb.size > 1:
-                j = np.where(np.abs(fb[j - 1] - fa) <= np.abs(fb[j] - fa), j - 1, j)
-            src += [a, b[j]]
-            dst += [b[j], a]
-    if not src:
-        return sparse.identity(n, format="csr")
-    s_i, d_i = np.concatenate(src), np.concatenate(dst)
-    move = sparse.csr_matrix((np.full(s_i.size, 1.0), (d_i, s_i)), shape=(n, n))
-    out_deg = np.asarray(move.sum(axis=0)).ravel()
-    keep = sparse.diags(1.0 - 0.5 * (out_deg > 0))
-    scale = sparse.diags(np.where(out_deg > 0, 0.5 / np.maximum(out_deg, 1), 0.0))
-    return (keep + move @ scale).tocsr()
-
-
-def _hats(prob: _Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> list[tuple]:
-    """Overlapping windows: (part, centre, half-width, weight of each point), weights summing to 1.
-
-    A part up to ``spacing`` long is one window; a longer one gets hat
-    functions of arc length (linear interpolation's basis) about ``spacing``
-    apart, so a ball sees only a slow change of weight.
-    """
-    out = []
-    for line in prob.lines:
-        on = part == line.index
-        if line.length <= spacing:
-            out.append((line.index, 0.5 * line.length, line.length, on * 1.0))
-            continue
-        n = max(round(line.length / spacing), 2)
-        h = line.length / n
-        for c in np.arange(n if line.closed else n + 1) * h:
-            dist = np.abs(s - c)
-            if line.closed:
-                dist = np.minimum(dist, line.length - dist)
-            out.append((line.index, c, h, np.where(on, np.clip(1.0 - dist / h, 0.0, 1.0), 0.0)))
-    return out
-
-
-def _bound_windows(
-    prob: _Problem,
-    pieces: ck.Pieces,
-    agg: sparse.csr_matrix,
-    g_part: np.ndarray,
-    g_s: np.ndarray,
-    step_frac: float,
-) -> list[list]:
-    """Per window: [its groups, their hat weights, LP matrix (groups x candidate stations)]."""
-    r = prob.radius
-    wins = []
-    for part, c, h, phi in _hats(prob, g_part, g_s, 16.0 * r):
-        rows = np.flatnonzero(phi > 0)
-        cand = _candidate_grid(prob, r * step_frac, part=part, lo=c - h - r, hi=c + h + r, in_water=False)
-        wins.append([rows, phi[rows], agg[rows] @ ck.piece_matrix(prob.geom, pieces, cand, r)])
-    return wins
-
-
-def _lower_bound(prob: _Problem, deadline: float, *, step_frac: float = 1 / 3, spread: int = 4) -> float:
-    """Weak duality: weights on wall pieces over the most weight one station can cover.
-
-    The covering LP (wall piece groups x candidate stations) is solved in
-    overlapping windows along the line and the windows' dual weights are
-    blended with hat functions; a copy is also smoothed along the wall (LP
-    duals are spiky vertices). Any weights y >= 0 give a valid bound,
-    ``sum(y) / L``, once divided by the largest load L one station anywhere
-    on the wall can take (:func:`_cover_kernels.max_load`). The heaviest
-    stations found are added to the windows' LPs, which are solved again
-    while time allows; the first round always completes.
-    """
-    r = prob.radius
-    pieces, group, meta = _pieces(prob, r * step_frac, spread=spread)
-    if len(pieces) == 0:
-        return 0.0
-    n_g = int(group.max()) + 1
-    share = np.bincount(group, minlength=n_g).astype(float)
-    g_part = np.zeros(n_g, int)
-    g_part[group] = pieces.at.part
-    g_s = np.zeros(n_g)
-    np.maximum.at(g_s, group, pieces.at.s)
-    agg = sparse.csr_matrix((1.0 / share[group], (group, np.arange(group.size))), shape=(n_g, group.size))
-    cells = ck.coarse_cells(prob.cells, r / 4.0)
-    wins = _bound_windows(prob, pieces, agg, g_part, g_s, step_frac)
-    smooth = _diffusion(prob, meta)
-    best = 0.0
-    for round_ in range(8):
-        y = np.zeros(n_g)
-        for rows, phi, a in wins:
-            if round_ > 0 and time.monotonic() > deadline:
-                return best
-            y[rows] += phi * ck.lp_cover(a)[1]
-        ys = y
-        for _ in range(12):
-            ys = smooth @ ys
-        variants = [ys, y]
-        heavy = None
-        for cand_y in variants:
-            ub, found = ck.max_load(prob.geom, cells, pieces, cand_y[group] / share[group], r, prob.depth_at)
-            if ub > 0:
-                best = max(best, float(cand_y.sum()) / ub)
-            heavy = found if heavy is None else heavy
-            if round_ > 0 and time.monotonic() > deadline:
-                return best
-        if ub <= 1.0 + 4e-3 or len(heavy) == 0 or time.monotonic() > deadline:
-            break
-        extra = (agg @ ck.piece_matrix(prob.geom, pieces, heavy, r)).tocsc()
-        for win in wins:
-            sub = extra[win[0]]
-            win[2] = sparse.hstack([win[2], sub[:, np.flatnonzero(sub.getnnz(axis=0))]]).tocsr()
-    return best
+    return cands
 
 
 # ---------------------------------------------------------------- public entry
@@ -878,7 +720,7 @@ def cover_wall(
     st, used = _find_stations(prob, method, started + 0.25 * time_limit_s)
     bound = 0.0 if not len(st) else math.nan
     if compute_bound and len(st):
-        bound = _lower_bound(prob, started + time_limit_s)
+        bound = lower_bound(prob, _bound_candidates(prob), started + time_limit_s)
     count = len(st)
     _check_fleet(count, bound, max_stations)
     vehicles = _place_vehicles(prob, st)
