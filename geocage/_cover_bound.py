@@ -169,13 +169,14 @@ def lower_bound(
     step_frac: float = 1 / 3,
     spread: int = 4,
     band_frac: float = 0.25,
-    window_r: float = 16.0,
+    window_r: float = 64.0,
 ) -> float:
     """Weak duality: the most weight no station can cover more than 1 of (module docstring).
 
     LP rounds (windows, then heavy stations added as columns) run for about
     the first 40 % of the time to ``deadline``, the local capping of the best
-    weights the rest; the first round always completes. ``cands(step, part,
+    weights the rest; the first round and the first levels of one capping
+    always complete. ``cands(step, part,
     lo, hi)`` gives candidate stations on ``step`` grids over [lo, hi] of a
     part (in the water or not: the LP only needs columns).
     """
@@ -216,8 +217,8 @@ def lower_bound(
         for win in wins:
             sub = extra[win[0]]
             win[2] = sparse.hstack([win[2], sub[:, np.flatnonzero(sub.getnnz(axis=0))]]).tocsr()
-    for _, w in sorted(best_w.values(), key=lambda v: -v[0]):
-        if time.monotonic() > deadline:
+    for i, (_, w) in enumerate(sorted(best_w.values(), key=lambda v: -v[0])):
+        if i > 0 and time.monotonic() > deadline:
             break
         cap = load_caps(prob.geom, cells, pcs, w, r, prob.depth_at, band=r * band_frac, deadline=deadline)
         best = max(best, float(np.sum(np.where(cap > 0, w / np.where(cap > 0, cap, 1.0), 0.0))))
@@ -297,6 +298,7 @@ def load_caps(
     tol: float = 0.01,
     levels: int = 8,
     deadline: float = math.inf,
+    min_levels: int = 3,
 ) -> np.ndarray:
     """Per piece, an upper bound on the load of any station whose ball reaches it (0 if no weight).
 
@@ -305,8 +307,8 @@ def load_caps(
     chord at the cell's nearest point, the depth maximised exactly) and
     achieved at the cell's mid point; branch and bound halves the cells of
     boxes whose bound exceeds, by more than ``tol``, both 1 and the best load
-    achieved in the box they started in. When ``levels`` or ``deadline`` is
-    reached, the boxes left keep their bound. Each piece gets the largest
+    achieved in the box they started in. When ``levels`` is reached, or
+    ``deadline`` after ``min_levels``, the boxes left keep their bound. Each piece gets the largest
     bound of the boxes that may reach it.
     """
     cap = np.zeros(len(pcs))
@@ -324,7 +326,7 @@ def load_caps(
     for level in range(levels + 1):
         c, j, h, h_mid = _cell_pieces(geom, active, pcs_w, radius)
         ub = _band_max(c, pcs_w.z_a[j], pcs_w.z_b[j], h, dens[j], active.dbar, band, nb)
-        if level == levels or time.monotonic() > deadline:
+        if level == levels or (level >= min_levels and time.monotonic() > deadline):
             done = is_open.copy()
         else:
             mid = ck.cell_mid(active)
