@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,9 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 from shapely.geometry import LineString, MultiLineString, Point
 
+from geocage import _cover_bound as cb
 from geocage import _cover_kernels as ck
+from geocage import cover as cv
 from geocage.cover import WallCover, cover_wall, sample_wall
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain
@@ -153,6 +156,61 @@ def test_flat_bottom_count_property(depth, length):
     cover = cover_wall(flat_terrain(depth), line, range_m=R, method="dp", time_limit_s=0.2)
     w = math.sqrt(R * R - (depth / 2) ** 2) * (1 - 1e-4)
     assert cover.station_count in (math.ceil(length / (2 * w)), math.ceil(length / (2 * w / (1 - 1e-4))))
+
+
+def _problem(terrain, line, shape="sphere", height=None):
+    wall = sample_wall(terrain, line, step_m=min(R / 16, terrain.cell_size_m / 2))
+    return cv._build(terrain, wall, shape, R, height)
+
+
+@pytest.mark.parametrize("depth", [10.0, 30.0, 43.0])
+def test_lower_bound_never_exceeds_the_flat_one_row_optimum(depth):
+    """Open straight wall of length 2 w k over a flat seabed D <= sqrt(3) r: the optimum is exactly k.
+
+    k stations at D/2 spaced 2 w apart, w = sqrt(r^2 - (D/2)^2), cover it
+    (each covers the full height over a width 2 w). No fewer do: a station
+    covers at most 2 sqrt(r^2 - z^2) of the surface and 2 sqrt(r^2 - (D-z)^2)
+    of the seabed, together at most 4 w by concavity of the square root
+    (z^2 + (D-z)^2 >= D^2 / 2), or 2 r <= 4 w if it reaches one edge only
+    (2 w >= r when D <= sqrt(3) r); both edges are 2 w k long. A bound above
+    k would be wrong; one far below it would be useless.
+    """
+    k = 6
+    w = math.sqrt(R * R - depth * depth / 4)
+    line = LineString([(500_100, 6_000_500), (500_100 + 2 * w * k, 6_000_500)])
+    prob = _problem(flat_terrain(depth), line)
+    bound = cb.lower_bound(prob, cv._bound_candidates(prob), time.monotonic() + 2.0)
+    assert 0.85 * k <= bound <= k + 1e-6
+
+
+def test_lower_bound_on_the_strip_beats_the_old_one():
+    """The bench's strip: the old bound was 39.7 given 3 s; this one beats it given none (one LP, caps)."""
+    prob = _problem(strip_terrain(), WALLS["strip"][1]())
+    assert cb.lower_bound(prob, cv._bound_candidates(prob), time.monotonic()) >= 39.7
+
+
+@pytest.mark.parametrize("shape", ["sphere", "cone"])
+def test_load_caps_bound_every_station_anywhere(shape):
+    """Weights divided by their caps: no station at any of many random positions covers more than 1."""
+    terrain = bowl_terrain()
+    ring = Point(500_500, 6_000_500).buffer(200, quad_segs=16).exterior
+    prob = _problem(terrain, ring, shape, 8.0 if shape == "cone" else None)
+    pcs, _, _ = cb.pieces(prob, R / 3)
+    rng = np.random.default_rng(1)
+    w = rng.exponential(0.2, len(pcs)) * (rng.random(len(pcs)) < 0.03)  # spiky, as LP duals are
+    cells = ck.coarse_cells(prob.cells, R / 4)
+    cap = cb.load_caps(prob.geom, cells, pcs, w, R, prob.depth_at, band=R / 4, levels=5)
+    assert np.all(cap[w > 0] > 0)
+    scaled = np.where(w > 0, w / np.where(cap > 0, cap, 1.0), 0.0)
+    (line,) = prob.lines
+    s = rng.uniform(0.0, line.length, 20_000)
+    _, d, _ = line.at(s)
+    st = line.pts(s, rng.uniform(0.0, 1.0, s.size) * d)
+    load = ck.piece_matrix(prob.geom, pcs, st, R).T @ scaled
+    assert load.max() <= 1.0 + 1e-9
+    assert load.max() >= 0.9  # the caps are not loose: some station comes close to 1
+    raw = ck.piece_matrix(prob.geom, pcs, st, R).T @ w
+    assert raw.max() > 1.0  # the weights were not feasible to begin with
 
 
 # ---------------------------------------------------------------- no hole anywhere
