@@ -7,11 +7,12 @@ station anywhere on the wall (in the water) has load at most 1, a cover of n
 stations covers every piece, so ``n >= sum(w)``.
 
 The weights come from the covering LP (piece groups x candidate stations),
-solved in overlapping windows along the wall and blended with hat functions
-(:func:`_hats`); the heaviest stations the branch and bound finds between
-the candidates are added as columns and the LP solved again while time
-allows. Two ways then make the loads at most 1, both proven for stations at
-*any* position:
+solved whole for a part up to 64 r long and in overlapping windows blended
+with hat functions (:func:`_hats`) on a longer one; a copy is smoothed
+along the wall (:func:`_diffusion`: LP duals are spiky vertices). The
+heaviest stations the branch and bound finds between the candidates are
+added as columns and the LP solved again while time allows. Two ways then
+make the loads at most 1, both proven for stations at *any* position:
 
 * global: divide by ``L``, an upper bound on the load of any station
   (:func:`geocage._cover_kernels.max_load`);
