@@ -177,9 +177,9 @@ def lower_bound(
     LP rounds (windows, then heavy stations added as columns) run for about
     the first 40 % of the time to ``deadline``, the local capping of the best
     weights the rest; the first round and the first levels of one capping
-    always complete. ``cands(step, part,
-    lo, hi)`` gives candidate stations on ``step`` grids over [lo, hi] of a
-    part (in the water or not: the LP only needs columns).
+    always complete. ``cands(step, part, lo, hi)`` gives candidate stations
+    on ``step`` grids over [lo, hi] of a part (in the water or not: the LP
+    only needs columns).
     """
     r = prob.radius
     started = time.monotonic()
@@ -251,7 +251,7 @@ def _band_max(cell, za, zb, half, dens, top, band, nb):
 
     The load ``sum dens * |[za, zb] & [z - half, z + half]|`` is piecewise
     linear in z, so its maximum over a band is at a breakpoint inside or at
-    an end of the band; bands below ``top`` are -inf.
+    an end of the band; bands wholly deeper than ``top`` are -inf.
     """
     n = top.size
     k = np.tile(np.arange(nb + 1), n)
@@ -309,8 +309,8 @@ def load_caps(
     achieved at the cell's mid point; branch and bound halves the cells of
     boxes whose bound exceeds, by more than ``tol``, both 1 and the best load
     achieved in the box they started in. When ``levels`` is reached, or
-    ``deadline`` after ``min_levels``, the boxes left keep their bound. Each piece gets the largest
-    bound of the boxes that may reach it.
+    ``deadline`` after ``min_levels``, the boxes left keep their bound. Each
+    piece gets the largest bound of the boxes that may reach it.
     """
     cap = np.zeros(len(pcs))
     sel = np.flatnonzero(w > 0)
