@@ -171,11 +171,12 @@ def lower_bound(
     spread: int = 4,
     band_frac: float = 0.25,
     window_r: float = 64.0,
+    rounds_share: float = 0.4,
 ) -> float:
     """Weak duality: the most weight no station can cover more than 1 of (module docstring).
 
-    LP rounds (windows, then heavy stations added as columns) run for about
-    the first 40 % of the time to ``deadline``, the local capping of the best
+    LP rounds (windows, then heavy stations added as columns) run for the
+    first ``rounds_share`` of the time to ``deadline``, the local capping of the best
     weights the rest; the first round and the first levels of one capping
     always complete. ``cands(step, part, lo, hi)`` gives candidate stations
     on ``step`` grids over [lo, hi] of a part (in the water or not: the LP
@@ -196,7 +197,7 @@ def lower_bound(
     cells = ck.coarse_cells(prob.cells, r / 4.0)
     wins = _windows(prob, cands, pcs, agg, g_part, g_s, r * step_frac, window_r * r)
     smooth = _diffusion(prob, meta)
-    rounds_end = started + 0.4 * (deadline - started)
+    rounds_end = started + rounds_share * (deadline - started)
     best, best_w = 0.0, {}
     for _ in range(8):
         y = np.zeros(n_g)
