@@ -666,6 +666,16 @@ def _solve_greedy(prob: _Problem) -> ck.Pts:
     return _repair(prob, cand.take(chosen))
 
 
+def _flat_cone(cone: _ConeSpec) -> _ConeSpec:
+    """The cone on a flat wall: it covers the largest disc any cone covers, so a bound for it holds.
+
+    (On a wall that does not fold back within a disc: a cone never covers
+    farther across its axis than this disc's radius, and the arc is then
+    about that distance.)
+    """
+    return _ConeSpec(cone.height_m, cone.range_m, cone.drift_m, 0.0)
+
+
 def _bound_candidates(prob: _Problem):
     """Candidate stations for the bound's LP: (step, part, lo, hi) -> grid, in the water or not."""
 
@@ -911,7 +921,12 @@ def cover_wall(
             logger.info("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
     bound = 0.0 if not len(st) else math.nan
     if compute_bound and len(st):
-        bound = lower_bound(prob, _bound_candidates(prob), started + time_limit_s)
+        flat = (
+            prob
+            if cone is None
+            else _build(terrain, wall, shape, _flat_cone(cone).radius_m, _flat_cone(cone))
+        )
+        bound = lower_bound(flat, _bound_candidates(flat), started + time_limit_s)
     count = len(st)
     _check_fleet(count, bound, max_stations)
     gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)

@@ -168,7 +168,8 @@ def test_flat_bottom_count_property(depth, length):
 
 def _problem(terrain, line, shape="sphere", height=None):
     wall = sample_wall(terrain, line, step_m=min(R / 16, terrain.cell_size_m / 2))
-    return cv._build(terrain, wall, shape, R, height)
+    cone = None if height is None else cv._ConeSpec(height, R, 0.0)  # covers a disc of R on a flat wall
+    return cv._build(terrain, wall, shape, R, cone)
 
 
 @pytest.mark.parametrize("depth", [10.0, 30.0, 43.0])
