@@ -34,6 +34,7 @@ so the clip changes nothing.
 from __future__ import annotations
 
 import importlib.util
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,6 +42,7 @@ from scipy import ndimage
 
 BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
 _CHUNK = 4_000_000
+_MAX_SLOTS = 64  # arc slots per vertex of the OR-tools arc table (16-neighbourhood: 17)
 LINE_SMOOTHING_CELLS = 1.0  # Gaussian sigma of the cage-line field
 LINE_CLAMP = 0.05  # inside cells >= 0.5 + clamp, outside <= 0.5 - clamp
 # Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
@@ -185,24 +187,138 @@ def _terminal_arcs(problem: Reduced, scale: float, limit: float, dtype):
 def _solve_ortools(problem: Reduced) -> tuple[np.ndarray, float, float]:
     from ortools.graph.python import max_flow
 
+    m = problem.m
     total = 2.0**50
     scale = total / float(problem.source_m2.sum())
     solver = max_flow.SimpleMaxFlow()
-    while problem.chunks:
-        tail, head, capacity = problem.chunks.pop()
-        cap = _quantize(capacity, scale, 2 * total, np.int64)
-        del capacity
-        solver.add_arcs_with_capacity(tail, head, cap)
-        solver.add_arcs_with_capacity(head, tail, cap)
-        del tail, head, cap
-    solver.add_arcs_with_capacity(*_terminal_arcs(problem, scale, 2 * total, np.int64))
-    status = solver.solve(problem.m, problem.m + 1)
+    rank = _add_ortools_arcs(solver, problem, scale, 2 * total)
+    status = solver.solve(m, m + 1)
     if status != solver.OPTIMAL:  # pragma: no cover - overflow is excluded by the scaling
         msg = f"OR-tools max flow ended with status {status}"
         raise RuntimeError(msg)
-    side = np.zeros(problem.m + 2, dtype=bool)
+    side = np.zeros(m + 2, dtype=bool)
     side[np.asarray(solver.get_source_side_min_cut(), dtype=np.int64)] = True
-    return side[: problem.m], solver.optimal_flow() / scale, scale
+    return side[rank[:m]], solver.optimal_flow() / scale, scale
+
+
+def _add_ortools_arcs(solver, problem: Reduced, scale: float, limit: float) -> np.ndarray:
+    """Give OR-tools every arc of a reduced problem, sorted by tail; consumes the chunks.
+
+    OR-tools builds its graph about twice as fast from arcs sorted by tail, and its
+    push-relabel runs 20–40 % faster when the vertices are numbered in reverse breadth-first
+    order from T (bench/bench_cut.py), so the vertices are renumbered so. The arcs are laid
+    out in (slots, m) tables (:func:`_arc_table`), permuted by columns and read out vertex
+    by vertex. Returns ``rank``, the solver's number of each vertex (S and T keep m and m + 1).
+    """
+    m = problem.m
+    runs = _slot_runs(problem.chunks)
+    if runs is None:  # not a grid graph: sorted, not renumbered
+        solver.add_arcs_with_capacity(*_tail_sorted_arcs(problem, scale, limit))
+        return np.arange(m + 2, dtype=np.int32)
+    slots = 1 + sum(len(r) for r in runs)
+    head, cap = _arc_table(problem, runs, slots, scale, limit)
+    order = _sink_bfs_order(head, np.flatnonzero(problem.sink_m2 > 0))
+    rank = np.empty(m + 2, dtype=np.int32)
+    rank[order] = np.arange(m, dtype=np.int32)
+    rank[m:] = (m, m + 1)
+    cap = np.take(cap, order, axis=1).T  # (m, slots) views in the solver's numbering
+    head = np.take(head, order, axis=1).T
+    valid = cap > 0  # empty slots (and edges that round to 0) carry nothing
+    tails = np.repeat(np.arange(m, dtype=np.int32), np.count_nonzero(valid, axis=1))
+    solver.add_arcs_with_capacity(tails, np.take(rank, head[valid]), cap[valid])
+    del tails, head, cap, valid
+    s_nodes = np.flatnonzero(problem.source_m2 > 0)
+    s_nodes = s_nodes[np.argsort(rank[s_nodes])]
+    solver.add_arcs_with_capacity(
+        np.full(s_nodes.size, m, np.int32),
+        rank[s_nodes],
+        _quantize(problem.source_m2[s_nodes], scale, limit, np.int64),
+    )
+    return rank
+
+
+def _slot_runs(chunks: list) -> list[list[slice]] | None:
+    """Split each chunk's tails, then its heads, into strictly increasing runs (grid families).
+
+    No two arcs of a run share a tail, so each run fills one slot of the vertices' arc
+    tables. None if that takes more than ``_MAX_SLOTS`` slots (not a grid graph).
+    """
+    runs, slots = [], 1
+    for tail, head, _ in chunks:
+        for x in (tail, head):
+            cuts = np.flatnonzero(x[1:] <= x[:-1]) + 1
+            slots += cuts.size + 1
+            if slots > _MAX_SLOTS:
+                return None
+            bounds = [0, *cuts.tolist(), x.size]
+            runs.append([slice(a, b) for a, b in itertools.pairwise(bounds) if b > a])
+    return runs
+
+
+def _arc_table(
+    problem: Reduced, runs: list[list[slice]], slots: int, scale: float, limit: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inner vertices' arcs as (slots, m) tables of heads and integer capacities.
+
+    Row 0 holds the arcs to T; an empty entry is an arc of capacity 0 to T. Slot-major, so
+    that each run fills its row in increasing order. Consumes the chunks.
+    """
+    m = problem.m
+    head = np.full((slots, m), m + 1, dtype=np.int32)
+    cap = np.zeros((slots, m), dtype=np.int64)
+    cap[0] = _quantize(problem.sink_m2, scale, limit, np.int64)
+    slot = 1
+    for fwd, rev in zip(runs[::2], runs[1::2], strict=True):
+        tail, other, capacity = problem.chunks.pop(0)
+        q = _quantize(capacity, scale, limit, np.int64)
+        for x, y, found in ((tail, other, fwd), (other, tail, rev)):
+            for run in found:
+                head[slot, x[run]] = y[run]
+                cap[slot, x[run]] = q[run]
+                slot += 1
+        del tail, other, capacity, q
+    return head, cap
+
+
+def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
+    """Inner vertices in reverse breadth-first order from T, then those T does not reach.
+
+    ``head`` is the head table of :func:`_arc_table`; one vectorised step per layer.
+    """
+    m = head.shape[1]
+    seen = np.zeros(m + 2, dtype=bool)
+    seen[m:] = True  # S and T
+    seen[t_nodes] = True
+    claim = np.zeros(m, dtype=np.int64)
+    layers, frontier = [t_nodes], t_nodes
+    while frontier.size:
+        found = head[:, frontier].ravel()
+        found = found[~seen[found]]
+        where = np.arange(found.size)
+        claim[found] = where  # keep one copy of each vertex: the last writer
+        found = found[claim[found] == where]
+        seen[found] = True
+        layers.append(found)
+        frontier = found
+    order = np.concatenate(layers)[::-1]
+    if order.size == m:
+        return order
+    return np.concatenate([order, np.flatnonzero(~seen[:m])])
+
+
+def _tail_sorted_arcs(problem: Reduced, scale: float, limit: float):
+    """Every arc (both directions of each edge, then the terminal arcs) sorted by tail."""
+    tails, heads, caps = [], [], []
+    while problem.chunks:
+        tail, head, capacity = problem.chunks.pop()
+        cap = _quantize(capacity, scale, limit, np.int64)
+        tails += [tail, head]
+        heads += [head, tail]
+        caps += [cap, cap]
+    t_tails, t_heads, t_caps = _terminal_arcs(problem, scale, limit, np.int64)
+    tail = np.concatenate([*tails, t_tails])
+    order = np.argsort(tail, kind="stable")
+    return tail[order], np.concatenate([*heads, t_heads])[order], np.concatenate([*caps, t_caps])[order]
 
 
 def _solve_pymaxflow(problem: Reduced) -> tuple[np.ndarray, float, float]:

@@ -203,7 +203,9 @@ def min_cut(
         Source cells; must not overlap ``graph.sink``.
     inner : ndarray of bool, grid shape, optional
         Cells kept as inner vertices; every other non-source cell joins the
-        sink. Default: every cell that is neither source nor sink.
+        sink. Default: every cell with an edge that is neither source nor
+        sink (a cell without edges is on no path, so leaving it out of the
+        problem changes no cut; it is outside).
     backend : {"auto", "ortools", "pymaxflow", "scipy"}
 
     Returns
@@ -220,7 +222,8 @@ def min_cut(
     if np.any(src & graph.sink.ravel()):
         msg = "min cut: source cells overlap the sinks"
         raise InputError(msg)
-    keep = ~graph.sink.ravel() if inner is None else np.asarray(inner, bool).ravel() & ~graph.sink.ravel()
+    keep = _touched(graph) if inner is None else np.asarray(inner, bool).ravel()
+    keep = keep & ~graph.sink.ravel()
     problem = reduce_problem(graph.tail, graph.head, graph.capacity_m2, src, keep)
     inside, flow_m2, scale, name = _solve(problem, src, backend)
     cut_edges = np.flatnonzero(inside[graph.tail] != inside[graph.head])
@@ -233,6 +236,14 @@ def min_cut(
         rounding_bound_m2=_rounding_bound(value, cut_edges.size, problem, scale),
         backend=name,
     )
+
+
+def _touched(graph: GridGraph) -> np.ndarray:
+    """Flat mask of the cells that have an edge: the others (land) are left out of the problem."""
+    touched = np.zeros(graph.node_count, dtype=bool)
+    touched[graph.tail] = True
+    touched[graph.head] = True
+    return touched
 
 
 def _check_backend(backend: str) -> None:
