@@ -4,14 +4,15 @@ Every case runs in its own subprocess (so peak memory is the case's own) on the
 same grid graph for all solvers: a synthetic seabed (smooth random depth 2–60 m,
 islands, 100 m cells) with a contaminated disc in the middle and the frame as
 the sink, or the real Kattegat raster. "ours" is :func:`geocage.cut.min_cut`
-(reduction + the default back end + cut extraction) on a prebuilt graph;
+(reduction + the default back end + cut extraction) on a prebuilt graph: the median
+of up to three calls while they total under 2 s (the first call is shown too);
 "cage" is the whole :func:`geocage.cut.solve_cage` (graph, cut, lines, wall).
 The baselines get the same reduced problem (terminals merged); PyMaxflow and
 OR-tools are timed for building their graph and solving, networkx for
-``minimum_cut`` alone (building its Python graph is reported apart). The
-"big" case runs only ``solve_cage``, so its peak memory is the cage's own. Times are CPU seconds of the case's
-process (all solvers are single-threaded; on 2 shared cores the wall clock
-mostly measures the neighbours).
+``minimum_cut`` alone (building its Python graph is reported apart). No import
+is timed. The "big" case runs only ``solve_cage``, so its peak memory is the
+cage's own. Times are CPU seconds of the case's process (all solvers are
+single-threaded; on 2 shared cores the wall clock mostly measures the neighbours).
 
 Run:  /work/main/.venv/bin/python bench/bench_cut.py [--quick | --full] [--only CASE,...]
 (default: about 5 minutes of CPU; --full adds the 2000 x 2000 16-neighbourhood cage)
@@ -20,6 +21,8 @@ Run:  /work/main/.venv/bin/python bench/bench_cut.py [--quick | --full] [--only 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import resource
 import subprocess
@@ -101,10 +104,26 @@ def time_backend(graph, source, backend: str) -> tuple[float, float]:
     return clock() - t0, flow + p.direct_m2
 
 
-def time_ours(graph, source) -> tuple[float, float]:
-    t0 = clock()
-    cut = min_cut(graph, source)
-    return clock() - t0, cut.cut_value_m2
+def import_solvers() -> None:
+    """Import every installed max-flow library first: imports are not timed (nor is networkx's)."""
+    for module in ("ortools.graph.python.max_flow", "maxflow"):
+        if importlib.util.find_spec(module.split(".")[0]) is not None:
+            importlib.import_module(module)
+
+
+def time_ours(graph, source) -> tuple[float, float, float]:
+    """``min_cut`` on the prebuilt graph: CPU s of the first call, median of up to three, value.
+
+    Short calls are repeated: on 2 shared cores a neighbour's burst can double one short
+    measurement, while the networkx run of half a minute averages such bursts out.
+    """
+    import_solvers()
+    times = []
+    while len(times) < 3 and sum(times) < 2.0:
+        t0 = clock()
+        cut = min_cut(graph, source)
+        times.append(clock() - t0)
+    return times[0], float(np.median(times)), cut.cut_value_m2
 
 
 def run_case(name: str) -> dict:
@@ -124,7 +143,7 @@ def run_case(name: str) -> dict:
     graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
     out["graph_s"] = clock() - t0
     out["edges"] = graph.edge_count
-    out["ours_s"], out["ours_m2"] = time_ours(graph, source)
+    out["ours_first_s"], out["ours_s"], out["ours_m2"] = time_ours(graph, source)
     if kind == "nx":
         out["networkx_s"], out["networkx_m2"], out["networkx_build_s"] = time_networkx(graph, source)
     if kind == "bk":
@@ -144,13 +163,16 @@ def report(r: dict) -> str:
     edges = f"{r['edges']:>10,d} edges" if "edges" in r else "(graph streamed)"
     parts = [f"{r['case']:<16} {r['cells']:>9,d} cells {edges}"]
     if "ours_s" in r:
-        parts.append(f"graph {r['graph_s']:6.2f} s  ours {r['ours_s']:6.2f} s")
+        parts.append(
+            f"graph {r['graph_s']:6.2f} s  ours {r['ours_s']:6.2f} s"
+            f" (median; first call {r['ours_first_s']:.2f} s)"
+        )
     for base in ("networkx", "pymaxflow", "ortools"):
         if f"{base}_s" in r:
             same = abs(r[f"{base}_m2"] - r["ours_m2"]) <= 1e-6 * r["ours_m2"]
             parts.append(
                 f"{base:<9} {r[f'{base}_s']:7.2f} s   {base}/ours = {r[f'{base}_s'] / r['ours_s']:5.1f}"
-                f"   same cut value: {same}"
+                f" (first call {r[f'{base}_s'] / r['ours_first_s']:.1f})   same cut value: {same}"
             )
     if "networkx_build_s" in r:
         parts.append(f"(networkx graph build {r['networkx_build_s']:.2f} s more, not counted)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import logging
 import math
@@ -304,6 +305,57 @@ def test_min_cut_invariants_on_random_terrains(case):
     for backend in installed_backends():
         other = min_cut(graph, source, backend=backend)
         assert other.cut_value_m2 == pytest.approx(reference, rel=1e-6, abs=1e-6 + other.rounding_bound_m2)
+
+
+def shuffled(graph):
+    """The same grid graph with its edges in random order and some ends swapped."""
+    rng = np.random.default_rng(7)
+    order = rng.permutation(graph.edge_count)
+    swap = rng.random(graph.edge_count) < 0.5
+    tail, head = graph.tail[order], graph.head[order]
+    return dataclasses.replace(
+        graph,
+        tail=np.where(swap, head, tail),
+        head=np.where(swap, tail, head),
+        family=graph.family[order],
+        capacity_m2=graph.capacity_m2[order],
+    )
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ortools") is None, reason="OR-tools is not installed")
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(random_cases())
+def test_ortools_renumbering_finds_the_same_cut_in_any_edge_order(case):
+    # Grid edges come in families of increasing tails: OR-tools then gets its arcs from a
+    # vertex-by-slot table in breadth-first order from the sinks. Edges in any other order take
+    # the plain tail-sorted path. Both must give the same (smallest) source side.
+    terrain, source, neighbourhood = case
+    graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
+    cut = min_cut(graph, source, backend="ortools")
+    other = min_cut(shuffled(graph), source, backend="ortools")
+    np.testing.assert_array_equal(cut.inside, other.inside)
+    assert cut.cut_value_m2 == pytest.approx(other.cut_value_m2, rel=1e-12)
+    assert cut.cut_value_m2 == pytest.approx(networkx_cut_value(graph, source), rel=1e-7, abs=1e-7)
+
+
+def test_min_cut_with_water_the_sinks_never_reach():
+    # A lake walled off by land holds no sink: its cells are unreachable from the sinks (the
+    # breadth-first numbering puts them last). With a source in it the whole lake is inside.
+    depth = np.full((30, 30), 12.0)
+    depth[8:22, 8:22] = 0.0
+    depth[10:20, 10:20] = 5.0  # the lake
+    terrain = make_terrain(depth, cell_size_m=10.0)
+    lake = depth == 5.0
+    sea_source = disc(terrain.shape, (4, 15), 2) & terrain.water
+    graph = build_grid_graph(terrain, neighbourhood=16)
+    for backend in installed_backends():
+        open_sea = min_cut(graph, sea_source, backend=backend)
+        if backend != "pymaxflow":  # the smallest source side (PyMaxflow may add the lake: a tie)
+            assert not open_sea.inside[lake].any()
+        both = min_cut(graph, sea_source | disc(terrain.shape, (15, 15), 2), backend=backend)
+        assert both.inside[lake].all()
+        assert both.cut_value_m2 == pytest.approx(open_sea.cut_value_m2, rel=1e-9)
+        assert both.cut_value_m2 == pytest.approx(networkx_cut_value(graph, sea_source), rel=1e-7)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
