@@ -15,6 +15,14 @@ Back ends (all exact; measured in bench/bench_cut.py):
     capacities. The fastest on these graphs: 3–6× faster than
     Boykov–Kolmogorov with the 16-neighbourhood, whose long augmenting paths
     (sources in the middle, sinks on a distant frame) are its worst case.
+    How the arcs are handed over matters as much as the solver (measured at
+    500 x 500, 16-neighbourhood): sorted by tail, OR-tools builds its graph
+    in half the time (0.12 s instead of 0.25 s), and with the vertices
+    numbered in reverse breadth-first order from T, so that the vertices of
+    one height are neighbours in memory, its push-relabel takes 0.3 s
+    instead of 0.55 s (row-major numbering; a random one takes 2 s). For a
+    grid graph the arcs are laid out in a (slot, vertex) table, one slot per
+    edge family and direction, which gives both orders without a sort.
 ``pymaxflow``
     PyMaxflow's Boykov–Kolmogorov, float capacities.
 ``scipy``

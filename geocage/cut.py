@@ -16,18 +16,22 @@ as sink):
 ============  =====  =========  ========  =========  =========
 grid          nbhd   edges      OR-tools  PyMaxflow  scipy
 ============  =====  =========  ========  =========  =========
-1000 x 1000   16     7.7 M      5.7 s     21 s       ~80 s
-1000 x 1000   4      1.9 M      2.4 s     1.9 s      ~200 s
-2000 x 2000   4      7.8 M      9.8 s     7.1 s      -
-2000 x 2000   16     31 M       27 s      107 s      -
-Kattegat      16     2.2 M      1.0 s     2.8–5.7 s  8–14 s
+500 x 500     16     1.9 M      0.6 s     2.9 s      -
+1000 x 1000   16     7.7 M      4.2 s     19 s       ~80 s
+1000 x 1000   4      1.9 M      1.2 s     1.8 s      ~200 s
+2000 x 2000   4      7.8 M      6.8 s     6.3 s      -
+2000 x 2000   16     31 M       (27 s)    107 s      -
+Kattegat      16     2.2 M      0.9 s     2.8–5.7 s  8–14 s
 ============  =====  =========  ========  =========  =========
 
 OR-tools' push-relabel ``SimpleMaxFlow`` is the fastest exact solver here:
-3–4× faster than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood
+4–5× faster than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood
 (BK's worst case: one source blob in the middle, sinks on a distant frame,
-long augmenting paths), within 1.4× of it with the 4-neighbourhood, and
-10–80× faster than ``scipy.sparse.csgraph.maximum_flow`` (Dinic). But it
+long augmenting paths), about as fast with the 4-neighbourhood, and 10–80×
+faster than ``scipy.sparse.csgraph.maximum_flow`` (Dinic), once it gets its
+arcs sorted by tail and its vertices numbered in breadth-first order from
+the sinks (:mod:`geocage._cut_kernels`; 1.5× faster than in row-major order,
+the 2000 x 2000 16-neighbourhood figure in brackets predates that). But it
 needs about 130 bytes per edge (two arcs per undirected edge, each with a
 reverse arc, plus its input copy): 4.0 GB at 2000 x 2000 with the
 16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"`` takes
@@ -44,13 +48,25 @@ with OR-tools on Kattegat; a loose 0.6 % worst case with scipy).
 edges. When several cuts tie, OR-tools and scipy return the smallest source
 side, PyMaxflow may return a larger one of the same value.
 
-Problem reduction (exact): land carries no edges; cells of water bodies that
-hold no source are dropped; sources and sinks are merged into two terminals;
-the edges are streamed into the solver one family at a time and never held
-twice. No radius bound is used: a wall on land costs nothing, so the optimal
-cage may rest on an island far away, and no cheap exact bound on where the
-wall can be was found (a restricted solve plus a certificate costs a second
-full max flow).
+Problem reduction (exact): land carries no edges and is left out of the
+problem (:func:`min_cut` drops every cell without an edge); cells of water
+bodies that hold no source are dropped; sources and sinks are merged into two
+terminals; the edges are streamed into the solver one family at a time and
+never held twice. No radius bound is used: a wall on land costs nothing, so
+the optimal cage may rest on an island far away, and no cheap exact bound on
+where the wall can be was found (a restricted solve plus a certificate costs a
+second full max flow).
+
+Tried and measured at 500 x 500 (16-neighbourhood), not kept: merging a vertex
+into T (or S) when its capacity there is at least the sum of its others fires
+on about 100 of 240 000 vertices (corners and bays); one arc of capacity 2c
+per edge, with the linear rest as terminal arcs, halves the arcs but gives
+every vertex a terminal arc and OR-tools takes 2.5× longer; a restricted
+solve near the sources certified by a flow outside, or dropping the far
+edges of some families and checking that the cut crosses none, costs as much
+as the whole solve; handing OR-tools the residual of a good flow saves
+nothing (push-relabel time does not shrink with the flow left); PyMaxflow
+stays at 2.6 s with any vertex numbering.
 
 Cage lines
 ----------
