@@ -676,8 +676,15 @@ def cover_matrix(geom: Geom, samples: Pts, cands: Pts, radius: float | np.ndarra
     return sparse.csr_matrix((data, (i[keep], j[keep])), shape=(len(samples), len(cands)))
 
 
-def solve_milp(a: sparse.csr_matrix, *, time_limit_s: float) -> tuple[np.ndarray, bool] | None:
-    """Minimum set cover of the rows by columns with HiGHS; (chosen columns, proven optimal)."""
+def solve_milp(
+    a: sparse.csr_matrix, *, time_limit_s: float, node_limit: int | None = None
+) -> tuple[np.ndarray, bool] | None:
+    """Minimum set cover of the rows by columns with HiGHS; (chosen columns, proven optimal).
+
+    ``node_limit`` bounds the branch and bound by work, not by the clock, so
+    the answer does not depend on how busy the machine is (the time limit is
+    then only a safety net).
+    """
     n = a.shape[1]
     if a.shape[0] == 0:
         return np.zeros(0, int), True
@@ -686,7 +693,11 @@ def solve_milp(a: sparse.csr_matrix, *, time_limit_s: float) -> tuple[np.ndarray
         constraints=LinearConstraint(a.astype(float), lb=1.0, ub=np.inf),
         integrality=np.ones(n),
         bounds=Bounds(0, 1),
-        options={"time_limit": max(time_limit_s, 0.05), "presolve": True},
+        options={
+            "time_limit": max(time_limit_s, 0.05),
+            "presolve": True,
+            **({} if node_limit is None else {"node_limit": int(node_limit)}),
+        },
     )
     if res.x is None:
         return None

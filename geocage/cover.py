@@ -75,6 +75,14 @@ SHAPES = ("sphere", "cone")
 METHODS = ("auto", "milp", "dp", "greedy")
 _R_OPT = 1.0 - 1e-4  # stations are placed for a radius this much smaller, then proven at the full one
 _MILP_MAX_STATIONS = 24  # "auto" solves the whole wall exactly up to about this many stations
+# Work limits that make the stations the same on a busy machine as on an idle one (the
+# time limit is a safety net): branch-and-bound nodes per MILP, windows the local search re-solves.
+_MILP_NODES = 200
+_MILP_ROUNDS = 6  # whole-wall MILPs, each with the holes the last one's proof found as rows
+_MILP_NNZ = 60_000  # "auto" tries the whole-wall MILP only up to this many non-zeros
+_LNS_NODES = 50
+_LNS_WORK = 300_000  # non-zeros of the windows' LPs, MILPs counted 4 times (well under a second here)
+_SAFETY = 4.0  # the placement stops at this many time limits even if the work limits are not reached
 _CONE_BAND_QUANTILE = 0.9  # cones are placed for the wall's bend over a disc at this quantile
 
 
@@ -556,11 +564,13 @@ def _stations_at(prob: _Problem, holes: ck.Pts) -> ck.Pts:
     return ck.Pts.concat(add)
 
 
-def _resolve(prob: _Problem, st: ck.Pts, rm: np.ndarray, cand: ck.Pts, limit_s: float) -> ck.Pts | None:
+def _resolve(
+    prob: _Problem, st: ck.Pts, rm: np.ndarray, cand: ck.Pts, limit_s: float, work: list[int]
+) -> ck.Pts | None:
     """Re-cover what the stations ``rm`` cover with fewer, keeping the others; None if no gain.
 
     The window's LP relaxation is solved first: if it needs as many stations
-    as the window has, no MILP is tried.
+    as the window has, no MILP is tried. ``work[0]`` grows by what was solved.
     """
     rem = st.take(np.flatnonzero(rm))
     keep = st.take(np.flatnonzero(~rm))
@@ -575,9 +585,11 @@ def _resolve(prob: _Problem, st: ck.Pts, rm: np.ndarray, cand: ck.Pts, limit_s: 
         done = ck.cover_matrix(prob.geom, smp, near_keep, prob.radius).getnnz(axis=1) > 0
         a = ck.cover_matrix(prob.geom, smp.take(np.flatnonzero(~done)), allc, rad)
         lp, _ = ck.lp_cover(a)
+        work[0] += a.nnz
         if math.ceil(lp - 1e-6) >= len(rem):
             return None
-        res = ck.solve_milp(a, time_limit_s=limit_s)
+        work[0] += 4 * a.nnz
+        res = ck.solve_milp(a, time_limit_s=limit_s, node_limit=_LNS_NODES)
         if res is None or res[0].size >= len(rem):
             return None
         new = ck.Pts.concat([keep, allc.take(res[0])])
@@ -589,16 +601,21 @@ def _resolve(prob: _Problem, st: ck.Pts, rm: np.ndarray, cand: ck.Pts, limit_s: 
 
 
 def _improve_lns(prob: _Problem, st: ck.Pts, deadline: float) -> ck.Pts:
-    """Large-neighbourhood search: re-solve windows of the wall exactly, keep what saves stations."""
+    """Large-neighbourhood search: re-solve windows of the wall exactly, keep what saves stations.
+
+    It stops after ``_LNS_WORK`` of solver work (the same windows on any
+    machine) or, as a safety net, at ``deadline``.
+    """
     r = prob.radius
     width, step = 4.0 * r, 1.5 * r
     tried: set[bytes] = set()
+    work = [0]
     for _ in range(4):
         gained = False
         for line in prob.lines:
             starts = np.arange(0.0, max(line.length - (0 if line.closed else width - step), step), step)
             for lo in starts:
-                if time.monotonic() > deadline:
+                if work[0] >= _LNS_WORK or time.monotonic() > deadline:
                     return st
                 rel = st.s - lo
                 if line.closed:
@@ -611,7 +628,7 @@ def _improve_lns(prob: _Problem, st: ck.Pts, deadline: float) -> ck.Pts:
                 cand = _candidate_grid(
                     prob, r / 6.0, part=line.index, lo=lo - 0.25 * r, hi=lo + width + 0.25 * r
                 )
-                new = _resolve(prob, st, rm, cand, limit_s=min(1.0, deadline - time.monotonic()))
+                new = _resolve(prob, st, rm, cand, max(deadline - time.monotonic(), 0.0), work)
                 if new is not None:
                     st, gained = new, True
         if not gained:
@@ -619,14 +636,25 @@ def _improve_lns(prob: _Problem, st: ck.Pts, deadline: float) -> ck.Pts:
     return st
 
 
-def _solve_all_milp(prob: _Problem, start: ck.Pts, deadline: float) -> tuple[ck.Pts, str]:
-    """The whole wall as one MILP (certificate holes added as rows until none is left)."""
+def _solve_all_milp(
+    prob: _Problem, start: ck.Pts, deadline: float, *, max_nonzeros: int | None = None
+) -> tuple[ck.Pts, str]:
+    """The whole wall as one MILP (certificate holes added as rows until none is left).
+
+    With ``max_nonzeros`` a MILP larger than that is not tried (HiGHS can sit
+    at the root of a large one for many seconds and the work it does there
+    cannot be bounded by node counts): the DP's stations stand.
+    """
     cand = _candidate_grid(prob, prob.radius / 8.0)
     allc = ck.Pts.concat([cand, start])
     rad = np.r_[np.full(len(cand), prob.radius * _R_OPT), np.full(len(start), prob.radius)]
-    while time.monotonic() < deadline:
+    for _ in range(_MILP_ROUNDS):
+        if time.monotonic() > deadline:
+            break
         a = ck.cover_matrix(prob.geom, prob.samples(), allc, rad)
-        res = ck.solve_milp(a, time_limit_s=deadline - time.monotonic())
+        if max_nonzeros is not None and a.nnz > max_nonzeros:
+            break
+        res = ck.solve_milp(a, time_limit_s=deadline - time.monotonic(), node_limit=_MILP_NODES)
         if res is None:
             break
         new = allc.take(res[0])
@@ -790,7 +818,7 @@ def _find_stations(prob: _Problem, method: str, search_end: float) -> tuple[ck.P
     st = _repair(prob, _dp_stations(prob))
     used = "dp"
     if method == "milp" or (method == "auto" and len(st) <= _MILP_MAX_STATIONS):
-        st, used = _solve_all_milp(prob, st, search_end)
+        st, used = _solve_all_milp(prob, st, search_end, max_nonzeros=None if method == "milp" else _MILP_NNZ)
     if used == "dp" and method != "milp" and time.monotonic() < search_end:
         n0 = len(st)
         st = _improve_lns(prob, st, search_end)
@@ -859,9 +887,11 @@ def cover_wall(
         grid (HiGHS, ``time_limit_s``); "auto": "milp" for small walls, else
         "dp"; "greedy": the textbook greedy set cover (a baseline).
     time_limit_s : float
-        Time budget, seconds: the DP and the first round of the lower bound
-        always run; the MILP or the local search may use a quarter of the
-        budget, the lower bound's further rounds the rest.
+        Time budget of the lower bound, seconds (its first round always
+        runs). The stations do not depend on it: the MILP and the local
+        search stop at fixed work limits (branch-and-bound nodes, solver
+        work), so a busy machine gives the same stations as an idle one; only
+        past 4 times this budget are they cut short.
     compute_bound : bool
         Compute the lower bound (one LP round at least); False leaves
         ``lower_bound`` and ``gap`` NaN.
@@ -912,7 +942,7 @@ def cover_wall(
         cone = _fit_band(cone, wall)
         r = cone.radius_m
     prob = _build(terrain, wall, shape, r, cone)
-    st, used = _find_stations(prob, method, started + 0.25 * time_limit_s)
+    st, used = _find_stations(prob, method, started + _SAFETY * time_limit_s)
     vehicles = _place_vehicles(prob, st) if cone is None or not len(st) else None
     if vehicles is None:
         n_model = len(st)

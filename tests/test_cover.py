@@ -460,3 +460,15 @@ def test_kattegat_ring_near_samso_with_cones():
     r_bent = 150.0 - 3.0 * 150.0**2 / (2 * 3000.0)
     assert cover.station_count <= math.ceil(ring.length / (2 * math.sqrt(r_bent**2 - 14**2))) + 1
     assert cover.lower_bound <= cover.station_count
+
+
+def test_stations_do_not_depend_on_the_time_budget():
+    """The local search stops by work, not by the clock: a busy machine gets the same plan."""
+    terrain = bowl_terrain()
+    ring = (
+        Point(500_500, 6_000_500).buffer(60, quad_segs=16).exterior
+    )  # small: whole-wall MILPs, then windows
+    a = cover_wall(terrain, ring, range_m=R, time_limit_s=1.0, compute_bound=False)
+    b = cover_wall(terrain, ring, range_m=R, time_limit_s=5.0, compute_bound=False)
+    assert a.station_count == b.station_count
+    assert np.array_equal(a.stations_xyz_m, b.stations_xyz_m)
