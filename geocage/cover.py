@@ -64,6 +64,7 @@ from shapely.geometry.base import BaseGeometry
 
 from geocage import _cover_kernels as ck
 from geocage._cover_bound import lower_bound
+from geocage._cover_cone import ConeSpec, cone_model, fit_band, flat_cone, wall_offsets
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import Terrain
 
@@ -83,7 +84,6 @@ _MILP_NNZ = 60_000  # "auto" tries the whole-wall MILP only up to this many non-
 _LNS_NODES = 50
 _LNS_WORK = 300_000  # non-zeros of the windows' LPs, MILPs counted 4 times (well under a second here)
 _SAFETY = 4.0  # the placement stops at this many time limits even if the work limits are not reached
-_CONE_BAND_QUANTILE = 0.9  # cones are placed for the wall's bend over a disc at this quantile
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -309,88 +309,6 @@ def _vehicle_depths(terrain: Terrain, xy: np.ndarray, normal: np.ndarray, height
 # ---------------------------------------------------------------- the problem
 
 
-@dataclass(frozen=True, slots=True)
-class _ConeSpec:
-    """A cone sensor (height h, base radius r) held within ``drift_m`` of where it holds.
-
-    A wall point counts as covered if the ball of ``drift_m`` around it lies in
-    the cone (:class:`geocage._cover_kernels.Cones`). Over its disc the wall
-    leaves the plane through the station by up to ``band_m`` in all (towards
-    and away from the vehicle): the vehicle holds off the wall by ``h - drift``
-    less how far the wall bends away from it, so the wall stays in front of
-    the cone's base, and the cone then covers at least a disc of ``radius_m``
-    around the station. That disc is what stations are placed for; the exact
-    cones are proven at the end.
-    """
-
-    height_m: float
-    range_m: float
-    drift_m: float
-    band_m: float = 0.0
-
-    @property
-    def slope(self) -> float:
-        return self.range_m / self.height_m
-
-    @property
-    def reach_m(self) -> float:
-        """Largest standoff: the wall must lie at least ``drift_m`` in front of the base."""
-        return self.height_m - self.drift_m
-
-    @property
-    def radius_m(self) -> float:
-        return self.slope * (self.reach_m - self.band_m) - self.drift_m * math.sqrt(1.0 + self.slope**2)
-
-    def cones(self, st: ck.Pts, vehicles: np.ndarray) -> ck.Cones:
-        axis = st.xy - vehicles[:, :2]
-        axis /= np.maximum(np.hypot(*axis.T), 1e-300)[:, None]
-        return ck.Cones(vehicles[:, :2].copy(), axis, self.height_m, self.slope, self.drift_m)
-
-
-def _wall_offsets(s: np.ndarray, xy: np.ndarray, closed: bool, s_q: np.ndarray, radius: float):
-    """Chord normals at arc lengths ``s_q`` and how far the wall within ``radius`` lies on each side.
-
-    The normal is that of the chord over half a radius either side, so a
-    kink tilts it by half the kink. Returns (normal, e_plus, e_minus): the
-    largest offset of the line's nodes within ``radius`` of arc along +normal
-    and along -normal.
-    """
-    length = float(s[-1])
-
-    def at(q):
-        q = np.mod(q, length) if closed else np.clip(q, 0.0, length)
-        return np.column_stack([np.interp(q, s, xy[:, 0]), np.interp(q, s, xy[:, 1])])
-
-    tan = at(s_q + 0.5 * radius) - at(s_q - 0.5 * radius)
-    tan /= np.maximum(np.hypot(*tan.T), 1e-300)[:, None]
-    normal = np.column_stack([-tan[:, 1], tan[:, 0]])
-    here = at(s_q)
-    e_plus, e_minus = np.zeros(s_q.size), np.zeros(s_q.size)
-    for k in range(s_q.size):
-        near = np.abs(s - s_q[k])
-        if closed:
-            near = np.minimum(near, length - near)
-        dev = (xy[near <= radius] - here[k]) @ normal[k]
-        e_plus[k], e_minus[k] = max(float(dev.max(initial=0.0)), 0.0), max(float(-dev.min(initial=0.0)), 0.0)
-    return normal, e_plus, e_minus
-
-
-def _fit_band(cone: _ConeSpec, wall: tuple[WallProfile, ...]) -> _ConeSpec:
-    """The cone with the band most of the wall stays within over a disc (the rest is repaired)."""
-    r = cone.radius_m
-    bands = []
-    for p in wall:
-        wet = np.flatnonzero(p.depth_m > 0)
-        if wet.size:
-            _, e_plus, e_minus = _wall_offsets(p.s_m, p.xy_m, p.closed, p.s_m[wet], r)
-            bands.append(e_plus + e_minus)
-    if not bands:
-        return cone
-    band = float(np.quantile(np.concatenate(bands), _CONE_BAND_QUANTILE))
-    fitted = _ConeSpec(cone.height_m, cone.range_m, cone.drift_m, min(band, 0.5 * cone.reach_m))
-    return fitted if fitted.radius_m > 0.25 * r else _ConeSpec(cone.height_m, cone.range_m, cone.drift_m, 0.0)
-
-
 @dataclass(slots=True, eq=False)
 class _Problem:
     """Everything the solvers share; ``witnesses`` grows as certificates find holes."""
@@ -403,7 +321,7 @@ class _Problem:
     height: float | None  # a cone's standoff: how far its vehicle holds off the wall
     base: ck.Pts
     witnesses: list[ck.Pts]
-    cone: _ConeSpec | None = None
+    cone: ConeSpec | None = None
 
     def depth_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return self.terrain.depth_at(x, y)
@@ -416,7 +334,7 @@ class _Problem:
 
 
 def _build(
-    terrain: Terrain, wall: tuple[WallProfile, ...], shape: str, radius: float, cone: _ConeSpec | None
+    terrain: Terrain, wall: tuple[WallProfile, ...], shape: str, radius: float, cone: ConeSpec | None
 ) -> _Problem:
     lines = []
     for i, p in enumerate(wall):
@@ -694,16 +612,6 @@ def _solve_greedy(prob: _Problem) -> ck.Pts:
     return _repair(prob, cand.take(chosen))
 
 
-def _flat_cone(cone: _ConeSpec) -> _ConeSpec:
-    """The cone on a flat wall: it covers the largest disc any cone covers, so a bound for it holds.
-
-    (On a wall that does not fold back within a disc: a cone never covers
-    farther across its axis than this disc's radius, and the arc is then
-    about that distance.)
-    """
-    return _ConeSpec(cone.height_m, cone.range_m, cone.drift_m, 0.0)
-
-
 def _bound_candidates(prob: _Problem):
     """Candidate stations for the bound's LP: (step, part, lo, hi) -> grid, in the water or not."""
 
@@ -731,7 +639,7 @@ def _place_vehicles(prob: _Problem, st: ck.Pts) -> np.ndarray:
     for line in prob.lines:
         sel = np.flatnonzero(st.part == line.index)
         if sel.size:
-            normal[sel], e_plus, e_minus = _wall_offsets(line.s, line.xy, line.closed, st.s[sel], prob.radius)
+            normal[sel], e_plus, e_minus = wall_offsets(line.s, line.xy, line.closed, st.s[sel], prob.radius)
             # a vehicle on +normal sees the wall bend away from it by e_minus
             away[sel] = np.column_stack([e_minus, e_plus])
     standoff = prob.cone.reach_m * _R_OPT - away  # the wall's farthest point stays in front of the base
@@ -791,24 +699,6 @@ def _check_args(
     if max_stations is not None and not (isinstance(max_stations, int) and max_stations >= 0):
         msg = f"max_stations = {max_stations!r}; must be a whole number >= 0"
         raise InputError(msg)
-
-
-def _sensor_model(shape: str, range_m: float, height_m: float | None, keeping_m: float) -> _ConeSpec | None:
-    """The cone of a cone sensor (None for a sphere), after checking the station keeping fits."""
-    if not (isinstance(keeping_m, int | float) and math.isfinite(keeping_m) and 0 <= keeping_m < range_m):
-        msg = f"sensor station_keeping_m = {keeping_m!r}; must be >= 0 and less than range_m = {range_m:g}"
-        raise InputError(msg)
-    if shape != "cone":
-        return None
-    cone = _ConeSpec(float(height_m), range_m, float(keeping_m))
-    if not cone.radius_m > 0:
-        msg = (
-            f"sensor station_keeping_m = {keeping_m:g} is too large for a cone of height {height_m:g} m "
-            f"and range {range_m:g} m: drifting that far its disc may leave the wall; use a smaller "
-            "station_keeping_m or a taller cone"
-        )
-        raise InputError(msg)
-    return cone
 
 
 def _find_stations(prob: _Problem, method: str, search_end: float) -> tuple[ck.Pts, str]:
@@ -934,12 +824,12 @@ def cover_wall(
         msg = f"time_limit_s = {time_limit_s!r}; must be a number of seconds >= 0"
         raise InputError(msg)
     started = time.monotonic()
-    cone = _sensor_model(shape, float(range_m), cone_height_m, station_keeping_m)
+    cone = cone_model(shape, float(range_m), cone_height_m, station_keeping_m)
     r = float(range_m) - float(station_keeping_m) if cone is None else cone.radius_m
     step = min(r / 16.0, terrain.cell_size_m / 2.0)
     wall = sample_wall(terrain, cage_lines, step_m=step)
     if cone is not None:
-        cone = _fit_band(cone, wall)
+        cone = fit_band(cone, wall)
         r = cone.radius_m
     prob = _build(terrain, wall, shape, r, cone)
     st, used = _find_stations(prob, method, started + _SAFETY * time_limit_s)
@@ -952,9 +842,7 @@ def cover_wall(
     bound = 0.0 if not len(st) else math.nan
     if compute_bound and len(st):
         flat = (
-            prob
-            if cone is None
-            else _build(terrain, wall, shape, _flat_cone(cone).radius_m, _flat_cone(cone))
+            prob if cone is None else _build(terrain, wall, shape, flat_cone(cone).radius_m, flat_cone(cone))
         )
         bound = lower_bound(flat, _bound_candidates(flat), started + time_limit_s)
     count = len(st)

@@ -18,6 +18,7 @@ from shapely.geometry import LineString, MultiLineString, Point
 from geocage import _cover_bound as cb
 from geocage import _cover_kernels as ck
 from geocage import cover as cv
+from geocage._cover_cone import ConeSpec
 from geocage.cover import WallCover, cover_wall, sample_wall
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain
@@ -168,7 +169,7 @@ def test_flat_bottom_count_property(depth, length):
 
 def _problem(terrain, line, shape="sphere", height=None):
     wall = sample_wall(terrain, line, step_m=min(R / 16, terrain.cell_size_m / 2))
-    cone = None if height is None else cv._ConeSpec(height, R, 0.0)  # covers a disc of R on a flat wall
+    cone = None if height is None else ConeSpec(height, R, 0.0)  # covers a disc of R on a flat wall
     return cv._build(terrain, wall, shape, R, cone)
 
 
