@@ -23,7 +23,10 @@ vehicle sooner or later. geocage writes one complete plan per vehicle,
 route simplified in 3-D (Ramer-Douglas-Peucker, ``tolerance_m``), as
 MAV_CMD_NAV_WAYPOINT items in MAV_FRAME_GLOBAL_RELATIVE_ALT with the altitude
 ``-depth_m`` relative to a home at the sea surface (the vehicle's start), and
-ends at its station with a hold. ``routes.gpx`` carries the same routes.
+ends at its station with a hold. A vehicle with a cone sensor then turns to
+face its station (MAV_CMD_CONDITION_YAW, absolute heading from true north,
+which ArduSub runs as it heads for the hold), so its cone looks at the wall.
+``routes.gpx`` carries the same routes.
 
 References: RFC 7946 (GeoJSON); OGC KML 2.2; the QGroundControl developer
 guide, "Plan File Format"; MAVLink MAV_CMD_NAV_WAYPOINT; GPX 1.1 (Topografix).
@@ -71,6 +74,7 @@ __all__ = [
     "PLAN_FILE_NAMES",
     "check_outputs_free",
     "gpx_tree",
+    "hold_headings",
     "lonlat_geometry",
     "plan_feature_collection",
     "qgc_plan",
@@ -91,6 +95,8 @@ logger = logging.getLogger(__name__)
 DEGREE_DECIMALS = 6  # 1e-6 degree is about 0.1 m
 DEPTH_DECIMALS = 2
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_CONDITION_YAW = 115
+MAV_FRAME_GLOBAL = 0  # frame of the yaw item (ArduPilot reads no position from it)
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_SUBMARINE = 12
@@ -580,6 +586,46 @@ def _qgc_item(
     }
 
 
+def _qgc_yaw_item(seq: int, heading_deg: float) -> dict[str, Any]:
+    return {
+        "autoContinue": True,
+        "command": MAV_CMD_CONDITION_YAW,
+        "doJumpId": seq,
+        "frame": MAV_FRAME_GLOBAL,
+        # heading deg from true north, rate (0: default), direction (0: shortest), absolute
+        "params": [round(heading_deg % 360.0, 2), 0, 0, 0, 0, 0, 0],
+        "type": "SimpleItem",
+    }
+
+
+def hold_headings(plan: Plan, auv_id: int) -> list[float | None]:
+    """Heading (degrees from true north) a vehicle must face at each of its holds, None for a sphere.
+
+    A cone sensor looks along its axis, from the vehicle to its station: the
+    vehicle faces that way while it holds. One entry per phase in which the
+    vehicle has a station, as the holds of :func:`vehicle_route`.
+    """
+    from pyproj import Geod
+
+    cone = plan.summary.get("sensor_shape") == "cone"
+    tf, geod, out = _transformer(plan), Geod(ellps="WGS84"), []
+    for phase in plan.phases:
+        station = next((s for s in phase.stations if s.auv_id == auv_id), None)
+        if station is None:
+            continue
+        vx, vy, _ = _vehicle_xyz(station)
+        if (
+            not (cone and phase.cage_type == "containing")
+            or math.hypot(station.x_m - vx, station.y_m - vy) == 0
+        ):
+            out.append(None)
+            continue
+        lon, lat = tf.transform(np.array([vx, station.x_m]), np.array([vy, station.y_m]))  # unrounded
+        azimuth, _, _ = geod.inv(float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1]))
+        out.append(float(azimuth) % 360.0)
+    return out
+
+
 def _qgc_speed_m_s(transit: Transit | None) -> float:
     if transit is None or not transit.eta_s > 0 or not transit.length_m > 0:
         return 1.0
@@ -645,12 +691,18 @@ def qgc_plan(
         home = (float(lon[0]), float(lat[0]))
         if len(route) > 1:  # the start is home, not a waypoint
             route, holds, lon, lat = route[1:], holds[1:], lon[1:], lat[1:]
+    headings = iter(hold_headings(plan, auv_id)[-int(holds.sum()) :])
     items = []
     for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
         depth = _depth(d, f"route of vehicle {auv_id}")
         items.append(
-            _qgc_item(i + 1, float(y), float(x), depth, hold_s if holds[i] else 0, acceptance_radius_m)
+            _qgc_item(
+                len(items) + 1, float(y), float(x), depth, hold_s if holds[i] else 0, acceptance_radius_m
+            )
         )
+        heading = next(headings) if holds[i] else None
+        if heading is not None:
+            items.append(_qgc_yaw_item(len(items) + 1, heading))
     speed = _qgc_speed_m_s(transit)
     return {
         "fileType": "Plan",

@@ -393,3 +393,44 @@ def test_station_model_keeps_vehicle_position_for_cone_sensors(containing):
     plan = dataclasses.replace(containing, stations=(cone, *containing.stations[1:]))
     route = export.route_xyz_m(plan, s.auv_id)
     assert np.allclose(route[-1], cone.vehicle_xyz_m)
+
+
+def test_qgc_cone_vehicles_turn_to_face_their_station(containing):
+    """A cone looks along its axis: after each hold waypoint a CONDITION_YAW faces the station."""
+    import dataclasses
+
+    from pyproj import Geod
+
+    offsets = {s.auv_id: (30.0 * math.cos(s.auv_id), 30.0 * math.sin(s.auv_id)) for s in containing.stations}
+    stations = tuple(
+        dataclasses.replace(
+            s, vehicle_xyz_m=(s.x_m + offsets[s.auv_id][0], s.y_m + offsets[s.auv_id][1], s.depth_m)
+        )
+        for s in containing.stations
+    )
+    cone = dataclasses.replace(
+        containing,
+        stations=stations,
+        summary={**containing.summary, "sensor_shape": "cone", "cone_height_m": 31.0},
+    )
+    to_lonlat = Transformer.from_crs(cone.crs, "EPSG:4326", always_xy=True)
+    validator = _qgc_validator()
+    for s in stations:
+        doc = export.qgc_plan(cone, s.auv_id)
+        assert not list(validator.iter_errors(doc))
+        items = doc["mission"]["items"]
+        assert [i["doJumpId"] for i in items] == list(range(1, len(items) + 1))
+        yaws = [k for k, i in enumerate(items) if i["command"] == export.MAV_CMD_CONDITION_YAW]
+        assert len(yaws) == 1 and items[yaws[0] - 1]["params"][0] > 0  # right after the hold
+        (vlon, vlat), (slon, slat) = (
+            to_lonlat.transform(*s.vehicle_xyz_m[:2]),
+            to_lonlat.transform(s.x_m, s.y_m),
+        )
+        expected = Geod(ellps="WGS84").inv(vlon, vlat, slon, slat)[0] % 360.0
+        assert abs((items[yaws[0]]["params"][0] - expected + 180) % 360 - 180) < 0.02
+        grid = math.degrees(math.atan2(-offsets[s.auv_id][0], -offsets[s.auv_id][1])) % 360.0
+        assert (
+            abs((expected - grid + 180) % 360 - 180) < 3.0
+        )  # true north is within a few degrees of grid north
+    sphere_items = export.qgc_plan(containing, 1)["mission"]["items"]
+    assert all(i["command"] != export.MAV_CMD_CONDITION_YAW for i in sphere_items)
