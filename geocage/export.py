@@ -336,6 +336,9 @@ def _station_features(tf: Transformer, plan: Plan) -> list[dict]:
             if not isinstance(height, int | float):  # an older plan: the vehicle stood on the cone's base
                 height = math.dist((s.x_m, s.y_m, s.depth_m), (vx, vy, vd))
             props["cone_height_m"] = round(float(height), 2)
+            heading = _heading_deg(tf, s)
+            if heading is not None:
+                props["heading_deg"] = round(heading, 2)  # the way the vehicle faces: along its cone
         point = {"type": "Point", "coordinates": _position(tf, s.x_m, s.y_m, s.depth_m, what)}
         features.append(_feature(point, props))
     return features
@@ -605,25 +608,25 @@ def hold_headings(plan: Plan, auv_id: int) -> list[float | None]:
     vehicle faces that way while it holds. One entry per phase in which the
     vehicle has a station, as the holds of :func:`vehicle_route`.
     """
-    from pyproj import Geod
-
     cone = plan.summary.get("sensor_shape") == "cone"
-    tf, geod, out = _transformer(plan), Geod(ellps="WGS84"), []
+    tf, out = _transformer(plan), []
     for phase in plan.phases:
         station = next((s for s in phase.stations if s.auv_id == auv_id), None)
-        if station is None:
-            continue
-        vx, vy, _ = _vehicle_xyz(station)
-        if (
-            not (cone and phase.cage_type == "containing")
-            or math.hypot(station.x_m - vx, station.y_m - vy) == 0
-        ):
-            out.append(None)
-            continue
-        lon, lat = tf.transform(np.array([vx, station.x_m]), np.array([vy, station.y_m]))  # unrounded
-        azimuth, _, _ = geod.inv(float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1]))
-        out.append(float(azimuth) % 360.0)
+        if station is not None:
+            out.append(_heading_deg(tf, station) if cone and phase.cage_type == "containing" else None)
     return out
+
+
+def _heading_deg(tf: Transformer, station: Station) -> float | None:
+    """True-north heading from a station's vehicle to the station (None if it sits on it)."""
+    from pyproj import Geod
+
+    vx, vy, _ = _vehicle_xyz(station)
+    if math.hypot(station.x_m - vx, station.y_m - vy) == 0:
+        return None
+    lon, lat = tf.transform(np.array([vx, station.x_m]), np.array([vy, station.y_m]))  # unrounded
+    azimuth, _, _ = Geod(ellps="WGS84").inv(float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1]))
+    return float(azimuth) % 360.0
 
 
 def _qgc_speed_m_s(transit: Transit | None) -> float:

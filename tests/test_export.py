@@ -432,5 +432,11 @@ def test_qgc_cone_vehicles_turn_to_face_their_station(containing):
         assert (
             abs((expected - grid + 180) % 360 - 180) < 3.0
         )  # true north is within a few degrees of grid north
+        feature = next(
+            f
+            for f in export.plan_feature_collection(cone)["features"]
+            if f["properties"]["kind"] == "station" and f["properties"]["auv_id"] == s.auv_id
+        )
+        assert feature["properties"]["heading_deg"] == items[yaws[0]]["params"][0]
     sphere_items = export.qgc_plan(containing, 1)["mission"]["items"]
     assert all(i["command"] != export.MAV_CMD_CONDITION_YAW for i in sphere_items)
