@@ -396,9 +396,17 @@ def _fleet(r: _Reader, f: dict) -> FleetConfig:
 def _sensor(r: _Reader, s: dict) -> SensorConfig:
     shape = r.text(s, "shape", "sensor", choices=("sphere", "cone"), default="sphere")
     cone = r.number(s, "cone_height_m", "sensor") if shape == "cone" else None
-    return SensorConfig(
-        shape=shape, range_m=r.number(s, "range_m", "sensor", default=150.0), cone_height_m=cone
-    )
+    range_m = r.number(s, "range_m", "sensor", default=150.0)
+    keeping = None
+    if "station_keeping_m" in s:
+        keeping = r.number(s, "station_keeping_m", "sensor", positive=False)
+        if not 0 <= keeping < range_m:
+            raise r.fail(
+                "sensor.station_keeping_m",
+                f"= {keeping:g} must be >= 0 and less than range_m = {range_m:g}",
+                "give how far a vehicle may drift from where it holds, in metres",
+            )
+    return SensorConfig(shape=shape, range_m=range_m, cone_height_m=cone, station_keeping_m=keeping)
 
 
 def _cage(r: _Reader, c: dict) -> CageConfig:

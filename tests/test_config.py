@@ -57,6 +57,9 @@ def test_set_override_parses_toml_values(tmp_path):
     )
     assert cfg.entity.speed_m_s == 1.2
     assert cfg.sensor.shape == "cone" and cfg.sensor.cone_height_m == 40.0
+    assert cfg.sensor.keeping_m == pytest.approx(0.05 * cfg.sensor.range_m)  # the default
+    kept = load_config(_write(tmp_path, GOOD), overrides=["sensor.station_keeping_m=3.5"])
+    assert kept.sensor.keeping_m == 3.5 and kept.sensor.planning_range_m == kept.sensor.range_m - 3.5
 
 
 @pytest.mark.parametrize(
@@ -72,6 +75,14 @@ def test_set_override_parses_toml_values(tmp_path):
         (('shape = "sphere"', 'shape = "cube"'), r"sensor.shape = 'cube' is not allowed; use one of sphere"),
         (('shape = "sphere"', 'shape = "cone"'), r"sensor.cone_height_m is missing"),
         (('values = "elevation"', 'values = "metres"'), r"terrain.values = 'metres' is not allowed"),
+        (
+            ("range_m = 150.0", "range_m = 150.0\nstation_keeping_m = 150.0"),
+            r"station_keeping_m = 150 must be >= 0",
+        ),
+        (
+            ("range_m = 150.0", "range_m = 150.0\nstation_keeping_m = -2"),
+            r"station_keeping_m = -2 must be >= 0",
+        ),
         (("depth_m = 20.0", "depth_m = -3.0"), r"depth_m = -3.0 is negative"),
     ],
 )
