@@ -111,8 +111,10 @@ def fit_band(cone: ConeSpec, wall: tuple[WallProfile, ...]) -> ConeSpec:
     if not bands:
         return cone
     band = float(np.quantile(np.concatenate(bands), BAND_QUANTILE))
-    fitted = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, min(band, 0.5 * cone.reach_m))
-    return fitted if fitted.radius_m > 0.25 * r else ConeSpec(cone.height_m, cone.range_m, cone.drift_m, 0.0)
+    fitted = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, band)
+    # a wall that zigzags within a disc (a staircase of cells) would leave nothing: place for the flat
+    # disc instead and let the proof add stations where the wall bends off it
+    return fitted if fitted.radius_m > 0.25 * r else cone
 
 
 def flat_cone(cone: ConeSpec) -> ConeSpec:

@@ -645,16 +645,26 @@ def _place_vehicles(prob: _Problem, st: ck.Pts) -> np.ndarray:
     standoff = prob.cone.reach_m * _R_OPT - away  # the wall's farthest point stays in front of the base
     apex = [st.xy + standoff[:, k : k + 1] * sign * normal for k, sign in ((0, 1.0), (1, -1.0))]
     dv = np.column_stack([np.nan_to_num(prob.terrain.depth_at(*a.T), nan=0.0) for a in apex])
-    ok = (dv > st.z[:, None]) & (standoff > 0)
+    cone = prob.cone
+    wet = dv > st.z[:, None]
+    sees = cone.slope * standoff > cone.drift_m * math.hypot(1.0, cone.slope)  # covers its own point
+    ok = wet & sees
     bad = np.flatnonzero(~ok.any(axis=1))
     if bad.size:
         i = bad[0]
-        msg = (
-            f"cone_height_m = {prob.cone.height_m} puts the vehicle of station ({st.xy[i, 0]:.1f}, "
-            f"{st.xy[i, 1]:.1f}, depth {st.z[i]:.1f} m) on land or into the seabed on both sides of the "
-            f"wall (seabed {dv[i, 0]:.1f} m and {dv[i, 1]:.1f} m there); use a smaller cone_height_m"
-        )
-        raise InputError(msg)
+        where = f"station ({st.xy[i, 0]:.1f}, {st.xy[i, 1]:.1f}, depth {st.z[i]:.1f} m)"
+        if not wet[i].any():
+            why = (
+                f"puts the vehicle of {where} on land or into the seabed on both sides of the wall (seabed "
+                f"{dv[i, 0]:.1f} m and {dv[i, 1]:.1f} m there); use a smaller cone_height_m"
+            )
+        else:
+            why = (
+                f"is too short for the wall at {where}: it bends away from the vehicle by "
+                f"{away[i][wet[i]].min():.1f} m over a disc, so the cone would cover nothing; use a taller "
+                "cone_height_m or sphere sensors"
+            )
+        raise InputError(f"cone_height_m = {cone.height_m:g} {why}")
     first = ok[:, 0] & (~ok[:, 1] | (away[:, 0] <= away[:, 1]))
     return np.column_stack([np.where(first[:, None], apex[0], apex[1]), st.z])
 
@@ -667,16 +677,26 @@ def _cone_repair(prob: _Problem, st: ck.Pts) -> tuple[ck.Pts, np.ndarray]:
     proof (:func:`geocage._cover_kernels.certify` with the cones) finds it.
     """
     vehicles = _place_vehicles(prob, st)
+    fewest, stalled = math.inf, 0
     for _ in range(100):
         cones = prob.cone.cones(st, vehicles)
         holes = ck.certify(prob.geom, prob.cells, st, prob.radius, prob.depth_at, cones=cones)
         if len(holes) == 0:
             return st, vehicles
+        stalled = stalled + 1 if len(holes) >= fewest else 0
+        fewest = min(fewest, len(holes))
+        if stalled >= 3:  # stations added at the holes do not cover them
+            break
         add = _stations_at(prob, _thin(holes, 0.5 * prob.radius))
         st = ck.Pts.concat([st, add])
         vehicles = np.vstack([vehicles, _place_vehicles(prob, add)])
-    msg = "internal error: the cone cover could not be repaired"  # pragma: no cover
-    raise RuntimeError(msg)  # pragma: no cover
+    c, (x, y), z = prob.cone, holes.xy[0], holes.z[0]
+    msg = (
+        f"cone sensors (cone_height_m = {c.height_m:g}, range_m = {c.range_m:g}) cannot cover the wall near "
+        f"({x:.1f}, {y:.1f}) at depth {z:.1f} m: the wall bends or the water shoals too sharply there for "
+        "so flat a cone; use a taller cone_height_m, sphere sensors, or move the cage"
+    )
+    raise InputError(msg)
 
 
 def _check_args(
@@ -714,6 +734,26 @@ def _find_stations(prob: _Problem, method: str, search_end: float) -> tuple[ck.P
         st = _improve_lns(prob, st, search_end)
         used = "dp+lns" if len(st) < n0 else "dp"
     return st, used
+
+
+def _check_surface(wall: tuple[WallProfile, ...], radius: float, max_stations: int | None) -> None:
+    """Fail fast when the wall's trace at the sea surface alone needs far more stations than the fleet.
+
+    A station covers at most ``2 r`` of the surface trace (arc length; about
+    that for a sphere on a gently curved line), so the wet trace of length L
+    needs about L / 2r of them before any placement is tried.
+    """
+    if max_stations is None:
+        return
+    wet = sum(float(np.sum(np.diff(p.s_m)[(p.depth_m[:-1] > 0) | (p.depth_m[1:] > 0)])) for p in wall)
+    need = math.floor(wet / (2.0 * radius))
+    if need > 4 * max_stations:  # hopeless: else the placement runs and the error carries the proven bound
+        msg = (
+            f"the wall needs at least about {need} stations (its {wet:,.0f} m at the sea surface, one per "
+            f"{2 * radius:.1f} m); the fleet has {max_stations}: add vehicles, use a longer sensor range "
+            "or a shorter cage"
+        )
+        raise InfeasibleError(msg)
 
 
 def _check_fleet(count: int, bound: float, max_stations: int | None) -> None:
@@ -831,6 +871,7 @@ def cover_wall(
     if cone is not None:
         cone = fit_band(cone, wall)
         r = cone.radius_m
+    _check_surface(wall, r, max_stations)
     prob = _build(terrain, wall, shape, r, cone)
     st, used = _find_stations(prob, method, started + _SAFETY * time_limit_s)
     vehicles = _place_vehicles(prob, st) if cone is None or not len(st) else None

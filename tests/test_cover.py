@@ -473,3 +473,23 @@ def test_stations_do_not_depend_on_the_time_budget():
     b = cover_wall(terrain, ring, range_m=R, time_limit_s=5.0, compute_bound=False)
     assert a.station_count == b.station_count
     assert np.array_equal(a.stations_xyz_m, b.stations_xyz_m)
+
+
+def test_a_flat_cone_on_a_tight_ring_is_repaired_where_the_wall_bends_off_it():
+    """Slope 3 on a 30 m ring: the wall leaves a disc's plane by ~r^2 / 2 rho, more than the cone's
+    height; stations placed for the flat disc leave holes the exact proof finds and repairs."""
+    terrain = bowl_terrain()
+    ring = Point(500_500, 6_000_500).buffer(30, quad_segs=16).exterior
+    cover = cover_wall(terrain, ring, shape="cone", range_m=R, cone_height_m=8.0, time_limit_s=0.5)
+    assert uncovered_distance(cover, terrain, ring) <= 1e-6
+    assert_in_water(terrain, cover.vehicle_xyz_m)
+
+
+def test_tiny_sensor_discs_fail_fast_against_the_fleet():
+    """A 2 m cone with a 0.9 m drift covers a disc of about 2.4 m: the fleet check comes before placement."""
+    terrain = bowl_terrain()
+    ring = Point(500_500, 6_000_500).buffer(240, quad_segs=16).exterior
+    with pytest.raises(InfeasibleError, match=r"needs at least about \d+ stations .* the fleet has 20"):
+        cover_wall(
+            terrain, ring, shape="cone", range_m=R, cone_height_m=2.0, station_keeping_m=0.9, max_stations=20
+        )
