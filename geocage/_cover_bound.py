@@ -262,16 +262,8 @@ def _band_max(cell, za, zb, half, dens, top, band, nb):
     pos = np.concatenate([za - half, za + half, zb - half, zb + half, probe_z])
     slope = np.concatenate([dens, -dens, -dens, dens, np.zeros(probe_c.size)])
     tag = np.r_[np.full(4 * cell.size, -1), k]
-    lo = float(pos.min())
-    order = np.argsort(cc * (float(pos.max()) - lo + 1.0) + (pos - lo))
-    cc, pos, slope, tag = cc[order], pos[order], slope[order], tag[order]
-    first = np.flatnonzero(np.r_[True, cc[1:] != cc[:-1]])
-    seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, cc.size]))
-    s_cum = np.cumsum(slope)
-    p_cum = np.cumsum(slope * pos)
-    s_prev = s_cum - slope - (s_cum[first] - slope[first])[seg]
-    p_prev = p_cum - slope * pos - (p_cum[first] - slope[first] * pos[first])[seg]
-    val = pos * s_prev - p_prev
+    order, _, _, val = ck.ramps_at_breaks(cc, pos, slope)
+    cc, pos, tag = cc[order], pos[order], tag[order]
     t = top[cc]
     # breakpoints in [0, top]: their band; at the top of a band ending there, that band
     kb = np.floor(pos / band).astype(int)

@@ -791,6 +791,26 @@ def piece_matrix(geom: Geom, pieces: Pieces, cands: Pts, radius: float) -> spars
     return sparse.csr_matrix((share[keep], (i[keep], j[keep])), shape=(len(pieces), len(cands)))
 
 
+def ramps_at_breaks(group: np.ndarray, pos: np.ndarray, slope: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Each group's sum of ramps ``slope[k] * max(z - pos[k], 0)``, evaluated at its own breakpoints.
+
+    Returns (order, first, seg, val): the order that sorts the breakpoints by
+    (group, pos), where each group starts in it, each sorted breakpoint's
+    group rank and the group's function at each sorted breakpoint (the
+    ramps that start before it). A sum of trapezoids in z is such a sum.
+    """
+    lo = float(pos.min())
+    order = np.argsort(group * (float(pos.max()) - lo + 1.0) + (pos - lo))
+    group, pos, slope = group[order], pos[order], slope[order]
+    first = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+    seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, group.size]))
+    s_cum = np.cumsum(slope)
+    p_cum = np.cumsum(slope * pos)
+    s_prev = s_cum - slope - (s_cum[first] - slope[first])[seg]
+    p_prev = p_cum - slope * pos - (p_cum[first] - slope[first] * pos[first])[seg]
+    return order, first, seg, pos * s_prev - p_prev
+
+
 def _max_trapezoids(cell, za, zb, half, dens, zmax, n, zmin=None):
     """Per cell, max over z in [zmin, zmax] of sum dens * |[za, zb] & [z - half, z + half]|, and the z.
 
@@ -804,17 +824,8 @@ def _max_trapezoids(cell, za, zb, half, dens, zmax, n, zmin=None):
     cc = np.concatenate([cell] * 4 + [probes, probes])
     pos = np.concatenate([za - half, za + half, zb - half, zb + half, zmin, zmax])
     slope = np.concatenate([dens, -dens, -dens, dens, np.zeros(2 * n)])
-    lo_pos = float(pos.min())
-    span = float(pos.max()) - lo_pos + 1.0
-    order = np.argsort(cc * span + (pos - lo_pos))
-    cc, pos, slope = cc[order], pos[order], slope[order]
-    first = np.flatnonzero(np.r_[True, cc[1:] != cc[:-1]])
-    seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, cc.size]))
-    s_cum = np.cumsum(slope)
-    p_cum = np.cumsum(slope * pos)
-    s_prev = s_cum - slope - (s_cum[first] - slope[first])[seg]
-    p_prev = p_cum - slope * pos - (p_cum[first] - slope[first] * pos[first])[seg]
-    val = pos * s_prev - p_prev
+    order, first, seg, val = ramps_at_breaks(cc, pos, slope)
+    cc, pos = cc[order], pos[order]
     inside = (pos >= zmin[cc] - 1e-12) & (pos <= zmax[cc] + 1e-12)
     val = np.where(inside, val, -np.inf)
     peak = np.maximum.reduceat(val, first)
