@@ -318,7 +318,6 @@ class _Problem:
     lines: list[ck.PartLine]
     cells: ck.Cells
     radius: float
-    height: float | None  # a cone's standoff: how far its vehicle holds off the wall
     base: ck.Pts
     witnesses: list[ck.Pts]
     cone: ConeSpec | None = None
@@ -348,8 +347,7 @@ def _build(
         np.array([ln.closed for ln in lines], bool),
     )
     cells = ck.Cells(*(np.concatenate(v) for v in zip(*(_cell_tuple(ln) for ln in lines), strict=True)))
-    height = None if cone is None else cone.reach_m
-    prob = _Problem(terrain, geom, lines, cells, radius, height, _EMPTY, [], cone)
+    prob = _Problem(terrain, geom, lines, cells, radius, _EMPTY, [], cone)
     prob.base = _sample_grid(prob, radius / 5.0)
     return prob
 
@@ -436,7 +434,7 @@ def _dp_stations(prob: _Problem) -> ck.Pts:
         if not math.isnan(stuck):
             xy, d, _ = line.at(np.array([stuck]))
             where = f"({xy[0, 0]:.1f}, {xy[0, 1]:.1f}) (seabed {d[0]:.1f} m)"
-            if prob.height is not None:
+            if prob.cone is not None:
                 msg = (
                     f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
@@ -633,7 +631,7 @@ def _place_vehicles(prob: _Problem, st: ck.Pts) -> np.ndarray:
     the sides in water it takes the one the wall bends towards.
     """
     xyz = np.column_stack([st.xy, st.z])
-    if prob.height is None or len(st) == 0:
+    if prob.cone is None or len(st) == 0:
         return xyz.copy()
     normal, away = np.zeros((len(st), 2)), np.zeros((len(st), 2))
     for line in prob.lines:
