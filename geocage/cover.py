@@ -65,6 +65,7 @@ from shapely.geometry.base import BaseGeometry
 from geocage import _cover_kernels as ck
 from geocage._cover_bound import lower_bound
 from geocage._cover_cone import ConeSpec, cone_model, fit_band, flat_cone, wall_offsets
+from geocage._cover_stagger import dp_stagger
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import Terrain
 
@@ -162,7 +163,8 @@ class WallCover:
         a bound).
     method : str
         How the stations were found: "milp" (proven optimal among the
-        candidates), "milp-timeout", "dp", "dp+lns", "greedy".
+        candidates), "milp-timeout", "dp" (columns), "stagger" (staggered
+        columns), either with "+lns" (improved by local search), "greedy".
     wall : tuple of WallProfile
         The wall samples used.
     crs : pyproj.CRS
@@ -447,6 +449,17 @@ def _dp_stations(prob: _Problem) -> ck.Pts:
     return ck.Pts.concat(out) if out else _EMPTY
 
 
+def _stagger_stations(prob: _Problem) -> ck.Pts | None:
+    """Staggered columns (:mod:`geocage._cover_stagger`) on every part; None if a part gets stuck."""
+    out = []
+    for line in prob.lines:
+        cols = dp_stagger(line, prob.radius * _R_OPT)
+        if cols is None:
+            return None
+        out += [line.pts(np.full(z.size, s), z) for s, z in cols]
+    return ck.Pts.concat(out) if out else _EMPTY
+
+
 def _repair(prob: _Problem, st: ck.Pts) -> ck.Pts:
     """Add a station at every hole the certificate finds until there is none."""
     for _ in range(200):
@@ -553,7 +566,7 @@ def _improve_lns(prob: _Problem, st: ck.Pts, deadline: float) -> ck.Pts:
 
 
 def _solve_all_milp(
-    prob: _Problem, start: ck.Pts, deadline: float, *, max_nonzeros: int | None = None
+    prob: _Problem, start: ck.Pts, deadline: float, start_method: str, *, max_nonzeros: int | None = None
 ) -> tuple[ck.Pts, str]:
     """The whole wall as one MILP (certificate holes added as rows until none is left).
 
@@ -580,7 +593,7 @@ def _solve_all_milp(
         if len(wit) == 0:
             return new, "milp" if res[1] else "milp-timeout"
         prob.witnesses.append(wit)
-    return start, "dp"
+    return start, start_method
 
 
 def _solve_greedy(prob: _Problem) -> ck.Pts:
@@ -723,14 +736,20 @@ def _find_stations(prob: _Problem, method: str, search_end: float) -> tuple[ck.P
     """Stations by the chosen method, and what was used."""
     if method == "greedy":
         return _solve_greedy(prob), "greedy"
-    st = _repair(prob, _dp_stations(prob))
-    used = "dp"
+    st, used = _repair(prob, _dp_stations(prob)), "dp"
+    staggered = _stagger_stations(prob)
+    if staggered is not None:
+        staggered = _repair(prob, staggered)
+        if len(staggered) < len(st):
+            st, used = staggered, "stagger"
     if method == "milp" or (method == "auto" and len(st) <= _MILP_MAX_STATIONS):
-        st, used = _solve_all_milp(prob, st, search_end, max_nonzeros=None if method == "milp" else _MILP_NNZ)
-    if used == "dp" and method != "milp" and time.monotonic() < search_end:
+        st, used = _solve_all_milp(
+            prob, st, search_end, used, max_nonzeros=None if method == "milp" else _MILP_NNZ
+        )
+    if used in ("dp", "stagger") and method != "milp" and time.monotonic() < search_end:
         n0 = len(st)
         st = _improve_lns(prob, st, search_end)
-        used = "dp+lns" if len(st) < n0 else "dp"
+        used = f"{used}+lns" if len(st) < n0 else used
     return st, used
 
 
@@ -810,8 +829,9 @@ def cover_wall(
     max_stations : int, optional
         Fleet size; more stations needed raises :class:`InfeasibleError`.
     method : {"auto", "milp", "dp", "greedy"}
-        "dp": columns of stations by dynamic programming, then exact
-        re-solving of windows (LNS); "milp": one exact MILP over a candidate
+        "dp": columns of stations by dynamic programming, plain and
+        staggered (whichever needs fewer), then exact re-solving of windows
+        (LNS); "milp": one exact MILP over a candidate
         grid (HiGHS, ``time_limit_s``); "auto": "milp" for small walls, else
         "dp"; "greedy": the textbook greedy set cover (a baseline).
     time_limit_s : float

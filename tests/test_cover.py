@@ -352,7 +352,7 @@ def test_milp_method_on_a_tiny_wall_is_optimal():
     length, depth = 150.0, 20.0
     line = LineString([(500_100, 6_000_500), (500_100 + length, 6_000_500)])
     cover = cover_wall(flat_terrain(depth), line, range_m=R, method="milp", time_limit_s=5.0)
-    assert cover.method in ("milp", "dp")
+    assert cover.method in ("milp", "dp", "stagger")
     assert cover.station_count == math.ceil(length / (2 * math.sqrt(R * R - (depth / 2) ** 2)))
 
 

@@ -1,0 +1,390 @@
+"""Staggered columns for the wall cover: two neighbouring columns share the wall between them.
+
+The column DP (:func:`geocage._cover_kernels.dp_columns`) gives every column
+its own stretch of wall, which is optimal for one row but not for a deep
+wall. There a hexagon-like lattice needs fewer stations: rows at depths
+``y_1 < ... < y_K``, alternate columns holding the odd and the even rows,
+half a spacing apart. On a flat seabed 100 m deep with r = 25 m, three such
+rows 43.3 m apart cover the wall with 3 stations per 43.3 m, where columns
+need 4 (a quarter fewer; on the brief's strip about a tenth).
+
+Model. Columns stand at arc lengths ``s_1 < s_2 < ...``; a column is a
+*type* (K rows, all of them or the odd or the even ones, spread evenly or
+hexagonally over the local depth) placed at ``s``. Unrolled, a station at
+``(s_c, z_c)`` reaches ``h(z) = sqrt(r**2 - (z - z_c)**2)`` along the wall
+at depth z. Two neighbouring columns a and b, ``L`` apart, cover the slab
+between them if at every depth z down to the deepest seabed of the slab
+``[0, L]`` lies in ``[0, h_a(z)] U [L - h_b(z), L]``. The nearest station
+of a point between them is in one of the two columns in a lattice, so the
+condition is exact there and sufficient in general; arc length is never
+shorter than the chord, so it is safe for spheres, and it is the cone
+model's own metric. The depths are taken in cells of ``r / 24``, each with
+the least reach over the cell (exact: ``h`` is concave between its
+breakpoints).
+
+Search. A DP over the station count keeps, for every count and column type,
+the furthest column position reached with everything before it covered
+(as :func:`dp_columns` does for single columns). Each step extends every
+live state by every plausible type as far as it goes (the gap is the fixed
+point of the slab condition, then shrunk until it holds). Dry stretches
+split a part into wet segments, solved one by one, each with bare ends. The
+result is proven by the certificate like any other placement and used when
+it needs fewer stations.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from geocage._cover_kernels import PartLine, clearance, line_s_unwrapped
+
+_BIG = 1e9  # "no reach": a depth the column does not reach at all
+_CELLS_PER_RADIUS = 24
+_BEHIND = 3.0  # a state this many radii behind the furthest state of its count is dropped
+_SHRINK = (0.97, 0.93, 0.87, 0.75)
+
+
+@dataclass(frozen=True, slots=True)
+class _Types:
+    """Column types: K rows, which of them (0 all, 1 odd, 2 even) and their spread (hexagonal or not)."""
+
+    rows: np.ndarray
+    kind: np.ndarray
+    hexed: np.ndarray
+    count: np.ndarray
+
+    @staticmethod
+    def upto(k_max: int) -> _Types:
+        rows, kind, hexed = [], [], []
+        for k in range(1, k_max + 1):
+            for hx, kd in ((False, 0), (True, 0), (True, 1), (True, 2)) if k > 1 else ((False, 0),):
+                rows.append(k)
+                kind.append(kd)
+                hexed.append(hx)
+        r, kd = np.array(rows), np.array(kind)
+        count = np.where(kd == 0, r, np.where(kd == 1, (r + 1) // 2, r // 2))
+        return _Types(r, kd, np.array(hexed), count)
+
+
+@dataclass(slots=True)
+class _Wall:
+    """One wet segment's seabed in depth cells: for each cell, where the wall reaches below it.
+
+    ``s_nodes`` are the line's nodes over the segment; the piece between two
+    nodes is monotone in depth and no deeper than ``piece_m`` (its deeper
+    end). ``first[k, i]`` is the first piece at or after ``i`` deeper than
+    cell k's top, ``last[k, i]`` the last one at or before ``i`` (-1 if none).
+    """
+
+    line: PartLine
+    radius: float
+    dz: float
+    n_cells: int
+    s_nodes: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    table: list[np.ndarray]
+
+    @staticmethod
+    def of(line: PartLine, radius: float, lo: float, hi: float) -> _Wall:
+        s = line_s_unwrapped(line, lo, hi)
+        s = np.unique(np.r_[lo, s[(s > lo) & (s < hi)], hi])
+        _, d, _ = line.at(s)
+        piece_m = np.maximum(d[:-1], d[1:])
+        dz = radius / _CELLS_PER_RADIUS
+        n_cells = max(math.ceil(float(piece_m.max()) / dz), 1)
+        deeper = piece_m[None, :] > (np.arange(n_cells) * dz)[:, None]
+        idx = np.arange(piece_m.size)
+        big = piece_m.size
+        first = np.minimum.accumulate(np.where(deeper, idx, big)[:, ::-1], axis=1)[:, ::-1]
+        last = np.maximum.accumulate(np.where(deeper, idx, -1), axis=1)
+        table = [piece_m]
+        while 2 ** len(table) <= piece_m.size:
+            prev, w = table[-1], 2 ** (len(table) - 1)
+            table.append(np.maximum(prev[:-w], prev[w:]))
+        return _Wall(line, radius, dz, n_cells, s, first, last, table)
+
+    def _pieces(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n_pieces = self.s_nodes.size - 1
+        i = np.clip(np.searchsorted(self.s_nodes, a, side="right") - 1, 0, n_pieces - 1)
+        j = np.clip(np.searchsorted(self.s_nodes, b, side="left") - 1, 0, n_pieces - 1)
+        return i, np.maximum(i, j)
+
+    def deepest(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Deepest seabed of the pieces over [a, b]."""
+        i, j = self._pieces(a, b)
+        level = np.floor(np.log2(j - i + 1)).astype(int)
+        out = np.zeros(a.size)
+        for lv in np.unique(level):
+            sel = level == lv
+            t = self.table[lv]
+            out[sel] = np.maximum(t[i[sel]], t[j[sel] - 2**lv + 1])
+        return out
+
+    def spans(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per pair and cell, the stretch of [a, b] where the wall reaches below the cell, from a.
+
+        Returns (lo, hi), shape (pairs, cells); lo = +inf where nothing is needed.
+        """
+        n_pieces = self.s_nodes.size - 1
+        i, j = self._pieces(a, b)
+        f = self.first[:, i].T  # (pairs, cells)
+        g = self.last[:, j].T
+        need = (f <= j[:, None]) & (g >= i[:, None])
+        lo = np.maximum(self.s_nodes[np.minimum(f, n_pieces - 1)], a[:, None]) - a[:, None]
+        hi = np.minimum(self.s_nodes[np.maximum(g, 0) + 1], b[:, None]) - a[:, None]
+        return np.where(need, lo, np.inf), np.where(need, hi, -np.inf)
+
+
+def _depths(types: _Types, t: np.ndarray, d: np.ndarray, dl: np.ndarray, radius: float) -> np.ndarray:
+    """Station depths of columns of types ``t`` over seabed ``d`` (limit ``dl``), NaN-padded, sorted."""
+    k_max = int(types.rows.max())
+    k = types.rows[t][:, None].astype(float)
+    j = np.arange(k_max)[None, :]
+    even = (j + 0.5) * d[:, None] / k
+    c = np.clip((d[:, None] - (k - 1) * radius) / (k + 1), 0.0, d[:, None] / (2 * k))
+    hexed = c + j * (d[:, None] - 2 * c) / np.maximum(k - 1, 1)
+    y = np.where(types.hexed[t][:, None], hexed, even)
+    kind = types.kind[t][:, None]
+    pick = (j < k) & ((kind == 0) | ((kind == 1) & (j % 2 == 0)) | ((kind == 2) & (j % 2 == 1)))
+    eps = clearance(dl, radius)[:, None]
+    y = np.clip(y, eps, np.maximum(dl[:, None] - eps, eps))
+    y[~pick | (dl[:, None] <= 2 * eps)] = np.nan
+    return np.sort(y, axis=1)
+
+
+def _reach(z_st: np.ndarray, z: np.ndarray, radius: float) -> np.ndarray:
+    """Reach along the wall of each column (rows of ``z_st``, NaN last) at depths ``z`` (same rows).
+
+    -BIG where no station of the column reaches that depth.
+    """
+    q = np.full(np.broadcast_shapes((z_st.shape[0], 1), z.shape), -1.0)
+    for j in range(int(np.count_nonzero(~np.isnan(z_st), axis=1).max(initial=0))):
+        zj = np.nan_to_num(z_st[:, j : j + 1], nan=1e6)  # an empty slot is far from every depth
+        np.maximum(q, radius * radius - (z - zj) ** 2, out=q)
+    return np.where(q >= 0, np.sqrt(np.maximum(q, 0.0)), -_BIG)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Reach:
+    """Columns' reach over the depth cells: ``inner[k]`` is the least over cell k but its
+    lower edge, ``edge[k]`` the reach at depth ``k dz`` (so a cell's least is the min of the two);
+    ``z`` the stations' depths (NaN-padded)."""
+
+    z: np.ndarray
+    inner: np.ndarray
+    edge: np.ndarray
+
+    def take(self, idx: np.ndarray) -> _Reach:
+        return _Reach(self.z[idx], self.inner[idx], self.edge[idx])
+
+    def over(self, wall: _Wall, deepest: np.ndarray) -> np.ndarray:
+        """Least reach per cell, the last cell only down to ``deepest`` (the slab's seabed)."""
+        cells = np.minimum(self.inner, self.edge[:, 1:])
+        k = np.clip(np.ceil(deepest / wall.dz).astype(int) - 1, 0, wall.n_cells - 1)
+        rows = np.arange(k.size)
+        at = _reach(self.z, deepest[:, None], wall.radius)[:, 0]
+        at = np.where(np.isnan(self.z).all(axis=1), 0.0, at)  # a bare end reaches 0
+        cells[rows, k] = np.minimum(self.inner[rows, k], at)
+        return cells
+
+
+def _cell_reach(z_st: np.ndarray, wall: _Wall) -> _Reach:
+    """Reach of each column over the depth cells (exact: ends and breakpoints of each cell)."""
+    n, nk = z_st.shape[0], wall.n_cells
+    edges = np.broadcast_to(np.arange(nk + 1) * wall.dz, (n, nk + 1))
+    h_e = _reach(z_st, edges, wall.radius)
+    inner = h_e[:, :-1].copy()
+    mids = 0.5 * (z_st[:, 1:] + z_st[:, :-1])
+    if mids.shape[1]:
+        h_m = _reach(z_st, np.nan_to_num(mids, nan=-1.0), wall.radius)
+        cell = np.floor(np.nan_to_num(mids, nan=-1.0) / wall.dz).astype(int)
+        ok = ~np.isnan(mids) & (cell >= 0) & (cell < nk)
+        rows = np.broadcast_to(np.arange(n)[:, None], mids.shape)
+        np.minimum.at(inner, (rows[ok], cell[ok]), h_m[ok])
+    return _Reach(z_st, inner, h_e)
+
+
+def _bare(wall: _Wall, width: int) -> _Reach:
+    """A segment's bare end: reaches 0 (it covers only its own point, where the wall has no height)."""
+    return _Reach(np.full((1, width), np.nan), np.zeros((1, wall.n_cells)), np.zeros((1, wall.n_cells + 1)))
+
+
+def _pair_gap(wall: _Wall, a: _Reach, s_a: np.ndarray, b: _Reach, s_b: np.ndarray) -> np.ndarray:
+    """Widest gap at which the columns a at ``s_a`` and b at ``s_b`` cover the slab between them."""
+    deep = wall.deepest(s_a, s_b)
+    lo, hi = wall.spans(s_a, s_b)
+    return _slab_gap(a.over(wall, deep), b.over(wall, deep), lo, hi, s_b - s_a)
+
+
+def _slab_gap(
+    h_a: np.ndarray, h_b: np.ndarray, lo: np.ndarray, hi: np.ndarray, gap: np.ndarray
+) -> np.ndarray:
+    """Widest gap L at which columns a and b cover every needed stretch [lo, hi] of the slab.
+
+    At a depth cell, a covers [0, h_a] and b covers [L - h_b, L]: the stretch is
+    covered if ``h_a >= hi`` or ``L <= h_b + max(h_a, lo)``. Where the stretch
+    runs to b (the trial gap ``gap``), a alone also covers it for L <= h_a.
+    """
+    bound = h_b + np.maximum(h_a, lo)
+    bound = np.where(hi >= gap[:, None] - 1e-9, np.maximum(bound, h_a), bound)
+    return np.where(h_a >= hi, np.inf, bound).min(axis=1)
+
+
+@dataclass(slots=True)
+class _State:
+    """The furthest column of one type reached with one station count."""
+
+    s: float
+    reach: _Reach  # one row
+    parent: tuple | None  # (count, type) of the column before; None at the bare start
+    depths: np.ndarray
+
+
+def _extend(wall: _Wall, types: _Types, states: list[_State], end: float) -> list[tuple]:
+    """Every state extended by every plausible type as far as the pair holds.
+
+    Returns (state index, type, position, reach row) for each extension that fits.
+    """
+    r = wall.radius
+    pair_st, pair_t = [], []
+    for i, st in enumerate(states):
+        _, ahead, _ = wall.line.at(np.minimum(st.s + np.array([0.0, r, 2 * r]), end))
+        deep = float(ahead.max())
+        k_lo, k_hi = max(1, math.ceil(deep / (2 * r) - 1e-9)), math.ceil(deep / r) + 1
+        ok = np.flatnonzero((types.rows >= k_lo) & (types.rows <= k_hi))
+        pair_st.append(np.full(ok.size, i))
+        pair_t.append(ok)
+    pi, pt = np.concatenate(pair_st), np.concatenate(pair_t)
+    s_a = np.array([states[i].s for i in pi])
+    a = _stack([states[i].reach for i in pi])
+    gap = np.full(pi.size, r)
+    for _ in range(2):  # the gap's fixed point (the columns' depths follow the seabed where they stand)
+        s_b = np.minimum(s_a + gap, end)
+        b, _ = _columns_at(wall, types, pt, s_b)
+        gap = np.clip(_pair_gap(wall, a, s_a, b, s_b), 0.0, 2 * r)
+    out = []
+    todo = np.flatnonzero(gap > 0.05 * r)
+    for factor in (1.0, *_SHRINK):  # then shrunk until the pair holds at its own positions
+        if todo.size == 0:
+            break
+        s_b = np.minimum(s_a[todo] + gap[todo] * factor, end)
+        b, valid = _columns_at(wall, types, pt[todo], s_b)
+        fit = _pair_gap(wall, a.take(todo), s_a[todo], b, s_b) >= s_b - s_a[todo] - 1e-9
+        good = valid & fit & (s_b > s_a[todo] + 0.05 * r)
+        out += [
+            (int(pi[todo[k]]), int(pt[todo[k]]), float(s_b[k]), b.take(np.array([k])))
+            for k in np.flatnonzero(good)
+        ]
+        todo = todo[~good]
+    return out
+
+
+def _stack(items: list[_Reach]) -> _Reach:
+    return _Reach(*(np.concatenate([getattr(x, f) for x in items]) for f in ("z", "inner", "edge")))
+
+
+def _columns_at(wall: _Wall, types: _Types, t: np.ndarray, s: np.ndarray) -> tuple[_Reach, np.ndarray]:
+    """Reach and validity (in water, all its stations) of columns of types ``t`` at ``s``."""
+    _, d, dl = wall.line.at(s)
+    z = _depths(types, t, d, dl, wall.radius)
+    valid = np.count_nonzero(~np.isnan(z), axis=1) == types.count[t]
+    return _cell_reach(z, wall), valid
+
+
+def _segment(line: PartLine, radius: float, lo: float, hi: float) -> list[tuple[float, np.ndarray]] | None:
+    """Fewest stations in staggered columns over the wet segment [lo, hi] with bare ends; None if stuck."""
+    wall = _Wall.of(line, radius, lo, hi)
+    types = _Types.upto(math.ceil(wall.n_cells * wall.dz / radius) + 2)
+    counts: dict[int, dict[int, _State]] = {
+        0: {-1: _State(lo, _bare(wall, int(types.rows.max())), None, np.zeros(0))}
+    }
+    furthest = np.full(types.rows.size + 1, -np.inf)  # per type (the last slot: the bare start)
+    n = 0
+    while n <= max(counts):
+        layer = counts.get(n, {})
+        front = max((st.s for st in layer.values()), default=-np.inf)
+        live = {
+            t: st for t, st in layer.items() if st.s > furthest[t] + 1e-9 and st.s >= front - _BEHIND * radius
+        }
+        for t, st in live.items():
+            furthest[t] = max(furthest[t], st.s)
+        done = [t for t, st in live.items() if _covers_to(wall, st, hi)]
+        if done:
+            return _backtrack(counts, n, done[0])
+        keys = list(live)
+        if keys:
+            for i, t, s_b, reach in _extend(wall, types, [live[k] for k in keys], hi):
+                slot = counts.setdefault(n + int(types.count[t]), {})
+                if t not in slot or s_b > slot[t].s:
+                    z = reach.z[0]
+                    slot[t] = _State(s_b, reach, (n, keys[i]), z[~np.isnan(z)])
+        n += 1
+    return None
+
+
+def _covers_to(wall: _Wall, st: _State, hi: float) -> bool:
+    """Does the state's column alone cover the wall from its position to the segment's end?"""
+    if hi - st.s > 2 * wall.radius:
+        return False
+    gap = _pair_gap(wall, st.reach, np.array([st.s]), _bare(wall, st.reach.z.shape[1]), np.array([hi]))
+    return bool(gap[0] >= hi - st.s - 1e-9)
+
+
+def _backtrack(counts: dict, n: int, t: int) -> list[tuple[float, np.ndarray]]:
+    cols = []
+    key: tuple | None = (n, t)
+    while key is not None and key[1] != -1:
+        st = counts[key[0]][key[1]]
+        cols.append((st.s, st.depths))
+        key = st.parent
+    return cols[::-1]
+
+
+def wet_segments(line: PartLine, lo: float, hi: float) -> list[tuple[float, float]]:
+    """Maximal stretches of [lo, hi] (unwrapped on a ring) where the wall has height."""
+    s = line_s_unwrapped(line, lo, hi)
+    s = np.unique(np.r_[lo, s[(s > lo) & (s < hi)], hi])
+    mid = 0.5 * (s[:-1] + s[1:])
+    _, d_a, _ = line.at(s[:-1])
+    _, d_m, _ = line.at(mid)
+    _, d_b, _ = line.at(s[1:])
+    wet = (d_a > 0) | (d_m > 0) | (d_b > 0)
+    edges = np.flatnonzero(np.diff(np.r_[0, wet.astype(int), 0]))
+    return [(float(s[a]), float(s[b])) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def dp_stagger(line: PartLine, radius: float, *, starts: int = 3) -> list[tuple[float, np.ndarray]] | None:
+    """Staggered columns (arc length, depths) covering one part; None if a segment gets stuck.
+
+    On a ring without dry ground several starting points are tried (the ring is cut there).
+    """
+    if line.closed:
+        segs = wet_segments(line, 0.0, line.length)
+        if segs != [(0.0, line.length)]:  # dry ground: cut the ring where it starts
+            lo = segs[0][1] if segs else 0.0
+            trials = [wet_segments(line, lo, lo + line.length)]
+        else:
+            s0s = np.linspace(0.0, min(2 * radius, line.length), starts, endpoint=False)
+            trials = [[(float(a), float(a) + line.length)] for a in s0s]
+    else:
+        trials = [wet_segments(line, 0.0, line.length)]
+    best = None
+    for segs in trials:
+        cols: list[tuple[float, np.ndarray]] = []
+        for lo, hi in segs:
+            got = _segment(line, radius, lo, hi)
+            if got is None:
+                cols = None
+                break
+            cols += got
+        if cols is not None and (best is None or _total(cols) < _total(best)):
+            best = cols
+    return best
+
+
+def _total(cols: list[tuple[float, np.ndarray]]) -> int:
+    return sum(z.size for _, z in cols)
