@@ -84,6 +84,7 @@ _MILP_ROUNDS = 6  # whole-wall MILPs, each with the holes the last one's proof f
 _MILP_NNZ = 60_000  # "auto" tries the whole-wall MILP only up to this many non-zeros
 _LNS_NODES = 50
 _LNS_WORK = 300_000  # non-zeros of the windows' LPs, MILPs counted 4 times (well under a second here)
+_BOUND_TOL = 1e-6  # the dual bound is rounded up to a whole station count past this much
 _SAFETY = 4.0  # the placement stops at this many time limits even if the work limits are not reached
 
 
@@ -157,7 +158,8 @@ class WallCover:
     station_count : int
     lower_bound : float
         No set of stations on the wall, anywhere in the water, covers it with
-        fewer (weak duality, see the module docstring); NaN if not computed.
+        fewer (weak duality, see the module docstring, rounded up to a whole
+        number of stations); NaN if not computed.
     gap : float
         ``station_count / lower_bound - 1`` (0 when both are 0, NaN without
         a bound).
@@ -904,6 +906,7 @@ def cover_wall(
             prob if cone is None else _build(terrain, wall, shape, flat_cone(cone).radius_m, flat_cone(cone))
         )
         bound = lower_bound(flat, _bound_candidates(flat), started + time_limit_s)
+        bound = float(math.ceil(bound - _BOUND_TOL))  # a station count is a whole number
     count = len(st)
     _check_fleet(count, bound, max_stations)
     gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)
