@@ -37,12 +37,12 @@ from scipy import sparse
 from geocage import _cover_kernels as ck
 
 if TYPE_CHECKING:  # pragma: no cover
-    from geocage.cover import _Problem
+    from geocage._cover_problem import Problem
 
 Candidates = Callable[[float, int, float, float], ck.Pts]  # (step, part, lo, hi) -> stations
 
 
-def pieces(prob: _Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, np.ndarray, np.ndarray]:
+def pieces(prob: Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, np.ndarray, np.ndarray]:
     """Wall pieces carrying the dual weights, the weight group of each, and the groups' places.
 
     A group's place is (part, column, mid depth fraction).
@@ -86,7 +86,7 @@ def pieces(prob: _Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, 
     return pcs, np.concatenate(group), np.concatenate(meta)
 
 
-def _diffusion(prob: _Problem, meta: np.ndarray) -> sparse.csr_matrix:
+def _diffusion(prob: Problem, meta: np.ndarray) -> sparse.csr_matrix:
     """Mass-preserving smoothing of group weights: half to the matching rows of the two neighbour columns.
 
     ``meta`` rows are (part, column, mid depth fraction) per group; a row is
@@ -119,7 +119,7 @@ def _diffusion(prob: _Problem, meta: np.ndarray) -> sparse.csr_matrix:
     return (keep + move @ scale).tocsr()
 
 
-def _hats(prob: _Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> list[tuple]:
+def _hats(prob: Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> list[tuple]:
     """Overlapping windows: (part, centre, half-width, weight of each point), weights summing to 1.
 
     A part up to ``spacing`` long is one window; a longer one gets hat
@@ -143,7 +143,7 @@ def _hats(prob: _Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> li
 
 
 def _windows(
-    prob: _Problem,
+    prob: Problem,
     cands: Candidates,
     pcs: ck.Pieces,
     agg: sparse.csr_matrix,
@@ -163,7 +163,7 @@ def _windows(
 
 
 def lower_bound(
-    prob: _Problem,
+    prob: Problem,
     cands: Candidates,
     deadline: float,
     *,

@@ -17,7 +17,8 @@ from shapely.geometry import LineString, MultiLineString, Point
 
 from geocage import _cover_bound as cb
 from geocage import _cover_kernels as ck
-from geocage import cover as cv
+from geocage import _cover_problem as cp
+from geocage import _cover_solve as cs
 from geocage._cover_cone import ConeSpec
 from geocage.cover import WallCover, cover_wall, sample_wall
 from geocage.errors import InfeasibleError, InputError
@@ -170,7 +171,7 @@ def test_flat_bottom_count_property(depth, length):
 def _problem(terrain, line, shape="sphere", height=None):
     wall = sample_wall(terrain, line, step_m=min(R / 16, terrain.cell_size_m / 2))
     cone = None if height is None else ConeSpec(height, R, 0.0)  # covers a disc of R on a flat wall
-    return cv._build(terrain, wall, shape, R, cone)
+    return cp.build_problem(terrain, wall, shape, R, cone)
 
 
 @pytest.mark.parametrize("depth", [10.0, 30.0, 43.0])
@@ -189,14 +190,14 @@ def test_lower_bound_never_exceeds_the_flat_one_row_optimum(depth):
     w = math.sqrt(R * R - depth * depth / 4)
     line = LineString([(500_100, 6_000_500), (500_100 + 2 * w * k, 6_000_500)])
     prob = _problem(flat_terrain(depth), line)
-    bound = cb.lower_bound(prob, cv._bound_candidates(prob), time.monotonic() + 2.0)
+    bound = cb.lower_bound(prob, cs.bound_candidates(prob), time.monotonic() + 2.0)
     assert 0.85 * k <= bound <= k + 1e-6
 
 
 def test_lower_bound_on_the_strip_beats_the_old_one():
     """The bench's strip: the old bound was 39.7 given 3 s; this one beats it given none (one LP, caps)."""
     prob = _problem(strip_terrain(), WALLS["strip"][1]())
-    assert cb.lower_bound(prob, cv._bound_candidates(prob), time.monotonic()) >= 39.7
+    assert cb.lower_bound(prob, cs.bound_candidates(prob), time.monotonic()) >= 39.7
 
 
 @pytest.mark.parametrize("shape", ["sphere", "cone"])

@@ -10,6 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString
 
+from geocage import _cover_problem as cp
+from geocage import _cover_solve as cs
 from geocage import _cover_stagger as sg
 from geocage import cover as cv
 from geocage.cover import cover_wall
@@ -32,7 +34,7 @@ def straight_wall(depth_m, length_m: float = 500.0):
 
 def problem(terrain, line):
     wall = cv.sample_wall(terrain, line, step_m=min(R / 16, terrain.cell_size_m / 2))
-    return cv._build(terrain, wall, "sphere", R, None)
+    return cp.build_problem(terrain, wall, "sphere", R, None)
 
 
 def stations(prob, cols):
@@ -57,9 +59,9 @@ def test_deep_flat_wall_takes_the_hexagonal_lattice():
     stations 43.3 m wide need 4."""
     terrain, line = straight_wall(lambda x: np.full_like(x, 100.0))
     prob = problem(terrain, line)
-    cols = sg.dp_stagger(prob.lines[0], R * cv._R_OPT)
+    cols = sg.dp_stagger(prob.lines[0], R * cp.R_OPT)
     count = sum(z.size for _, z in cols)
-    columns = len(cv._dp_stations(prob))
+    columns = len(cs.dp_stations(prob))
     assert count <= math.ceil(500.0 / 43.3 * 3) + 3 < columns
     gaps = np.diff([s for s, _ in cols])[2:-2]
     assert np.all(gaps <= 43.3 / 2 + 1e-6)  # never wider than the lattice allows
@@ -121,8 +123,8 @@ def test_strip_needs_fewer_stations_than_columns_and_stays_proven():
     """The brief's sinusoidal strip (300 m of it): staggered columns beat plain ones, no hole."""
     terrain, line = straight_wall(lambda x: 60 + 40 * np.sin(2 * np.pi * x / 1000.0), 300.0)
     prob = problem(terrain, line)
-    cols = sg.dp_stagger(prob.lines[0], R * cv._R_OPT)
-    plain = len(cv._dp_stations(prob))
+    cols = sg.dp_stagger(prob.lines[0], R * cp.R_OPT)
+    plain = len(cs.dp_stations(prob))
     assert sum(z.size for _, z in cols) < plain
     cover = cover_wall(terrain, line, range_m=R, method="dp", time_limit_s=0.5)
     assert cover.method.startswith("stagger")
@@ -142,7 +144,7 @@ def test_dry_ground_splits_the_wall():
     segs = sg.wet_segments(prob.lines[0], 0.0, 500.0)
     assert len(segs) == 2
     assert segs[0][1] == pytest.approx(190.0, abs=5.0) and segs[1][0] == pytest.approx(310.0, abs=5.0)
-    cols = sg.dp_stagger(prob.lines[0], R * cv._R_OPT)
+    cols = sg.dp_stagger(prob.lines[0], R * cp.R_OPT)
     pos = np.array([s for s, _ in cols])
     assert not np.any((pos > segs[0][1]) & (pos < segs[1][0]))
     assert len(prob.certify(stations(prob, cols))) == 0
