@@ -15,7 +15,7 @@ added as columns and the LP solved again while time allows. Two ways then
 make the loads at most 1, both proven for stations at *any* position:
 
 * global: divide by ``L``, an upper bound on the load of any station
-  (:func:`geocage._cover_kernels.max_load`);
+  (:func:`geocage._cover_loads.max_load`);
 * local: divide each piece's weight by ``cap_k``, an upper bound on the load
   of any station that reaches piece k (:func:`load_caps`). A station x then
   has load ``sum_k a_kx w_k / cap_k <= sum_k a_kx w_k / load(x) = 1``, as
@@ -35,6 +35,7 @@ import numpy as np
 from scipy import sparse
 
 from geocage import _cover_kernels as ck
+from geocage import _cover_loads as cl
 
 if TYPE_CHECKING:  # pragma: no cover
     from geocage._cover_problem import Problem
@@ -42,7 +43,7 @@ if TYPE_CHECKING:  # pragma: no cover
 Candidates = Callable[[float, int, float, float], ck.Pts]  # (step, part, lo, hi) -> stations
 
 
-def pieces(prob: Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, np.ndarray, np.ndarray]:
+def pieces(prob: Problem, step: float, *, spread: int = 4) -> tuple[cl.Pieces, np.ndarray, np.ndarray]:
     """Wall pieces carrying the dual weights, the weight group of each, and the groups' places.
 
     A group's place is (part, column, mid depth fraction).
@@ -81,8 +82,8 @@ def pieces(prob: Problem, step: float, *, spread: int = 4) -> tuple[ck.Pieces, n
             )
             g += m
     if not out:
-        return ck.Pieces(empty, np.zeros(0), np.zeros(0)), np.zeros(0, int), np.zeros((0, 3))
-    pcs = ck.Pieces(ck.Pts.concat(out), np.concatenate(za), np.concatenate(zb))
+        return cl.Pieces(empty, np.zeros(0), np.zeros(0)), np.zeros(0, int), np.zeros((0, 3))
+    pcs = cl.Pieces(ck.Pts.concat(out), np.concatenate(za), np.concatenate(zb))
     return pcs, np.concatenate(group), np.concatenate(meta)
 
 
@@ -145,7 +146,7 @@ def _hats(prob: Problem, part: np.ndarray, s: np.ndarray, spacing: float) -> lis
 def _windows(
     prob: Problem,
     cands: Candidates,
-    pcs: ck.Pieces,
+    pcs: cl.Pieces,
     agg: sparse.csr_matrix,
     g_part: np.ndarray,
     g_s: np.ndarray,
@@ -158,7 +159,7 @@ def _windows(
     for part, c, h, phi in _hats(prob, g_part, g_s, spacing):
         rows = np.flatnonzero(phi > 0)
         cand = cands(step, part, c - h - r, c + h + r)
-        wins.append([rows, phi[rows], agg[rows] @ ck.piece_matrix(prob.geom, pcs, cand, r)])
+        wins.append([rows, phi[rows], agg[rows] @ cl.piece_matrix(prob.geom, pcs, cand, r)])
     return wins
 
 
@@ -194,7 +195,7 @@ def lower_bound(
     g_s = np.zeros(n_g)
     np.maximum.at(g_s, group, pcs.at.s)
     agg = sparse.csr_matrix((1.0 / share[group], (group, np.arange(group.size))), shape=(n_g, group.size))
-    cells = ck.coarse_cells(prob.cells, r / 4.0)
+    cells = cl.coarse_cells(prob.cells, r / 4.0)
     wins = _windows(prob, cands, pcs, agg, g_part, g_s, r * step_frac, window_r * r)
     smooth = _diffusion(prob, meta)
     rounds_end = started + rounds_share * (deadline - started)
@@ -208,14 +209,14 @@ def lower_bound(
             ys = smooth @ ys
         for name, yv in (("smooth", ys), ("raw", y)):
             w = yv[group] / share[group]
-            ub, found = ck.max_load(prob.geom, cells, pcs, w, r, prob.depth_at)
+            ub, found = cl.max_load(prob.geom, cells, pcs, w, r, prob.depth_at)
             heavy = found if name == "raw" else None
             if ub > 0 and float(yv.sum()) / ub > best_w.get(name, (0.0,))[0]:
                 best_w[name] = (float(yv.sum()) / ub, w)
         best = max((v[0] for v in best_w.values()), default=0.0)
         if ub <= 1.0 + 4e-3 or len(heavy) == 0 or time.monotonic() > rounds_end:
             break
-        extra = (agg @ ck.piece_matrix(prob.geom, pcs, heavy, r)).tocsc()
+        extra = (agg @ cl.piece_matrix(prob.geom, pcs, heavy, r)).tocsc()
         for win in wins:
             sub = extra[win[0]]
             win[2] = sparse.hstack([win[2], sub[:, np.flatnonzero(sub.getnnz(axis=0))]]).tocsr()
@@ -262,7 +263,7 @@ def _band_max(cell, za, zb, half, dens, top, band, nb):
     pos = np.concatenate([za - half, za + half, zb - half, zb + half, probe_z])
     slope = np.concatenate([dens, -dens, -dens, dens, np.zeros(probe_c.size)])
     tag = np.r_[np.full(4 * cell.size, -1), k]
-    order, _, _, val = ck.ramps_at_breaks(cc, pos, slope)
+    order, _, _, val = cl.ramps_at_breaks(cc, pos, slope)
     cc, pos, tag = cc[order], pos[order], tag[order]
     t = top[cc]
     # breakpoints in [0, top]: their band; at the top of a band ending there, that band
@@ -283,7 +284,7 @@ def _band_max(cell, za, zb, half, dens, top, band, nb):
 def load_caps(
     geom: ck.Geom,
     cells: ck.Cells,
-    pcs: ck.Pieces,
+    pcs: cl.Pieces,
     w: np.ndarray,
     radius: float,
     depth_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
@@ -310,7 +311,7 @@ def load_caps(
     active = cells.take(np.flatnonzero(cells.dbar > 0))
     if sel.size == 0 or active.s_a.size == 0:
         return cap
-    pcs_w = ck.Pieces(pcs.at.take(sel), pcs.z_a[sel], pcs.z_b[sel])
+    pcs_w = cl.Pieces(pcs.at.take(sel), pcs.z_a[sel], pcs.z_b[sel])
     dens = w[sel] / (pcs_w.z_b - pcs_w.z_a)
     nb = max(math.ceil(float(active.dbar.max()) / band), 1)
     kk = np.arange(nb)
@@ -346,7 +347,7 @@ def _assign_caps(cap, sel, c, j, h, pcs_w, ub_done, band):
     k0 = np.clip(np.floor((pcs_w.z_a[j] - h) / band).astype(int), 0, nb - 1)
     k1 = np.clip(np.floor((pcs_w.z_b[j] + h) / band).astype(int), 0, nb - 1)
     cnt = k1 - k0 + 1
-    owner, rank = ck._ranges(cnt)
+    owner, rank = ck.ranges(cnt)
     if owner.size == 0:
         return
     vals = ub_done[c[owner], k0[owner] + rank]

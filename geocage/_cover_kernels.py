@@ -99,7 +99,7 @@ class Geom:
 # ---------------------------------------------------------------- line nodes
 
 
-def _ranges(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ranges(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(owner, rank) for ``counts[i]`` items per owner ``i``."""
     owner = np.repeat(np.arange(counts.size), counts)
     start = np.cumsum(counts) - counts
@@ -117,13 +117,13 @@ def line_nodes(vertices: np.ndarray, frac: np.ndarray, step_m: float) -> np.ndar
     s_v = np.concatenate([[0.0], np.cumsum(seg_len)])
     parts = [s_v]
     n_sub = np.maximum(np.ceil(seg_len / step_m).astype(int), 1)
-    owner, rank = _ranges(n_sub - 1)
+    owner, rank = ranges(n_sub - 1)
     parts.append(s_v[owner] + (rank + 1) / n_sub[owner] * seg_len[owner])
     for axis in (0, 1):
         f0, f1 = frac[:-1, axis] - 0.5, frac[1:, axis] - 0.5
         lo, hi = np.ceil(np.minimum(f0, f1)), np.floor(np.maximum(f0, f1))
         counts = np.where(f1 != f0, np.maximum(hi - lo + 1, 0), 0).astype(int)
-        owner, rank = _ranges(counts)
+        owner, rank = ranges(counts)
         k = lo[owner] + rank
         t = (k - f0[owner]) / (f1[owner] - f0[owner])
         parts.append(s_v[owner] + np.clip(t, 0.0, 1.0) * seg_len[owner])
@@ -191,7 +191,7 @@ def pairs_within(geom: Geom, a: Pts, b: Pts, radius: float, *, use_z: bool = Tru
     return key // len(b), key % len(b)
 
 
-def _pdist(geom: Geom, part: np.ndarray, s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
+def pdist(geom: Geom, part: np.ndarray, s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
     """Arc-length distance along a part, periodic on rings."""
     d = np.abs(s1 - s2)
     length = geom.length[part]
@@ -204,7 +204,7 @@ def reach_max(geom: Geom, cells: Cells, st: Pts) -> np.ndarray:
         da = np.hypot(*(cells.xy_a - st.xy).T)
         db = np.hypot(*(cells.xy_b - st.xy).T)
         return np.maximum(da, db)
-    u = np.maximum(_pdist(geom, cells.part, cells.s_a, st.s), _pdist(geom, cells.part, cells.s_b, st.s))
+    u = np.maximum(pdist(geom, cells.part, cells.s_a, st.s), pdist(geom, cells.part, cells.s_b, st.s))
     length = geom.length[cells.part]
     anti = np.mod(st.s + 0.5 * length, length)
     inside = geom.closed[cells.part] & (anti >= cells.s_a) & (anti <= cells.s_b)
@@ -219,7 +219,7 @@ def reach_min(geom: Geom, cells: Cells, pts: Pts) -> np.ndarray:
         t = np.clip(np.sum(ab * ap, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-300), 0, 1)
         return np.hypot(*(ap - t[:, None] * ab).T)
     inside = (pts.s >= cells.s_a) & (pts.s <= cells.s_b)
-    d = np.minimum(_pdist(geom, cells.part, cells.s_a, pts.s), _pdist(geom, cells.part, cells.s_b, pts.s))
+    d = np.minimum(pdist(geom, cells.part, cells.s_a, pts.s), pdist(geom, cells.part, cells.s_b, pts.s))
     return np.where(inside, 0.0, d)
 
 
@@ -477,186 +477,6 @@ def clearance(depth_m: np.ndarray | float, radius: float) -> np.ndarray:
     return np.minimum(np.minimum(0.5, 0.25 * np.asarray(depth_m, float)), 0.05 * radius)
 
 
-def column_depths(m: float, half: float, dlim: float, k: int, radius: float) -> np.ndarray:
-    """Depths of ``k`` stations at one arc length whose chords of half ``half`` cover [0, m].
-
-    The caller has checked ``2 k half >= m`` and ``dlim - eps >= m - half``.
-    """
-    if k <= 0:
-        return np.zeros(0)
-    eps = float(clearance(dlim, radius))
-    if k == 1:
-        lo, hi = max(eps, m - half), min(half, dlim - eps)
-        return np.array([min(max(0.5 * m, lo), hi)])
-    top = max(eps, m / (2 * k))
-    bottom = min(dlim - eps, m - m / (2 * k))
-    return np.linspace(top, max(bottom, top), k)
-
-
-# ---------------------------------------------------------------- column DP
-
-
-@dataclass(frozen=True, slots=True)
-class Column:
-    """Stations at one arc length ``s_c`` whose chords cover the wall over [a, b]."""
-
-    a: float
-    b: float
-    s_c: float
-    depths: np.ndarray
-
-
-def _column_geom(line: PartLine, metric: Metric, a: float, bs: np.ndarray, radius: float) -> tuple:
-    """For columns over [a, b] centred at (a+b)/2, per ``b``: centre, max depth, chord half, depth limit, ok.
-
-    ``ok`` says the column fits in the water and can reach the surface and the
-    seabed; whether k stations suffice is ``2 k half >= m``.
-    """
-    b_max = float(bs.max())
-    s_all = line_s_unwrapped(line, a, b_max)
-    s_n = s_all[(s_all > a) & (s_all <= b_max)]
-    s_c = 0.5 * (a + bs)
-    q_xy, q_d, q_lim = line.at(np.concatenate([[a], s_n, bs, s_c]))
-    nq, nb = 1 + s_n.size, bs.size
-    c_xy, c_lim = q_xy[nq + nb :], q_lim[nq + nb :]
-    mask = np.concatenate([np.ones((nb, 1), bool), s_n[None, :] <= bs[:, None]], axis=1)
-    m = np.maximum(np.where(mask, q_d[None, :nq], 0.0).max(axis=1), q_d[nq : nq + nb])
-    if metric == "3d":
-        dist = np.hypot(q_xy[None, :nq, 0] - c_xy[:, None, 0], q_xy[None, :nq, 1] - c_xy[:, None, 1])
-        end_d = np.hypot(*(q_xy[nq : nq + nb] - c_xy).T)
-        u = np.maximum(np.where(mask, dist, 0.0).max(axis=1), end_d)
-    else:
-        u = 0.5 * (bs - a)
-    half = np.sqrt(np.maximum(radius * radius - u * u, 0.0))
-    eps = clearance(c_lim, radius)
-    ok = (u < radius) & (c_lim - eps >= m - half) & (half >= eps) & (c_lim > 0)
-    return s_c, m, half, c_lim, ok
-
-
-def line_s_unwrapped(line: PartLine, a: float, b: float) -> np.ndarray:
-    """Node arc lengths in [a, b], unwrapped past the end of a ring."""
-    if not line.closed:
-        return line.s
-    length = line.length
-    q0, q1 = math.floor(a / length), math.floor(b / length)
-    return np.concatenate([line.s[:-1] + q * length for q in range(q0, q1 + 1)] + [[(q1 + 1) * length]])
-
-
-def column_reaches(
-    line: PartLine, metric: Metric, a: float, k_max: int, radius: float, wmax: float, end: float
-) -> list[Column | None]:
-    """For k = 1..k_max, the widest column of k stations that starts at ``a`` (None if none fits).
-
-    The end ``b`` is first found among the nodes, then refined between the
-    last feasible node and the next by two rounds of 12 trial points.
-    """
-    lim = min(a + wmax, end)
-    s_n = line_s_unwrapped(line, a, lim)
-    bs = s_n[(s_n > a) & (s_n <= lim)]
-    if bs.size == 0 or bs[-1] < lim - 1e-12:
-        bs = np.append(bs, lim)
-    ks = np.arange(1, k_max + 1)
-    _, m, half, _, base = _column_geom(line, metric, a, bs, radius)
-    ok = base[None, :] & (2 * ks[:, None] * half[None, :] >= m[None, :])
-    has = ok.any(axis=1)
-    j = np.where(has, ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1), 0)
-    lo = bs[j]
-    hi = np.where(j + 1 < bs.size, bs[np.minimum(j + 1, bs.size - 1)], bs[j])
-    live = np.flatnonzero(has)
-    for _ in range(2):
-        if live.size == 0:
-            break
-        frac = np.linspace(0.0, 1.0, 14)[1:-1]
-        trial = lo[live, None] + frac[None, :] * (hi - lo)[live, None]
-        _, m_t, h_t, _, b_t = _column_geom(line, metric, a, trial.ravel(), radius)
-        ok_t = (b_t & (2 * np.repeat(ks[live], frac.size) * h_t >= m_t)).reshape(trial.shape)
-        any_t = ok_t.any(axis=1)
-        jt = np.where(any_t, frac.size - 1 - np.argmax(ok_t[:, ::-1], axis=1), -1)
-        new_lo = np.where(any_t, trial[np.arange(live.size), np.maximum(jt, 0)], lo[live])
-        nxt = np.where(
-            jt + 1 < frac.size, trial[np.arange(live.size), np.minimum(jt + 1, frac.size - 1)], hi[live]
-        )
-        hi[live] = np.where(any_t, nxt, trial[:, 0])
-        lo[live] = new_lo
-    out: list[Column | None] = [None] * k_max
-    if live.size:
-        s_c, m, half, c_lim, _ = _column_geom(line, metric, a, lo[live], radius)
-        for i, kk in enumerate(live):
-            z = column_depths(float(m[i]), float(half[i]), float(c_lim[i]), int(ks[kk]), radius)
-            out[kk] = Column(a, float(lo[kk]), float(s_c[i]), z)
-    return out
-
-
-def skip_dry(line: PartLine, a: float, end: float) -> float:
-    """The first arc length at or after ``a`` where the wall has height (``end`` if none)."""
-    wet = (line.d[:-1] > 0) | (line.d_mid > 0) | (line.d[1:] > 0)
-    s_mod, k, _ = line._cell(np.array([a]))
-    k = int(k[0])
-    if wet[k]:
-        return a
-    after = np.flatnonzero(wet[k:])
-    if after.size:
-        return min(a + line.s[k + after[0]] - float(s_mod[0]), end)
-    before = np.flatnonzero(wet[:k]) if line.closed else np.zeros(0, int)
-    if before.size:
-        return min(a + line.length - float(s_mod[0]) + line.s[before[0]], end)
-    return end
-
-
-def dp_columns(
-    line: PartLine, metric: Metric, radius: float, *, starts: int = 3
-) -> tuple[list[Column], float]:
-    """Fewest stations in columns covering one part: a DP over the station count.
-
-    ``reach[n]`` is the furthest arc length up to which ``n`` stations in
-    columns cover the wall from the start; a column of ``k`` stations
-    extends ``reach[n - k]`` as far as it can. Extending a later start never
-    reaches less far, so keeping only the furthest reach per count is exact
-    for this column model. On a ring several starts are tried. Returns the
-    columns and, if none fits, the arc length where the DP got stuck.
-    """
-    wmax = 3.0 * radius
-    k_max = math.ceil(float(np.max(line.d, initial=0.0)) / radius) + 2
-    s0s = np.linspace(0.0, min(2 * radius, line.length), starts, endpoint=False) if line.closed else [0.0]
-    best: list[Column] | None = None
-    stuck = math.nan
-    for s0 in s0s:
-        end = s0 + line.length if line.closed else line.length
-        reach, back = [skip_dry(line, s0, end)], [None]
-        grown: dict[int, list[Column | None]] = {}
-        while reach[-1] < end - 1e-9:
-            n = len(reach)
-            pick: tuple = ("alias", n - 1)
-            far = reach[-1]
-            for k in range(1, min(k_max, n) + 1):
-                if n - k not in grown:
-                    grown[n - k] = column_reaches(line, metric, reach[n - k], k_max, radius, wmax, end)
-                col = grown[n - k][k - 1]
-                if col is not None and col.b > far + 1e-12:
-                    far, pick = col.b, (n - k, col)
-            reach.append(skip_dry(line, far, end) if far < end else end)
-            back.append(pick)
-            if n > k_max + 1 and reach[-1] <= reach[-k_max - 2]:
-                stuck = reach[-1]
-                break
-        else:
-            cols, n = [], len(reach) - 1
-            while n > 0:
-                ref, col = back[n]
-                if ref == "alias":
-                    n = col
-                    continue
-                cols.append(col)
-                n = ref
-            if best is None or _count(cols) < _count(best):
-                best = cols
-    return (best or []), (stuck if best is None else math.nan)
-
-
-def _count(cols: list[Column]) -> int:
-    return sum(c.depths.size for c in cols)
-
-
 # ---------------------------------------------------------------- set cover
 
 
@@ -669,7 +489,7 @@ def cover_matrix(geom: Geom, samples: Pts, cands: Pts, radius: float | np.ndarra
     if geom.metric == "3d":
         dist = np.hypot(np.hypot(*(samples.xy[i] - cands.xy[j]).T), samples.z[i] - cands.z[j])
     else:
-        dist = np.hypot(_pdist(geom, samples.part[i], samples.s[i], cands.s[j]), samples.z[i] - cands.z[j])
+        dist = np.hypot(pdist(geom, samples.part[i], samples.s[i], cands.s[j]), samples.z[i] - cands.z[j])
         dist = np.where(samples.part[i] == cands.part[j], dist, np.inf)
     keep = dist <= rad[j]
     data = np.ones(int(keep.sum()), bool)
@@ -733,199 +553,3 @@ def lp_cover(a: sparse.csr_matrix) -> tuple[float, np.ndarray]:
     if res.status != 0:
         return math.inf, np.zeros(a.shape[0])
     return float(res.fun), np.maximum(-np.asarray(res.ineqlin.marginals), 0.0)
-
-
-# ---------------------------------------------------------------- lower bound
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class Pieces:
-    """Vertical pieces of wall, [z_a, z_b] at one arc length: carriers of the dual weights."""
-
-    at: Pts
-    z_a: np.ndarray
-    z_b: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.z_a.size)
-
-
-def _columns(pts: Pts) -> tuple[Pts, np.ndarray, np.ndarray]:
-    """Distinct (part, s) columns of points: the columns, the points sorted by column, the column starts."""
-    key = np.round(pts.s, 9) + pts.part * 1e9
-    order = np.argsort(key, kind="stable")
-    first = np.flatnonzero(np.r_[True, np.diff(key[order]) != 0])
-    cols = pts.take(order[first])
-    return cols, order, np.r_[first, order.size]
-
-
-def _cross(
-    pairs_a: np.ndarray, pairs_b: np.ndarray, start_a: np.ndarray, start_b: np.ndarray, order_a, order_b
-):
-    """All (item of column a, item of column b) for each column pair."""
-    na = start_a[pairs_a + 1] - start_a[pairs_a]
-    nb = start_b[pairs_b + 1] - start_b[pairs_b]
-    owner, rank = _ranges(na * nb)
-    ia = start_a[pairs_a[owner]] + rank // nb[owner]
-    ib = start_b[pairs_b[owner]] + rank % nb[owner]
-    return order_a[ia], order_b[ib], owner
-
-
-def piece_matrix(geom: Geom, pieces: Pieces, cands: Pts, radius: float) -> sparse.csr_matrix:
-    """(piece x candidate) share of each piece inside each candidate's ball (0..1)."""
-    if len(pieces) == 0 or len(cands) == 0:
-        return sparse.csr_matrix((len(pieces), len(cands)))
-    pc, p_order, p_start = _columns(pieces.at)
-    cc, c_order, c_start = _columns(cands)
-    a, b = pairs_within(geom, pc, cc, radius, use_z=False)
-    if geom.metric == "3d":
-        rho_col = np.hypot(*(pc.xy[a] - cc.xy[b]).T)
-    else:
-        rho_col = _pdist(geom, pc.part[a], pc.s[a], cc.s[b])
-    i, j, owner = _cross(a, b, p_start, c_start, p_order, c_order)
-    rho = rho_col[owner]
-    half = np.sqrt(np.maximum(radius * radius - rho * rho, 0.0))
-    ov = np.minimum(pieces.z_b[i], cands.z[j] + half) - np.maximum(pieces.z_a[i], cands.z[j] - half)
-    share = np.where(rho <= radius, np.maximum(ov, 0.0), 0.0) / (pieces.z_b[i] - pieces.z_a[i])
-    keep = share > 1e-12
-    return sparse.csr_matrix((share[keep], (i[keep], j[keep])), shape=(len(pieces), len(cands)))
-
-
-def ramps_at_breaks(group: np.ndarray, pos: np.ndarray, slope: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Each group's sum of ramps ``slope[k] * max(z - pos[k], 0)``, evaluated at its own breakpoints.
-
-    Returns (order, first, seg, val): the order that sorts the breakpoints by
-    (group, pos), where each group starts in it, each sorted breakpoint's
-    group rank and the group's function at each sorted breakpoint (the
-    ramps that start before it). A sum of trapezoids in z is such a sum.
-    """
-    lo = float(pos.min())
-    order = np.argsort(group * (float(pos.max()) - lo + 1.0) + (pos - lo))
-    group, pos, slope = group[order], pos[order], slope[order]
-    first = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
-    seg = np.repeat(np.arange(first.size), np.diff(np.r_[first, group.size]))
-    s_cum = np.cumsum(slope)
-    p_cum = np.cumsum(slope * pos)
-    s_prev = s_cum - slope - (s_cum[first] - slope[first])[seg]
-    p_prev = p_cum - slope * pos - (p_cum[first] - slope[first] * pos[first])[seg]
-    return order, first, seg, pos * s_prev - p_prev
-
-
-def _max_trapezoids(cell, za, zb, half, dens, zmax, n, zmin=None):
-    """Per cell, max over z in [zmin, zmax] of sum dens * |[za, zb] & [z - half, z + half]|, and the z.
-
-    ``zmin`` is 0 by default.
-    """
-    best, at = np.zeros(n), np.zeros(n)
-    if cell.size == 0:
-        return best, at
-    zmin = np.zeros(n) if zmin is None else zmin
-    probes = np.arange(n)
-    cc = np.concatenate([cell] * 4 + [probes, probes])
-    pos = np.concatenate([za - half, za + half, zb - half, zb + half, zmin, zmax])
-    slope = np.concatenate([dens, -dens, -dens, dens, np.zeros(2 * n)])
-    order, first, seg, val = ramps_at_breaks(cc, pos, slope)
-    cc, pos = cc[order], pos[order]
-    inside = (pos >= zmin[cc] - 1e-12) & (pos <= zmax[cc] + 1e-12)
-    val = np.where(inside, val, -np.inf)
-    peak = np.maximum.reduceat(val, first)
-    hit = np.flatnonzero(val >= peak[seg] - 1e-12)
-    segs, k = np.unique(seg[hit], return_index=True)
-    best[cc[first]] = np.maximum(peak, 0.0)
-    at[cc[first[segs]]] = pos[hit[k]]
-    return best, at
-
-
-def _piece_loads(geom, cells, pieces, w, radius, zmax, exact):
-    """Per cell: an upper bound of the load (``exact`` False) or the load at the mid point."""
-    ic, jp = cell_pairs(geom, cells, pieces.at, radius)
-    sub = cells.take(ic)
-    if exact:
-        mid = cell_mid(sub)
-        sub = Cells(sub.part, mid.s, mid.s, mid.xy, mid.xy, sub.d_a, sub.d_b)
-    rho = reach_min(geom, sub, pieces.at.take(jp))
-    ok = rho <= radius
-    ic, jp, rho = ic[ok], jp[ok], rho[ok]
-    half = np.sqrt(np.maximum(radius * radius - rho * rho, 0.0))
-    dens = w[jp] / (pieces.z_b[jp] - pieces.z_a[jp])
-    return _max_trapezoids(ic, pieces.z_a[jp], pieces.z_b[jp], half, dens, zmax, cells.s_a.size)
-
-
-def max_load(
-    geom: Geom,
-    cells: Cells,
-    pieces: Pieces,
-    w: np.ndarray,
-    radius: float,
-    depth_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    *,
-    tol: float = 2e-3,
-    levels: int = 20,
-) -> tuple[float, Pts]:
-    """Upper bound on the weight one station anywhere on the wall covers, and heavy stations found.
-
-    The weight of piece k is spread evenly over it, so a station at depth z
-    whose ball meets the piece's vertical line in a chord of half ``h``
-    covers ``w_k |[z_a, z_b] & [z - h, z + h]| / (z_b - z_a)``: a trapezoid in
-    z. Over a cell of station positions ``h`` is at most ``sqrt(r**2 -
-    rho_min**2)``, which bounds the load; the exact load at the cell's mid
-    point is achieved. Branch and bound halves cells until their bound is
-    within ``tol`` of the best load found (or of 1).
-    """
-    sel = np.flatnonzero(w > 1e-9 * float(w.max(initial=0.0)))
-    pieces = Pieces(pieces.at.take(sel), pieces.z_a[sel], pieces.z_b[sel])
-    w = w[sel]
-    active = cells.take(np.flatnonzero(cells.dbar > 0))
-    best, ub_done = 0.0, 0.0
-    heavy: list[Pts] = []
-    for level in range(levels + 1):
-        if active.s_a.size == 0:
-            break
-        ub, _ = _piece_loads(geom, active, pieces, w, radius, active.dbar, exact=False)
-        done = ub <= max(best, 1.0) * (1.0 + tol)
-        ub_done = max(ub_done, float(ub[done].max(initial=0.0)))
-        active = active.take(np.flatnonzero(~done))
-        if level == levels:
-            ub_done = max(ub_done, float(ub[~done].max(initial=0.0)))
-            break
-        if active.s_a.size == 0:
-            break
-        mid = cell_mid(active)
-        d_mid = np.maximum(np.nan_to_num(depth_at(mid.xy[:, 0], mid.xy[:, 1]), nan=0.0), 0.0)
-        val, z_at = _piece_loads(geom, active, pieces, w, radius, d_mid, exact=True)
-        best = max(best, float(val.max(initial=0.0)))
-        top = np.argsort(-val)[:48]
-        top = top[val[top] > 1.0 + tol]
-        heavy.append(Pts(mid.part[top], mid.s[top], mid.xy[top], z_at[top]))
-        active = split_cells(active, depth_at)
-    empty = Pts(np.zeros(0, int), np.zeros(0), np.zeros((0, 2)), np.zeros(0))
-    return max(ub_done, best), Pts.concat(heavy) if heavy else empty
-
-
-def coarse_cells(cells: Cells, length: float) -> Cells:
-    """Merge consecutive cells on one straight segment into cells of about ``length``.
-
-    A merged cell takes the deepest depth at both ends, which keeps every
-    bound computed over it valid (it is not monotone any more, only bounded).
-    """
-    n = cells.s_a.size
-    if n == 0:
-        return cells
-    d = cells.xy_b - cells.xy_a
-    ang = np.arctan2(d[:, 1], d[:, 0])
-    turn = np.r_[
-        True,
-        (cells.part[1:] != cells.part[:-1])
-        | (np.abs(np.diff(ang)) > 1e-9)
-        | (np.abs(cells.s_a[1:] - cells.s_b[:-1]) > 1e-9),
-    ]
-    run = np.cumsum(turn) - 1
-    start_s = cells.s_a[np.flatnonzero(turn)][run]
-    block = np.floor((cells.s_a - start_s) / length + 1e-9).astype(int)
-    key = np.r_[True, (run[1:] != run[:-1]) | (block[1:] != block[:-1])]
-    first = np.flatnonzero(key)
-    last = np.r_[first[1:] - 1, n - 1]
-    dmax = np.maximum.reduceat(cells.dbar, first)
-    return Cells(
-        cells.part[first], cells.s_a[first], cells.s_b[last], cells.xy_a[first], cells.xy_b[last], dmax, dmax
-    )

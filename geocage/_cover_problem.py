@@ -110,7 +110,7 @@ def sample_grid(
         s = window_s(line, step, lo, hi)
         _, d, _ = line.at(s)
         k = np.where(d > 0, np.ceil(d / step).astype(int) + 1, 0)
-        owner, rank = ck._ranges(k)
+        owner, rank = ck.ranges(k)
         z = d[owner] * rank / np.maximum(k[owner] - 1, 1)
         out.append(line.pts(s[owner], z))
     return ck.Pts.concat(out) if out else EMPTY

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from geocage import _cover_kernels as ck
+from geocage._cover_columns import dp_columns
 from geocage._cover_cone import wall_offsets
 from geocage._cover_problem import EMPTY, R_OPT, Problem, candidate_grid, near, sample_grid
 from geocage._cover_stagger import dp_stagger
@@ -33,7 +34,7 @@ _LNS_WORK = 300_000  # non-zeros of the windows' LPs, MILPs counted 4 times (wel
 def dp_stations(prob: Problem) -> ck.Pts:
     out = []
     for line in prob.lines:
-        cols, stuck = ck.dp_columns(line, prob.geom.metric, prob.radius * R_OPT)
+        cols, stuck = dp_columns(line, prob.geom.metric, prob.radius * R_OPT)
         if not math.isnan(stuck):
             xy, d, _ = line.at(np.array([stuck]))
             where = f"({xy[0, 0]:.1f}, {xy[0, 1]:.1f}) (seabed {d[0]:.1f} m)"

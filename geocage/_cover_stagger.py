@@ -1,6 +1,6 @@
 """Staggered columns for the wall cover: two neighbouring columns share the wall between them.
 
-The column DP (:func:`geocage._cover_kernels.dp_columns`) gives every column
+The column DP (:func:`geocage._cover_columns.dp_columns`) gives every column
 its own stretch of wall, which is optimal for one row but not for a deep
 wall. There a hexagon-like lattice needs fewer stations: rows at depths
 ``y_1 < ... < y_K``, alternate columns holding the odd and the even rows,
@@ -39,7 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geocage._cover_kernels import PartLine, clearance, line_s_unwrapped
+from geocage._cover_columns import line_s_unwrapped
+from geocage._cover_kernels import PartLine, clearance
 
 _BIG = 1e9  # "no reach": a depth the column does not reach at all
 _CELLS_PER_RADIUS = 24

@@ -17,6 +17,7 @@ from shapely.geometry import LineString, MultiLineString, Point
 
 from geocage import _cover_bound as cb
 from geocage import _cover_kernels as ck
+from geocage import _cover_loads as cl
 from geocage import _cover_problem as cp
 from geocage import _cover_solve as cs
 from geocage._cover_cone import ConeSpec
@@ -209,7 +210,7 @@ def test_load_caps_bound_every_station_anywhere(shape):
     pcs, _, _ = cb.pieces(prob, R / 3)
     rng = np.random.default_rng(1)
     w = rng.exponential(0.2, len(pcs)) * (rng.random(len(pcs)) < 0.03)  # spiky, as LP duals are
-    cells = ck.coarse_cells(prob.cells, R / 4)
+    cells = cl.coarse_cells(prob.cells, R / 4)
     cap = cb.load_caps(prob.geom, cells, pcs, w, R, prob.depth_at, band=R / 4, levels=5)
     assert np.all(cap[w > 0] > 0)
     scaled = np.where(w > 0, w / np.where(cap > 0, cap, 1.0), 0.0)
@@ -217,10 +218,10 @@ def test_load_caps_bound_every_station_anywhere(shape):
     s = rng.uniform(0.0, line.length, 20_000)
     _, d, _ = line.at(s)
     st = line.pts(s, rng.uniform(0.0, 1.0, s.size) * d)
-    load = ck.piece_matrix(prob.geom, pcs, st, R).T @ scaled
+    load = cl.piece_matrix(prob.geom, pcs, st, R).T @ scaled
     assert load.max() <= 1.0 + 1e-9
     assert load.max() >= 0.9  # the caps are not loose: some station comes close to 1
-    raw = ck.piece_matrix(prob.geom, pcs, st, R).T @ w
+    raw = cl.piece_matrix(prob.geom, pcs, st, R).T @ w
     assert raw.max() > 1.0  # the weights were not feasible to begin with
 
 
