@@ -1,4 +1,4 @@
-"""Numeric kernels of :mod:`geocage.sphere` (private).
+"""Numeric kernels of :mod:`geocage.sphere` and :mod:`geocage.sphere_points` (private).
 
 Coulomb energy and its gradient, the batched damped particle simulation of
 the paper's Algorithm 3, outward hull faces and their circumradii, the

@@ -1,9 +1,10 @@
 """Click commands ``sphere`` and ``table1`` (registered by :mod:`geocage.cli`).
 
-Thin commands over :mod:`geocage.sphere`: parse, call one library function,
-print. Errors are left to the caller's mapping (InputError -> exit 2). The
-figures of ``table1 --figures`` use matplotlib's object API with the Agg
-canvas, so the global pyplot backend is never touched.
+Thin commands over :mod:`geocage.sphere` and :mod:`geocage.sphere_points`:
+parse, call one library function, print. Errors are left to the caller's
+mapping (InputError -> exit 2). The figures of ``table1 --figures`` use
+matplotlib's object API with the Agg canvas, so the global pyplot backend is
+never touched.
 """
 
 from __future__ import annotations
@@ -17,18 +18,17 @@ from pathlib import Path
 import click
 
 from geocage.errors import InputError
-from geocage.sphere import (
+from geocage.sphere import CaptureSphere, capture_sphere
+from geocage.sphere_points import (
     PAPER_SENSOR_RANGE,
     POINT_SETS,
     RULES,
-    CaptureSphere,
     Table1Row,
     cage_radius,
-    capture_sphere,
     simulate_damped,
     unit_points_for,
 )
-from geocage.sphere import table1 as compute_table1
+from geocage.sphere_points import table1 as compute_table1
 
 __all__ = ["convergence_figure", "format_table1", "radius_figure", "sphere", "table1"]
 

@@ -1,4 +1,5 @@
-"""Tests of geocage.sphere: Thomson minima, hole-free radius, enclosure, shrink, terrain fit.
+"""Tests of geocage.sphere_points and geocage.sphere: Thomson minima, hole-free radius,
+enclosure, shrink, terrain fit.
 
 Geometric claims are checked independently of the code under test: the
 covering radius against scipy's SphericalVoronoi, hole-freeness by dense
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 from scipy.spatial import SphericalVoronoi
 
 from geocage import sphere as sp
+from geocage import sphere_points as spp
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain
 
@@ -81,30 +83,30 @@ def inside_hull(points: np.ndarray, stations: np.ndarray, faces: np.ndarray) -> 
 
 @pytest.mark.parametrize("n", [*range(2, 33), 72, 100])
 def test_thomson_from_scratch_reaches_known_minimum(n: int) -> None:
-    u = sp.solve_thomson(n, use_table=False)
+    u = spp.solve_thomson(n, use_table=False)
     assert np.allclose(np.linalg.norm(u, axis=1), 1.0)
-    assert sp.coulomb_energy(u) == pytest.approx(KNOWN_ENERGY[n], rel=1e-8)
+    assert spp.coulomb_energy(u) == pytest.approx(KNOWN_ENERGY[n], rel=1e-8)
 
 
 def test_shipped_table_holds_stationary_minima() -> None:
     from geocage._sphere_kernels import coulomb_energy_grad
 
     for n in range(2, 101):
-        u = np.asarray(sp.solve_thomson(n))
+        u = np.asarray(spp.solve_thomson(n))
         if n in KNOWN_ENERGY:
-            assert sp.coulomb_energy(u) == pytest.approx(KNOWN_ENERGY[n], rel=1e-8)
+            assert spp.coulomb_energy(u) == pytest.approx(KNOWN_ENERGY[n], rel=1e-8)
         _, grad = coulomb_energy_grad(u.ravel(), n)
         assert np.abs(grad).max() < 1e-5 * n, n
 
 
 @pytest.mark.parametrize("n", [40, 57, 64, 88])
 def test_shipped_table_matches_a_fresh_search(n: int) -> None:
-    fresh = sp.coulomb_energy(sp.solve_thomson(n, use_table=False, seed=1))
-    assert sp.coulomb_energy(sp.solve_thomson(n)) <= fresh * (1 + 1e-10)
+    fresh = spp.coulomb_energy(spp.solve_thomson(n, use_table=False, seed=1))
+    assert spp.coulomb_energy(spp.solve_thomson(n)) <= fresh * (1 + 1e-10)
 
 
 def test_thomson_is_deterministic_for_a_seed() -> None:
-    run = sp._thomson_multistart.__wrapped__
+    run = spp._thomson_multistart.__wrapped__
     assert np.array_equal(run(23, 7, 12), run(23, 7, 12))
 
 
@@ -121,11 +123,11 @@ def test_icosadeltahedral_seed_finds_122() -> None:
     [(4, math.sqrt(8 / 3), 1.060660), (6, math.sqrt(2), 1.224745), (12, 1.0514622, 1.647278)],
 )
 def test_platonic_solids_and_their_exact_radius(n: int, edge: float, radius: float) -> None:
-    u = sp.solve_thomson(n)
-    edges = sp.delaunay_edge_lengths(u)
+    u = spp.solve_thomson(n)
+    edges = spp.delaunay_edge_lengths(u)
     assert edges.min() == pytest.approx(edge, abs=1e-6) and edges.max() == pytest.approx(edge, abs=1e-6)
-    assert sp.cage_radius(u, 1.0) == pytest.approx(radius, abs=1e-6)
-    assert sp.cage_radius(u, 1.0, rule="paper") == pytest.approx(radius, abs=1e-6)
+    assert spp.cage_radius(u, 1.0) == pytest.approx(radius, abs=1e-6)
+    assert spp.cage_radius(u, 1.0, rule="paper") == pytest.approx(radius, abs=1e-6)
 
 
 # --------------------------------------------------------------------------- damped simulation
@@ -133,7 +135,7 @@ def test_platonic_solids_and_their_exact_radius(n: int, edge: float, radius: flo
 
 @pytest.mark.parametrize("n", [6, 10])
 def test_damped_simulation_converges_and_records_edges(n: int) -> None:
-    run = sp.simulate_damped(n, seed=3, record=True)
+    run = spp.simulate_damped(n, seed=3, record=True)
     assert run.converged.all()
     assert run.energy == pytest.approx(KNOWN_ENERGY[n], rel=1e-9)
     assert len(run.max_edge) == run.iterations[0] + 1
@@ -142,13 +144,13 @@ def test_damped_simulation_converges_and_records_edges(n: int) -> None:
 
 
 def test_table1_converged_rows() -> None:
-    rows = sp.table1(runs=4, seed=0)
+    rows = spp.table1(runs=4, seed=0)
     assert [r.auvs for r in rows] == [4, 5, 6, 10, 12, 20]
     for r in rows:
         assert r.damped_converged == 1.0
         assert r.damped_md_mean == pytest.approx(CONVERGED_MAX_EDGE[r.auvs], abs=1e-4)
         assert r.polished_md_mean == pytest.approx(CONVERGED_MAX_EDGE[r.auvs], abs=1e-5)
-        assert r.paper_md_mean == sp.PAPER_TABLE1[r.auvs][0]
+        assert r.paper_md_mean == spp.PAPER_TABLE1[r.auvs][0]
         assert r.radii_per_rs["thomson/paper"] == pytest.approx(math.sqrt(3) / r.optimum_md)
         assert r.radii_paper()["thomson/paper"] == pytest.approx(0.5 / r.optimum_md)
         assert r.radii_per_rs["covering/exact"] >= r.radii_per_rs["thomson/exact"] - 1e-9
@@ -164,7 +166,7 @@ def test_table1_converged_rows() -> None:
 @given(st.integers(6, 40), st.integers(0, 2**31))
 def test_covering_radius_is_the_largest_voronoi_hole(n: int, seed: int) -> None:
     u = random_unit(np.random.default_rng(seed), n)
-    theta = sp.covering_radius_deg(u)
+    theta = spp.covering_radius_deg(u)
     if theta < 89.0:
         assert theta == pytest.approx(sv_covering_deg(u), abs=1e-7)
 
@@ -172,9 +174,9 @@ def test_covering_radius_is_the_largest_voronoi_hole(n: int, seed: int) -> None:
 def test_obtuse_faces_are_covered_and_do_not_set_the_radius_alone() -> None:
     rng = np.random.default_rng(11)
     u = random_unit(rng, 14)
-    faces = sp.sphere_faces(u)
+    faces = spp.sphere_faces(u)
     r_s = 1.0
-    radius = sp.cage_radius(u, r_s)
+    radius = spp.cage_radius(u, r_s)
     corners = radius * u[faces]
     samples = planar_face_samples(corners, m=60)
     gap = nearest_station_m(samples.reshape(-1, 3), radius * u)
@@ -185,7 +187,7 @@ def test_obtuse_faces_are_covered_and_do_not_set_the_radius_alone() -> None:
                         np.einsum("ij,ij->i", a - c, b - c)], axis=1)  # fmt: skip
     obtuse = np.flatnonzero((cosines < 0).any(axis=1))
     assert obtuse.size > 0
-    plane_d = sp._k.face_cos_circumradius(u, faces) * radius
+    plane_d = spp._k.face_cos_circumradius(u, faces) * radius
     circum = np.sqrt(radius**2 - plane_d**2)
     for f in obtuse:
         own = np.linalg.norm(samples[f][:, None, :] - corners[f][None], axis=2).min(axis=1).max()
@@ -196,11 +198,11 @@ def test_obtuse_faces_are_covered_and_do_not_set_the_radius_alone() -> None:
 @given(st.integers(8, 40), st.integers(0, 2**31))
 def test_paper_rule_is_hole_free_and_never_beats_exact(n: int, seed: int) -> None:
     u = random_unit(np.random.default_rng(seed), n)
-    if sp.covering_radius_deg(u) > 80:
+    if spp.covering_radius_deg(u) > 80:
         return
-    exact, paper = sp.cage_radius(u, 1.0), sp.cage_radius(u, 1.0, rule="paper")
+    exact, paper = spp.cage_radius(u, 1.0), spp.cage_radius(u, 1.0, rule="paper")
     assert paper <= exact * (1 + 1e-12)
-    faces = sp.sphere_faces(u)
+    faces = spp.sphere_faces(u)
     samples = planar_face_samples(paper * u[faces], m=24).reshape(-1, 3)
     assert nearest_station_m(samples, paper * u).max() <= 1.0 + 1e-9
 
@@ -217,7 +219,7 @@ def test_exact_radius_is_the_largest_without_a_hole(n: int, points: str) -> None
     assert ray_miss_m(rays, cage.stations_m).max() <= r_s * (1 + 1e-9)
     # 0.1 % larger: the ray through the worst circumcentre escapes every ball
     u = cage.unit_points
-    cos_f = sp._k.face_cos_circumradius(u, cage.faces)
+    cos_f = spp._k.face_cos_circumradius(u, cage.faces)
     worst = int(np.argmin(cos_f))
     a, b, c = u[cage.faces[worst]]
     centre_dir = np.cross(b - a, c - a)
@@ -229,31 +231,31 @@ def test_exact_radius_is_the_largest_without_a_hole(n: int, points: str) -> None
 
 @pytest.mark.parametrize("n", [4, 5, 6, 7, 8, 9, 10, 12, 20])
 def test_covering_points_reach_best_known_radius(n: int) -> None:
-    u = sp.optimise_covering(n)
-    theta = sp.covering_radius_deg(u)
+    u = spp.optimise_covering(n)
+    theta = spp.covering_radius_deg(u)
     assert theta == pytest.approx(sv_covering_deg(u), abs=1e-7)
     assert theta <= BEST_COVERING_DEG[n] + 2e-4
-    assert theta <= sp.covering_radius_deg(sp.solve_thomson(n)) + 1e-9
+    assert theta <= spp.covering_radius_deg(spp.solve_thomson(n)) + 1e-9
 
 
 def test_covering_table_is_never_worse_than_thomson_and_locally_optimal() -> None:
     for n in range(4, 101):
         assert (
-            sp.covering_radius_deg(sp.optimise_covering(n))
-            <= sp.covering_radius_deg(sp.solve_thomson(n)) + 1e-9
+            spp.covering_radius_deg(spp.optimise_covering(n))
+            <= spp.covering_radius_deg(spp.solve_thomson(n)) + 1e-9
         )
     for n in (11, 20, 30):
-        u = np.asarray(sp.optimise_covering(n))
-        again, _, _ = sp._k.slp_covering(u)
-        assert sp.covering_radius_deg(again) >= sp.covering_radius_deg(u) - 1e-7
+        u = np.asarray(spp.optimise_covering(n))
+        again, _, _ = spp._k.slp_covering(u)
+        assert spp.covering_radius_deg(again) >= spp.covering_radius_deg(u) - 1e-7
 
 
 def test_covering_search_from_scratch_n20() -> None:
-    u = sp.optimise_covering(20, use_table=False, starts=12, seed=0)
-    theta = sp.covering_radius_deg(u)
-    assert theta < sp.covering_radius_deg(sp.solve_thomson(20)) - 2.0
+    u = spp.optimise_covering(20, use_table=False, starts=12, seed=0)
+    theta = spp.covering_radius_deg(u)
+    assert theta < spp.covering_radius_deg(spp.solve_thomson(20)) - 2.0
     assert theta == pytest.approx(29.6231, abs=0.2)
-    assert sp.cage_radius(u, 1.0) > 1.98
+    assert spp.cage_radius(u, 1.0) > 1.98
 
 
 # --------------------------------------------------------------------------- enclosure, capture, shrink
@@ -280,13 +282,13 @@ def test_enclosed_ball_is_inside_hull_or_sensed(rule: str) -> None:
 
 
 def test_enclose_rule_maximises_the_enclosed_radius() -> None:
-    c = {rule: sp.capture_sphere(20, 1.0, rule=rule) for rule in sp.RULES}
+    c = {rule: sp.capture_sphere(20, 1.0, rule=rule) for rule in spp.RULES}
     assert c["enclose"].enclosed_radius_m == pytest.approx(c["exact"].radius_m)
     for f in np.linspace(0.3, 1.0, 15):
         theta = math.radians(c["exact"].covering_radius_deg)
         r = f * c["exact"].radius_m
         assert (
-            sp.enclosed_radius(r, 1.0, c["exact"].covering_radius_deg)
+            spp.enclosed_radius(r, 1.0, c["exact"].covering_radius_deg)
             <= c["enclose"].enclosed_radius_m + 1e-12
         )
         assert r * math.sin(theta) <= 1.0 + 1e-12
@@ -297,13 +299,13 @@ def test_enclose_rule_maximises_the_enclosed_radius() -> None:
 def test_enclosed_radius_bound_holds_for_any_points(n: int, seed: int) -> None:
     rng = np.random.default_rng(seed)
     u = random_unit(rng, n)
-    theta = sp.covering_radius_deg(u)
+    theta = spp.covering_radius_deg(u)
     if theta > 80:
         return
-    radius = sp.cage_radius(u, 1.0) * rng.uniform(0.5, 1.0)
-    rho = sp.enclosed_radius(radius, 1.0, theta)
+    radius = spp.cage_radius(u, 1.0) * rng.uniform(0.5, 1.0)
+    rho = spp.enclosed_radius(radius, 1.0, theta)
     x = random_unit(rng, 5000) * rho
-    ok = inside_hull(x, radius * u, sp.sphere_faces(u)) | (nearest_station_m(x, radius * u) <= 1.0 + 1e-9)
+    ok = inside_hull(x, radius * u, spp.sphere_faces(u)) | (nearest_station_m(x, radius * u) <= 1.0 + 1e-9)
     assert ok.all()
 
 
@@ -431,9 +433,9 @@ def test_hemisphere_points_cannot_close() -> None:
     u[:, 2] = np.abs(u[:, 2]) + 0.1
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     with pytest.raises(InfeasibleError, match="no radius closes it"):
-        sp.cage_radius(u, 1.0)
+        spp.cage_radius(u, 1.0)
     with pytest.raises(InputError, match="Thomson method"):
-        sp.solve_thomson(5, method="newton")
+        spp.solve_thomson(5, method="newton")
 
 
 def test_capture_sphere_fields() -> None:
