@@ -1,35 +1,31 @@
-"""Write a plan in the formats users take away: GeoJSON, KML, QGroundControl, GPX.
+"""Write a plan in the formats users take away; GeoJSON and the whole output set.
 
-Every writer takes a :class:`geocage.model.Plan` (work CRS, metres, depth
-positive down) and writes EPSG:4326 longitude/latitude. A depth always goes out
-as a negative third coordinate (or altitude, or GPX ``ele``) and, where the
-format has properties, also as ``depth_m`` (positive down). Each writer writes
-a temporary file beside the target and renames it into place, so a reader
-never sees half a file. :func:`write_plan_files` writes the whole set of
-``plan`` outputs into a folder, all or nothing, including ``report.html`` from
-:mod:`geocage.report` (imported inside the function: the report draws on this
-module, not the other way round).
+Every writer of the export stage takes a :class:`geocage.model.Plan` (work
+CRS, metres, depth positive down) and writes EPSG:4326 longitude/latitude. A
+depth always goes out as a negative third coordinate (or altitude, or GPX
+``ele``) and, where the format has properties, also as ``depth_m`` (positive
+down). Each writer writes a temporary file beside the target and renames it
+into place (:func:`write_atomic`), so a reader never sees half a file.
 
-QGroundControl and a fleet
---------------------------
-A QGroundControl ``.plan`` holds exactly one mission, and QGroundControl keeps
-one plan per vehicle: with several vehicles connected the user picks a vehicle
-in the Plan view, opens that vehicle's file and uploads it. A single
-``mission.plan`` can therefore not describe a fleet, and a file holding one
-vehicle's mission under a fleet-wide name would be uploaded to the wrong
-vehicle sooner or later. geocage writes one complete plan per vehicle,
-``mission-auv<K>.plan`` (K = ``auv_id``), and no ``mission.plan``
-(CONTRACT.md: "one file per vehicle"). Each mission is the vehicle's transit
-route simplified in 3-D (Ramer-Douglas-Peucker, ``tolerance_m``), as
-MAV_CMD_NAV_WAYPOINT items in MAV_FRAME_GLOBAL_RELATIVE_ALT with the altitude
-``-depth_m`` relative to a home at the sea surface (the vehicle's start), and
-ends at its station with a hold. A vehicle with a cone sensor then turns to
-face its station (MAV_CMD_CONDITION_YAW, absolute heading from true north,
-which ArduSub runs as it heads for the hold), so its cone looks at the wall.
-``routes.gpx`` carries the same routes.
+The stage is one module per output format, so each reads in one sitting:
 
-References: RFC 7946 (GeoJSON); OGC KML 2.2; the QGroundControl developer
-guide, "Plan File Format"; MAVLink MAV_CMD_NAV_WAYPOINT; GPX 1.1 (Topografix).
+- this module: the shared helpers (lon/lat transform and rounding, depth
+  checks, vehicle ids, headings), ``plan.geojson``
+  (:func:`plan_feature_collection`, :func:`write_geojson`) and the set of
+  ``plan`` outputs (:func:`write_plan_files`, :func:`check_outputs_free`);
+- :mod:`geocage.export_kml`: ``plan.kml``, the GeoJSON layers for Google Earth;
+- :mod:`geocage.export_qgc`: one QGroundControl ``mission-auv<K>.plan`` per
+  vehicle (waypoints, yaw items, hold headings);
+- :mod:`geocage.export_gpx`: each vehicle's route (its transit simplified in
+  3-D, one leg per phase), which the missions reuse, and ``routes.gpx``.
+
+The format modules import their helpers from here. :func:`write_plan_files`
+writes the whole set into a folder, all or nothing, including
+``report.html`` from :mod:`geocage.report`; it imports the format writers and
+the report inside the function, since they all draw on this module, not the
+other way round.
+
+References: RFC 7946 (GeoJSON).
 """
 
 from __future__ import annotations
@@ -47,16 +43,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
-from fastkml.containers import Document, Folder
-from fastkml.data import Data, ExtendedData
-from fastkml.enums import AltitudeMode
-from fastkml.features import Placemark
-from fastkml.geometry import create_kml_geometry
-from fastkml.kml import KML
-from fastkml.styles import IconStyle, LineStyle, PolyStyle, Style, StyleUrl
-from lxml import etree
 from pyproj import Transformer
-from shapely.geometry import mapping, shape
+from shapely.geometry import mapping
 from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
@@ -73,35 +61,17 @@ __all__ = [
     "DEGREE_DECIMALS",
     "PLAN_FILE_NAMES",
     "check_outputs_free",
-    "gpx_tree",
-    "hold_headings",
     "lonlat_geometry",
     "plan_feature_collection",
-    "qgc_plan",
-    "qgc_plan_name",
-    "route_xyz_m",
-    "vehicle_route",
     "write_atomic",
     "write_geojson",
-    "write_gpx",
-    "write_kml",
     "write_plan_files",
-    "write_qgc_plan",
-    "write_qgc_plans",
 ]
 
 logger = logging.getLogger(__name__)
 
 DEGREE_DECIMALS = 6  # 1e-6 degree is about 0.1 m
 DEPTH_DECIMALS = 2
-MAV_CMD_NAV_WAYPOINT = 16
-MAV_CMD_CONDITION_YAW = 115
-MAV_FRAME_GLOBAL = 0  # frame of the yaw item (ArduPilot reads no position from it)
-MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_TYPE_SUBMARINE = 12
-QGC_ALTITUDE_MODE_RELATIVE = 1  # QGroundControlQmlGlobal::AltitudeModeRelative
-GPX_NS = "http://www.topografix.com/GPX/1/1"
 
 
 # ---------------------------------------------------------------- shared helpers
@@ -205,101 +175,16 @@ def _fleet_ids(plan: Plan) -> list[int]:
     return sorted({s.auv_id for phase in plan.phases for s in phase.stations})
 
 
-def vehicle_route(plan: Plan, auv_id: int, *, tolerance_m: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
-    """One vehicle's waypoints through every phase, and which of them are holds.
+def _heading_deg(tf: Transformer, station: Station) -> float | None:
+    """True-north heading from a station's vehicle to the station (None if it sits on it)."""
+    from pyproj import Geod
 
-    Each phase in which the vehicle has a station adds its leg
-    (:func:`route_xyz_m`); a later leg starts where the previous one held,
-    so its first vertex is not repeated.
-
-    Returns
-    -------
-    route : ndarray, shape (n, 3)
-        (x_m, y_m, depth_m) in the work CRS.
-    holds : ndarray of bool, shape (n,)
-        True at the station ending each leg.
-    """
-    legs = [
-        route_xyz_m(phase, auv_id, tolerance_m=tolerance_m)
-        for phase in plan.phases
-        if any(s.auv_id == auv_id for s in phase.stations)
-    ]
-    if not legs:
-        msg = f"vehicle {auv_id} has no station in the plan; use one of {_fleet_ids(plan)}"
-        raise InputError(msg)
-    points, holds = [legs[0]], [np.arange(len(legs[0])) == len(legs[0]) - 1]
-    for leg in legs[1:]:
-        rest = leg[1:] if len(leg) > 1 else leg
-        points.append(rest)
-        holds.append(np.arange(len(rest)) == len(rest) - 1)
-    return np.vstack(points), np.concatenate(holds)
-
-
-def _rdp_keep(points: np.ndarray, tolerance_m: float) -> np.ndarray:
-    """Boolean mask of the vertices Ramer-Douglas-Peucker keeps, in 3-D."""
-    keep = np.zeros(len(points), dtype=bool)
-    keep[[0, -1]] = True
-    stack = [(0, len(points) - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j <= i + 1:
-            continue
-        a, b = points[i], points[j]
-        ab = b - a
-        rel = points[i + 1 : j] - a
-        denom = float(ab @ ab)
-        t = np.clip(rel @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(rel))
-        dist = np.linalg.norm(rel - np.outer(t, ab), axis=1)
-        k = int(np.argmax(dist))
-        if dist[k] > tolerance_m:
-            keep[i + 1 + k] = True
-            stack.extend([(i, i + 1 + k), (i + 1 + k, j)])
-    return keep
-
-
-def route_xyz_m(plan: Plan, auv_id: int, *, tolerance_m: float = 5.0) -> np.ndarray:
-    """The waypoints of one vehicle: its transit simplified in 3-D, ending at its station.
-
-    Parameters
-    ----------
-    plan : Plan
-    auv_id : int
-        A vehicle with a station in ``plan``.
-    tolerance_m : float
-        Largest distance (metres, 3-D) between the transit and the simplified
-        route. The start and the station are always kept.
-
-    Returns
-    -------
-    ndarray, shape (n, 3)
-        (x_m, y_m, depth_m) in the work CRS; row 0 is the start (or the
-        station alone if the vehicle has no transit), the last row is where
-        the vehicle holds.
-
-    Raises
-    ------
-    InputError
-        If ``auv_id`` has no station or ``tolerance_m`` is negative.
-    """
-    station = next((s for s in plan.stations if s.auv_id == auv_id), None)
-    if station is None:
-        msg = f"vehicle {auv_id} has no station in the plan; use one of {_auv_ids(plan)}"
-        raise InputError(msg)
-    if not tolerance_m >= 0:
-        msg = f"route tolerance_m {tolerance_m}; must be >= 0"
-        raise InputError(msg)
-    hold = np.array(_vehicle_xyz(station), dtype=float)
-    transit = _transit_of(plan, auv_id)
-    if transit is None or len(transit.path_xyz_m) == 0:
-        return hold[None, :]
-    path = np.asarray(transit.path_xyz_m, dtype=float)
-    if np.linalg.norm(path[-1] - hold) <= max(tolerance_m, 1.0):
-        path = np.vstack([path[:-1], hold])
-    else:
-        path = np.vstack([path, hold])
-    if len(path) > 2:
-        path = path[_rdp_keep(path, tolerance_m)]
-    return path
+    vx, vy, _ = _vehicle_xyz(station)
+    if math.hypot(station.x_m - vx, station.y_m - vy) == 0:
+        return None
+    lon, lat = tf.transform(np.array([vx, station.x_m]), np.array([vy, station.y_m]))  # unrounded
+    azimuth, _, _ = Geod(ellps="WGS84").inv(float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1]))
+    return float(azimuth) % 360.0
 
 
 # ---------------------------------------------------------------- GeoJSON
@@ -474,387 +359,6 @@ def write_geojson(plan: Plan, path: Path | str) -> Path:
     return out
 
 
-# ---------------------------------------------------------------- KML
-
-_KML_LAYERS = (  # kind, folder name, line colour aabbggrr, fill colour, width
-    ("sighting", "Sightings", "ff00d7ff", "ff00d7ff", 1.0),
-    ("contaminated_area", "Contaminated area", "ff3c14dc", "553c14dc", 2.0),
-    ("cage", "Cage", "ff0000ff", "00000000", 4.0),
-    ("station", "Stations", "ffff9e1f", "ffff9e1f", 1.0),
-    ("transit", "Transits", "ff32cd32", "00000000", 2.0),
-)
-
-
-def _kml_name(props: dict[str, Any]) -> str:
-    kind = props["kind"]
-    if kind == "sighting":
-        return f"Sighting {props['index']} at {props['time']}"
-    if kind in ("station", "transit"):
-        return f"AUV {props['auv_id']} {kind}"
-    if kind == "cage":
-        return f"{props['cage_type'].capitalize()} cage"
-    return "Contaminated area"
-
-
-def _kml_placemark(feature: dict[str, Any]) -> Placemark:
-    props = feature["properties"]
-    kind = props["kind"]
-    elements = [Data(name=k, value=str(v)) for k, v in props.items() if v is not None]
-    kml_geometry = None
-    if feature["geometry"] is not None:
-        geom = shape(feature["geometry"])
-        if kind in ("station", "sighting"):
-            kml_geometry = create_kml_geometry(geom, altitude_mode=AltitudeMode.absolute)
-        else:
-            kml_geometry = create_kml_geometry(
-                geom, tessellate=True, altitude_mode=AltitudeMode.clamp_to_ground
-            )
-    return Placemark(
-        name=_kml_name(props),
-        description=", ".join(f"{k} = {v}" for k, v in props.items() if k != "kind"),
-        style_url=StyleUrl(url=f"#{kind}"),
-        extended_data=ExtendedData(elements=elements),
-        kml_geometry=kml_geometry,
-    )
-
-
-def _kml_style(kind: str, line: str, fill: str, width: float) -> Style:
-    icon = IconStyle(
-        color=fill, scale=0.8, icon_href="http://maps.google.com/mapfiles/kml/shapes/shaded_dot.png"
-    )
-    return Style(
-        id=kind,
-        styles=[
-            icon,
-            LineStyle(color=line, width=width),
-            PolyStyle(color=fill, fill=fill != "00000000", outline=True),
-        ],
-    )
-
-
-def write_kml(plan: Plan, path: Path | str) -> Path:
-    """Write ``plan.kml``: the GeoJSON layers as KML 2.2 folders for Google Earth.
-
-    One Folder per kind (Sightings, Contaminated area, Cage, Stations,
-    Transits) with a shared Style per kind and the feature properties as
-    ExtendedData. Stations and sightings are Points with ``altitudeMode``
-    absolute and altitude ``-depth_m``; lines and polygons are clamped to the
-    ground and tessellated (transits keep their depths as altitudes).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    fc = plan_feature_collection(plan)
-    folders = []
-    for kind, title, *_ in _KML_LAYERS:
-        members = [f for f in fc["features"] if f["properties"]["kind"] == kind]
-        folders.append(Folder(name=title, features=[_kml_placemark(f) for f in members]))
-    doc = Document(
-        name=f"geocage {plan.cage_type} plan",
-        description=f"geocage plan in {plan.crs.to_string()} exported to EPSG:4326",
-        styles=[_kml_style(kind, line, fill, width) for kind, _, line, fill, width in _KML_LAYERS],
-        features=folders,
-    )
-    text = KML(features=[doc]).to_string(prettyprint=True, precision=7)
-    out = write_atomic(path, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
-    logger.info("wrote %s: %d placemarks", out, len(fc["features"]))
-    return out
-
-
-# ---------------------------------------------------------------- QGroundControl
-
-
-def qgc_plan_name(auv_id: int) -> str:
-    """File name of one vehicle's QGroundControl plan: ``mission-auv<K>.plan``."""
-    return f"mission-auv{auv_id}.plan"
-
-
-def _qgc_item(
-    seq: int, lat: float, lon: float, depth_m: float, hold_s: float, acceptance_radius_m: float
-) -> dict[str, Any]:
-    altitude = -depth_m or 0.0
-    return {
-        "AMSLAltAboveTerrain": None,
-        "Altitude": altitude,
-        "AltitudeMode": QGC_ALTITUDE_MODE_RELATIVE,
-        "autoContinue": True,
-        "command": MAV_CMD_NAV_WAYPOINT,
-        "doJumpId": seq,
-        "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
-        # hold s, acceptance radius m, pass radius m, yaw (null = NaN: keep heading)
-        "params": [hold_s, acceptance_radius_m, 0, None, lat, lon, altitude],
-        "type": "SimpleItem",
-    }
-
-
-def _qgc_yaw_item(seq: int, heading_deg: float) -> dict[str, Any]:
-    return {
-        "autoContinue": True,
-        "command": MAV_CMD_CONDITION_YAW,
-        "doJumpId": seq,
-        "frame": MAV_FRAME_GLOBAL,
-        # heading deg from true north, rate (0: default), direction (0: shortest), absolute
-        "params": [round(heading_deg % 360.0, 2), 0, 0, 0, 0, 0, 0],
-        "type": "SimpleItem",
-    }
-
-
-def hold_headings(plan: Plan, auv_id: int) -> list[float | None]:
-    """Heading (degrees from true north) a vehicle must face at each of its holds, None for a sphere.
-
-    A cone sensor looks along its axis, from the vehicle to its station: the
-    vehicle faces that way while it holds. One entry per phase in which the
-    vehicle has a station, as the holds of :func:`vehicle_route`.
-    """
-    cone = plan.summary.get("sensor_shape") == "cone"
-    tf, out = _transformer(plan), []
-    for phase in plan.phases:
-        station = next((s for s in phase.stations if s.auv_id == auv_id), None)
-        if station is not None:
-            out.append(_heading_deg(tf, station) if cone and phase.cage_type == "containing" else None)
-    return out
-
-
-def _heading_deg(tf: Transformer, station: Station) -> float | None:
-    """True-north heading from a station's vehicle to the station (None if it sits on it)."""
-    from pyproj import Geod
-
-    vx, vy, _ = _vehicle_xyz(station)
-    if math.hypot(station.x_m - vx, station.y_m - vy) == 0:
-        return None
-    lon, lat = tf.transform(np.array([vx, station.x_m]), np.array([vy, station.y_m]))  # unrounded
-    azimuth, _, _ = Geod(ellps="WGS84").inv(float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1]))
-    return float(azimuth) % 360.0
-
-
-def _qgc_speed_m_s(transit: Transit | None) -> float:
-    if transit is None or not transit.eta_s > 0 or not transit.length_m > 0:
-        return 1.0
-    return round(float(transit.length_m / transit.eta_s), 2)
-
-
-def qgc_plan(
-    plan: Plan,
-    auv_id: int,
-    *,
-    home: tuple[float, float] | None = None,
-    hold_s: float = 3600.0,
-    acceptance_radius_m: float = 2.0,
-    tolerance_m: float = 5.0,
-) -> dict[str, Any]:
-    """One vehicle's QGroundControl plan (ArduSub) as a JSON-ready dict.
-
-    Parameters
-    ----------
-    plan : Plan
-    auv_id : int
-        The vehicle.
-    home : (lon, lat), optional
-        Planned home position at the sea surface; default the vehicle's start
-        (the first vertex of its transit), which is then not repeated as a
-        waypoint. With an explicit ``home`` the start is the first waypoint.
-    hold_s : float
-        Hold time at the station, seconds (MAV_CMD_NAV_WAYPOINT param1;
-        ArduPilot stores it in 16 bits, so 0 to 65535).
-    acceptance_radius_m : float
-        Waypoint acceptance radius (param2).
-    tolerance_m : float
-        Route simplification tolerance, see :func:`route_xyz_m`.
-
-    Returns
-    -------
-    dict
-        fileType "Plan", version 1; mission version 2, firmwareType 3
-        (ArduPilot), vehicleType 12 (submarine), globalPlanAltitudeMode 1
-        (relative), plannedHomePosition [lat, lon, 0]; one SimpleItem per
-        waypoint; empty geoFence and rallyPoints (version 2).
-
-    Raises
-    ------
-    InputError
-        If the vehicle has neither a transit nor ``home``, or an option is
-        out of range.
-    """
-    if not 0 <= hold_s <= 65535:
-        msg = f"QGC hold_s {hold_s}; ArduSub holds 0 to 65535 s"
-        raise InputError(msg)
-    if not acceptance_radius_m > 0:
-        msg = f"QGC acceptance_radius_m {acceptance_radius_m}; must be > 0"
-        raise InputError(msg)
-    route, holds = vehicle_route(plan, auv_id, tolerance_m=tolerance_m)
-    transit = next((t for p in plan.phases if (t := _transit_of(p, auv_id)) is not None), None)
-    tf = _transformer(plan)
-    lon, lat = _lonlat(tf, route[:, 0], route[:, 1])
-    if home is None:
-        if transit is None:
-            msg = f"vehicle {auv_id} has no transit to take a home from; pass home=(lon, lat)"
-            raise InputError(msg)
-        home = (float(lon[0]), float(lat[0]))
-        if len(route) > 1:  # the start is home, not a waypoint
-            route, holds, lon, lat = route[1:], holds[1:], lon[1:], lat[1:]
-    headings = iter(hold_headings(plan, auv_id)[-int(holds.sum()) :])
-    items = []
-    for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
-        depth = _depth(d, f"route of vehicle {auv_id}")
-        items.append(
-            _qgc_item(
-                len(items) + 1, float(y), float(x), depth, hold_s if holds[i] else 0, acceptance_radius_m
-            )
-        )
-        heading = next(headings) if holds[i] else None
-        if heading is not None:
-            items.append(_qgc_yaw_item(len(items) + 1, heading))
-    speed = _qgc_speed_m_s(transit)
-    return {
-        "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
-        "groundStation": "QGroundControl",
-        "mission": {
-            "cruiseSpeed": speed,
-            "firmwareType": MAV_AUTOPILOT_ARDUPILOTMEGA,
-            "globalPlanAltitudeMode": QGC_ALTITUDE_MODE_RELATIVE,
-            "hoverSpeed": speed,
-            "items": items,
-            "plannedHomePosition": [round(home[1], DEGREE_DECIMALS), round(home[0], DEGREE_DECIMALS), 0],
-            "vehicleType": MAV_TYPE_SUBMARINE,
-            "version": 2,
-        },
-        "rallyPoints": {"points": [], "version": 2},
-        "version": 1,
-    }
-
-
-def write_qgc_plan(
-    plan: Plan,
-    path: Path | str,
-    *,
-    auv_id: int,
-    home: tuple[float, float] | None = None,
-    hold_s: float = 3600.0,
-    acceptance_radius_m: float = 2.0,
-    tolerance_m: float = 5.0,
-) -> Path:
-    """Write one vehicle's QGroundControl ``.plan`` (options as in :func:`qgc_plan`).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    doc = qgc_plan(
-        plan,
-        auv_id,
-        home=home,
-        hold_s=hold_s,
-        acceptance_radius_m=acceptance_radius_m,
-        tolerance_m=tolerance_m,
-    )
-    out = write_atomic(path, json.dumps(doc, indent=4, allow_nan=False) + "\n")
-    logger.info("wrote %s: %d waypoints for vehicle %d", out, len(doc["mission"]["items"]), auv_id)
-    return out
-
-
-def write_qgc_plans(
-    plan: Plan,
-    out_dir: Path | str,
-    *,
-    home: tuple[float, float] | None = None,
-    hold_s: float = 3600.0,
-    acceptance_radius_m: float = 2.0,
-    tolerance_m: float = 5.0,
-) -> list[Path]:
-    """Write ``mission-auv<K>.plan`` for every vehicle with a station into ``out_dir``.
-
-    Options as in :func:`qgc_plan`; ``home`` applies to every vehicle.
-
-    Returns
-    -------
-    list of Path
-        The written files, by ``auv_id``.
-    """
-    out_dir = Path(out_dir)
-    return [
-        write_qgc_plan(
-            plan,
-            out_dir / qgc_plan_name(k),
-            auv_id=k,
-            home=home,
-            hold_s=hold_s,
-            acceptance_radius_m=acceptance_radius_m,
-            tolerance_m=tolerance_m,
-        )
-        for k in _fleet_ids(plan)
-    ]
-
-
-# ---------------------------------------------------------------- GPX
-
-
-def gpx_tree(plan: Plan, *, created: datetime | None = None, tolerance_m: float = 5.0) -> etree._ElementTree:
-    """The plan's routes as a GPX 1.1 document (an lxml ElementTree).
-
-    One ``<rte>`` per vehicle (``auv<K>``) whose ``<rtept>`` are the
-    waypoints of :func:`route_xyz_m`, each with ``<ele>`` = -depth_m, a
-    ``<name>`` and ``<desc>depth … m</desc>``. ``<metadata>`` holds the
-    creation time (``created``, default now) and the bounds of all points.
-    """
-    tf = _transformer(plan)
-    gpx = etree.Element(f"{{{GPX_NS}}}gpx", nsmap={None: GPX_NS}, version="1.1", creator="geocage")
-    meta = etree.SubElement(gpx, f"{{{GPX_NS}}}metadata")
-    etree.SubElement(meta, f"{{{GPX_NS}}}name").text = f"geocage {plan.cage_type} plan"
-    etree.SubElement(
-        meta, f"{{{GPX_NS}}}desc"
-    ).text = "Vehicle routes from start to station; ele is minus the depth in metres"
-    stamp = (created or datetime.now(UTC)).replace(microsecond=0)
-    etree.SubElement(meta, f"{{{GPX_NS}}}time").text = _iso_z(stamp)
-    bounds = etree.SubElement(meta, f"{{{GPX_NS}}}bounds")
-    all_lon, all_lat = [], []
-    for k in _fleet_ids(plan):
-        route, holds = vehicle_route(plan, k, tolerance_m=tolerance_m)
-        lon, lat = _lonlat(tf, route[:, 0], route[:, 1])
-        rte = etree.SubElement(gpx, f"{{{GPX_NS}}}rte")
-        etree.SubElement(rte, f"{{{GPX_NS}}}name").text = f"auv{k}"
-        etree.SubElement(rte, f"{{{GPX_NS}}}number").text = str(k)
-        for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
-            depth = _depth(d, f"route of vehicle {k}")
-            pt = etree.SubElement(rte, f"{{{GPX_NS}}}rtept", lat=f"{y:.6f}", lon=f"{x:.6f}")
-            etree.SubElement(pt, f"{{{GPX_NS}}}ele").text = f"{-depth or 0.0:.2f}"
-            etree.SubElement(pt, f"{{{GPX_NS}}}name").text = f"auv{k}-{'station' if holds[i] else i}"
-            etree.SubElement(pt, f"{{{GPX_NS}}}desc").text = f"depth {depth:.2f} m"
-        all_lon.extend(lon)
-        all_lat.extend(lat)
-    if all_lon:
-        for key, value in (
-            ("minlat", min(all_lat)),
-            ("minlon", min(all_lon)),
-            ("maxlat", max(all_lat)),
-            ("maxlon", max(all_lon)),
-        ):
-            bounds.set(key, f"{value:.6f}")
-    else:
-        meta.remove(bounds)
-    return etree.ElementTree(gpx)
-
-
-def write_gpx(
-    plan: Plan, path: Path | str, *, created: datetime | None = None, tolerance_m: float = 5.0
-) -> Path:
-    """Write ``routes.gpx`` (GPX 1.1, one route per vehicle; see :func:`gpx_tree`).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    tree = gpx_tree(plan, created=created, tolerance_m=tolerance_m)
-    raw = etree.tostring(tree, xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    out = write_atomic(path, raw)
-    logger.info("wrote %s: %d routes", out, len(tree.getroot()) - 1)
-    return out
-
-
 # ---------------------------------------------------------------- the set of plan files
 
 PLAN_FILE_NAMES = ("plan.geojson", "plan.kml", "routes.gpx", "report.html", "summary.json")
@@ -903,7 +407,11 @@ def check_outputs_free(out_dir: Path | str, *, overwrite: bool = False) -> None:
 
 
 def _write_set(plan: Plan, terrain: Terrain, folder: Path, figures: Figures) -> list[str]:
-    from geocage.report import write_report  # report draws on export; import it late
+    # the format writers and the report draw on this module: import them late
+    from geocage.export_gpx import write_gpx
+    from geocage.export_kml import write_kml
+    from geocage.export_qgc import write_qgc_plans
+    from geocage.report import write_report
 
     write_geojson(plan, folder / "plan.geojson")
     write_kml(plan, folder / "plan.kml")

@@ -1,4 +1,5 @@
-"""Tests of geocage.export: GeoJSON, KML, QGroundControl plans and GPX.
+"""Tests of the export stage (geocage.export, export_kml, export_qgc, export_gpx): GeoJSON, KML,
+QGroundControl plans and GPX.
 
 Each format is validated by an independent validator (geojson-pydantic, the
 OGC KML 2.2 schema shipped with fastkml, the QGC plan JSON schema and the
@@ -25,7 +26,7 @@ from lxml import etree
 from pyproj import Transformer
 from shapely.geometry import LineString, Polygon, shape
 
-from geocage import export
+from geocage import export, export_gpx, export_kml, export_qgc
 from geocage.errors import InputError
 from geocage.model import Station
 
@@ -198,7 +199,7 @@ def test_geojson_rejects_a_negative_depth(containing, tmp_path):
 def test_kml_is_valid_ogc_kml_22(plan, tmp_path):
     from fastkml import validator
 
-    path = export.write_kml(plan, tmp_path / "plan.kml")
+    path = export_kml.write_kml(plan, tmp_path / "plan.kml")
     assert validator.validate(file_to_validate=path) is True
     broken = tmp_path / "broken.kml"
     # <name> after <Placemark> is out of the schema's sequence order
@@ -212,7 +213,7 @@ def test_kml_is_valid_ogc_kml_22(plan, tmp_path):
 
 
 def test_kml_layers_styles_and_station_altitudes(plan, tmp_path):
-    root = etree.parse(str(export.write_kml(plan, tmp_path / "plan.kml")))
+    root = etree.parse(str(export_kml.write_kml(plan, tmp_path / "plan.kml")))
     names = root.xpath("//k:Document/k:Folder/k:name/text()", namespaces=KML_NS)
     assert names == ["Sightings", "Contaminated area", "Cage", "Stations", "Transits"]
     style_ids = set(root.xpath("//k:Style/@id", namespaces=KML_NS))
@@ -247,7 +248,7 @@ def _qgc_validator():
 
 def test_qgc_plans_are_valid_and_one_per_vehicle(plan, tmp_path):
     validator = _qgc_validator()
-    paths = export.write_qgc_plans(plan, tmp_path)
+    paths = export_qgc.write_qgc_plans(plan, tmp_path)
     assert [p.name for p in paths] == [f"mission-auv{k}.plan" for k in range(1, 7)]
     for p in paths:
         doc = json.loads(p.read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
@@ -261,7 +262,7 @@ def test_qgc_plans_are_valid_and_one_per_vehicle(plan, tmp_path):
 
 def test_qgc_schema_rejects_a_positive_relative_altitude(containing):
     validator = _qgc_validator()
-    doc = export.qgc_plan(containing, 1)
+    doc = export_qgc.qgc_plan(containing, 1)
     doc["mission"]["items"][0]["params"][6] = 5.0  # 5 m above home: not a depth
     assert list(validator.iter_errors(doc))
 
@@ -269,9 +270,9 @@ def test_qgc_schema_rejects_a_positive_relative_altitude(containing):
 def test_qgc_items_follow_the_route_and_hold_at_the_station(containing):
     to_work = _to_work(containing)
     for station in containing.stations:
-        doc = export.qgc_plan(containing, station.auv_id, hold_s=600.0)
+        doc = export_qgc.qgc_plan(containing, station.auv_id, hold_s=600.0)
         items = doc["mission"]["items"]
-        route = export.route_xyz_m(containing, station.auv_id)
+        route = export_gpx.route_xyz_m(containing, station.auv_id)
         assert [it["doJumpId"] for it in items] == list(range(1, len(items) + 1))
         assert len(items) == len(route) - 1  # the start is home, not a waypoint
         for item, (x, y, depth) in zip(items, route[1:], strict=True):
@@ -291,23 +292,23 @@ def test_qgc_items_follow_the_route_and_hold_at_the_station(containing):
 
 
 def test_qgc_home_option_and_errors(containing):
-    doc = export.qgc_plan(containing, 2, home=(10.9, 56.0))
+    doc = export_qgc.qgc_plan(containing, 2, home=(10.9, 56.0))
     assert doc["mission"]["plannedHomePosition"] == [56.0, 10.9, 0]
-    assert len(doc["mission"]["items"]) == len(export.route_xyz_m(containing, 2))  # start kept
+    assert len(doc["mission"]["items"]) == len(export_gpx.route_xyz_m(containing, 2))  # start kept
     with pytest.raises(InputError, match="hold_s 70000"):
-        export.qgc_plan(containing, 2, hold_s=70000)
+        export_qgc.qgc_plan(containing, 2, hold_s=70000)
     with pytest.raises(InputError, match=r"vehicle 9 has no station.*\[1, 2, 3, 4, 5, 6\]"):
-        export.qgc_plan(containing, 9)
+        export_qgc.qgc_plan(containing, 9)
     no_transit = dataclasses.replace(containing, transits=())
     with pytest.raises(InputError, match="pass home="):
-        export.qgc_plan(no_transit, 1)
-    only_station = export.qgc_plan(no_transit, 1, home=(10.9, 56.0))["mission"]["items"]
+        export_qgc.qgc_plan(no_transit, 1)
+    only_station = export_qgc.qgc_plan(no_transit, 1, home=(10.9, 56.0))["mission"]["items"]
     assert len(only_station) == 1 and only_station[0]["params"][0] == 3600.0
 
 
 def test_route_keeps_every_transit_vertex_within_tolerance(containing):
     for transit in containing.transits:
-        route = export.route_xyz_m(containing, transit.auv_id, tolerance_m=5.0)
+        route = export_gpx.route_xyz_m(containing, transit.auv_id, tolerance_m=5.0)
         assert len(route) < len(transit.path_xyz_m)
         assert np.allclose(route[0], transit.path_xyz_m[0])
         line = LineString(route)  # shapely distance is 2-D; check 3-D by dense sampling
@@ -320,7 +321,7 @@ def test_route_keeps_every_transit_vertex_within_tolerance(containing):
 @given(st.lists(st.tuples(*[st.floats(-1e3, 1e3)] * 3), min_size=2, max_size=40), st.floats(0.0, 50.0))
 def test_rdp_bounds_the_deviation_and_keeps_the_ends(points, tolerance_m):
     pts = np.array(points, dtype=float)
-    keep = export._rdp_keep(pts, tolerance_m)
+    keep = export_gpx._rdp_keep(pts, tolerance_m)
     assert keep[0] and keep[-1]
     kept = np.flatnonzero(keep)
     for a, b in itertools.pairwise(kept):
@@ -341,7 +342,7 @@ def _gpx_schema():
 
 def test_gpx_is_valid_gpx_11(plan, tmp_path):
     schema = _gpx_schema()
-    path = export.write_gpx(plan, tmp_path / "routes.gpx")
+    path = export_gpx.write_gpx(plan, tmp_path / "routes.gpx")
     schema.validate(str(path))
     broken = tmp_path / "broken.gpx"
     broken.write_text(path.read_text().replace("<ele>", "<ele>deep", 1))
@@ -350,7 +351,8 @@ def test_gpx_is_valid_gpx_11(plan, tmp_path):
 
 def test_gpx_routes_depths_and_bounds(containing, tmp_path):
     created = datetime(2026, 6, 1, 7, 30, tzinfo=UTC)
-    root = etree.parse(str(export.write_gpx(containing, tmp_path / "routes.gpx", created=created))).getroot()
+    path = export_gpx.write_gpx(containing, tmp_path / "routes.gpx", created=created)
+    root = etree.parse(str(path)).getroot()
     assert root.get("creator") == "geocage" and root.get("version") == "1.1"
     assert root.findtext("g:metadata/g:time", namespaces=GPX_NS) == "2026-06-01T07:30:00Z"
     routes = root.findall("g:rte", namespaces=GPX_NS)
@@ -360,7 +362,7 @@ def test_gpx_routes_depths_and_bounds(containing, tmp_path):
     lats, lons = [], []
     for rte in routes:
         k = int(rte.findtext("g:number", namespaces=GPX_NS))
-        route = export.route_xyz_m(containing, k)
+        route = export_gpx.route_xyz_m(containing, k)
         points = rte.findall("g:rtept", namespaces=GPX_NS)
         assert len(points) == len(route)
         for pt, (_, _, depth) in zip(points, route, strict=True):
@@ -391,7 +393,7 @@ def test_station_model_keeps_vehicle_position_for_cone_sensors(containing):
         vehicle_xyz_m=(s.x_m - 40.0, s.y_m, s.depth_m),
     )
     plan = dataclasses.replace(containing, stations=(cone, *containing.stations[1:]))
-    route = export.route_xyz_m(plan, s.auv_id)
+    route = export_gpx.route_xyz_m(plan, s.auv_id)
     assert np.allclose(route[-1], cone.vehicle_xyz_m)
 
 
@@ -416,11 +418,11 @@ def test_qgc_cone_vehicles_turn_to_face_their_station(containing):
     to_lonlat = Transformer.from_crs(cone.crs, "EPSG:4326", always_xy=True)
     validator = _qgc_validator()
     for s in stations:
-        doc = export.qgc_plan(cone, s.auv_id)
+        doc = export_qgc.qgc_plan(cone, s.auv_id)
         assert not list(validator.iter_errors(doc))
         items = doc["mission"]["items"]
         assert [i["doJumpId"] for i in items] == list(range(1, len(items) + 1))
-        yaws = [k for k, i in enumerate(items) if i["command"] == export.MAV_CMD_CONDITION_YAW]
+        yaws = [k for k, i in enumerate(items) if i["command"] == export_qgc.MAV_CMD_CONDITION_YAW]
         assert len(yaws) == 1 and items[yaws[0] - 1]["params"][0] > 0  # right after the hold
         (vlon, vlat), (slon, slat) = (
             to_lonlat.transform(*s.vehicle_xyz_m[:2]),
@@ -438,5 +440,5 @@ def test_qgc_cone_vehicles_turn_to_face_their_station(containing):
             if f["properties"]["kind"] == "station" and f["properties"]["auv_id"] == s.auv_id
         )
         assert feature["properties"]["heading_deg"] == items[yaws[0]]["params"][0]
-    sphere_items = export.qgc_plan(containing, 1)["mission"]["items"]
-    assert all(i["command"] != export.MAV_CMD_CONDITION_YAW for i in sphere_items)
+    sphere_items = export_qgc.qgc_plan(containing, 1)["mission"]["items"]
+    assert all(i["command"] != export_qgc.MAV_CMD_CONDITION_YAW for i in sphere_items)

@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.image import imread
 from pyproj import CRS, Transformer
 
-from geocage import export, report
+from geocage import export, export_gpx, export_qgc, report
 from geocage.errors import CRSError, InputError
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -213,7 +213,7 @@ def test_depth_profile_follows_the_seabed_and_marks_every_station(containing, te
 
 
 def _names(plan) -> set[str]:
-    return {*export.PLAN_FILE_NAMES, *(export.qgc_plan_name(s.auv_id) for s in plan.stations)}
+    return {*export.PLAN_FILE_NAMES, *(export_qgc.qgc_plan_name(s.auv_id) for s in plan.stations)}
 
 
 def test_write_plan_files_writes_the_set(containing, terrain, tmp_path):
@@ -257,7 +257,7 @@ def test_a_failure_while_writing_leaves_nothing(containing, terrain, tmp_path, m
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(export, "write_gpx", broken)
+    monkeypatch.setattr(export_gpx, "write_gpx", broken)
     with pytest.raises(OSError, match="disk full"):
         export.write_plan_files(containing, terrain, tmp_path / "new")
     assert list(tmp_path.iterdir()) == []
