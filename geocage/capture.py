@@ -25,6 +25,13 @@ Both claim only spheres that can be flown as planned: the centre is moved
 into the water column (a sighting at the surface), the shrink stays
 hole-free with the stations kept in water, and the capture radius allows for
 dropped stations.
+
+Where no sphere closes in time (shallow water: the sphere is wider than the
+water is deep), a capturing *cylinder* (:mod:`geocage.cylinder`, beyond the
+paper) is tried with the same routing, assignment and timing: a regular
+N-gon of stations around the sighting, surface to seabed, proven hole-free
+down to its capture radius, of the policy's sizes (the planner: the fleet,
+half and a quarter of it).
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ from shapely.geometry import LineString
 from geocage._reach_kernels import segment_clear
 from geocage._simulate_kernels import crop_terrain
 from geocage.assign import Assignment, assign_vehicles
+from geocage.cylinder import CaptureCylinder, PlacedCylinder, place_cylinder
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Sighting, Sphere
 from geocage.reach import (
@@ -128,8 +136,8 @@ class CaptureOption:
 
     Attributes
     ----------
-    sphere : CaptureSphere
-        The open-water design.
+    sphere : CaptureSphere or CaptureCylinder
+        The open-water design (a cylinder: already fitted into the terrain).
     centre_xyz_m : ndarray, shape (3,)
         Its centre (x_m, y_m, depth_m).
     placed : PlacedSphere or None
@@ -146,9 +154,9 @@ class CaptureOption:
         Why it was not placed or not assigned ("" otherwise).
     """
 
-    sphere: CaptureSphere
+    sphere: CaptureSphere | CaptureCylinder
     centre_xyz_m: np.ndarray
-    placed: PlacedSphere | None
+    placed: PlacedSphere | PlacedCylinder | None
     timing: CaptureTiming | None = None
     routes: TransitRoutes | None = None
     assignment: Assignment | None = None
@@ -285,19 +293,35 @@ def plan_capture_from(
     depart = float(sighting_s if depart_s is None else depart_s)
     centre, shift_m = _sphere_centre(scn.terrain, sighting)
     options: list[CaptureOption] = []
+    chosen = None
     if centre is not None:
         sizes = (len(veh),) if policy.sizes is None else tuple(k for k in policy.sizes if k <= len(veh))
         ctx = _Context(scn, veh, centre, shift_m, sighting_s, depart, policy)
         options = [ctx.evaluate(n) for n in sizes]
-    chosen = next(
+        chosen = _choose(scn.terrain, options, policy)
+        if chosen is None:  # no sphere closes: shallow water, try cylinders
+            cylinders = (ctx.evaluate_cylinder(n) for n in _cylinder_sizes(policy, len(veh)))
+            options += [o for o in cylinders if o is not None]
+            chosen = _choose(scn.terrain, options, policy)
+    return CapturePlan(sighting, float(sighting_s), depart, tuple(options), chosen)
+
+
+def _choose(terrain: Terrain, options: list[CaptureOption], policy: CapturePolicy) -> CaptureOption | None:
+    """The option that closes in time with the largest margin (and, if asked, can be flown)."""
+    return next(
         (
             o
             for o in _by_margin(options)
-            if o.closes_in_time and (not policy.executable or _shrink_keeps_cage(scn.terrain, o))
+            if o.closes_in_time and (not policy.executable or _shrink_keeps_cage(terrain, o))
         ),
         None,
     )
-    return CapturePlan(sighting, float(sighting_s), depart, tuple(options), chosen)
+
+
+def _cylinder_sizes(policy: CapturePolicy, fleet: int) -> tuple[int, ...]:
+    """Vehicle counts of the cylinders to try: the policy's sizes, else the fleet, a half and a quarter."""
+    sizes = policy.sizes if policy.sizes is not None else (fleet, fleet // 2, fleet // 4)
+    return tuple(sorted({k for k in sizes if 3 <= k <= fleet}, reverse=True))
 
 
 def _by_margin(options) -> list[CaptureOption]:
@@ -363,7 +387,35 @@ class _Context:
             return replace(option, timing=self._timing(sph, assignment), routes=routes, assignment=assignment)
         return self._quick(option, targets)
 
-    def _timing(self, sph: CaptureSphere, assignment: Assignment) -> CaptureTiming:
+    def evaluate_cylinder(self, n: int) -> CaptureOption | None:
+        """Place, route, assign and time the capturing cylinder of ``n`` vehicles (None: none fits)."""
+        cfg, policy = self.scn.config, self.policy
+        range_m = cfg.sensor.planning_range_m if policy.planning_range else cfg.sensor.range_m
+        try:
+            cyl, placed = place_cylinder(self.scn.terrain, self.centre[:2], n, range_m)
+        except (InfeasibleError, InputError) as exc:
+            logger.info("capture cylinder of %d: %s", n, exc)
+            return None
+        centre = np.array([self.centre[0], self.centre[1], float(np.nanmean(cyl.depths_m))])
+        ttc = max(cyl.radius_m - cyl.capture_radius_m, 0.0) / cfg.fleet.speed_m_s
+        option = CaptureOption(
+            cyl, centre, placed, capture_radius_m=cyl.capture_radius_m, time_to_capture_s=ttc
+        )
+        targets = np.asarray(placed.stations_xyd_m, dtype=float)
+        if len(targets) > len(self.veh):
+            return None
+        if not policy.quick_routes:
+            routes = transit_routes(
+                self.scn.terrain, self.veh, targets, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True
+            )
+            try:
+                assignment = assign_vehicles(routes.eta_s)
+            except InfeasibleError as exc:
+                return replace(option, reason=str(exc))
+            return replace(option, timing=self._timing(cyl, assignment), routes=routes, assignment=assignment)
+        return self._quick(option, targets)
+
+    def _timing(self, sph: CaptureSphere | CaptureCylinder, assignment: Assignment) -> CaptureTiming:
         cfg = self.scn.config
         return check_capture_timing(
             sph,
@@ -443,7 +495,9 @@ def _clear_known(terrain: Terrain, a: np.ndarray, b: np.ndarray) -> bool:
 
 
 def _shrink_keeps_cage(terrain: Terrain, option: CaptureOption) -> bool:
-    """The kept stations still close the cage at smaller radii of the shrink."""
+    """The kept stations still close the cage at smaller radii of the shrink (a cylinder's is proven)."""
+    if isinstance(option.sphere, CaptureCylinder):
+        return True
     sph, placed = option.sphere, option.placed
     kept = set(placed.kept.tolist())
     centre = tuple(float(v) for v in option.centre_xyz_m)
@@ -486,32 +540,35 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
 
 
 def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
-    """The planner's capturing phase of its whole-fleet sphere."""
+    """The planner's capturing phase: the chosen cage, else the best timed one, else the first tried."""
     from geocage.planner import CagePhase
 
     cfg, s, t_s = scn.config, found.sighting, found.sighting_s
-    option = found.options[0]
+    option = found.best if found.best is not None else found.options[0]
     sphere = option.sphere
-    model = Sphere(centre_x_m=s.x_m, centre_y_m=s.y_m, centre_depth_m=s.depth_m, radius_m=sphere.radius_m)
-    equator = LineString(model.equator_xy_m())
-    base = {"radius_m": sphere.radius_m, "enclosed_radius_m": sphere.enclosed_radius_m, "sighting": s.index}
+    model, ring = cage_outline(option)
+    base = {
+        "shape": cage_shape(option), "radius_m": sphere.radius_m,
+        "enclosed_radius_m": sphere.enclosed_radius_m, "sighting": s.index,
+    }  # fmt: skip
     if option.timing is None:
         return CagePhase.empty(
-            "capturing", t_s, equator, reachable=False, margin_s=-math.inf, cage_length_m=equator.length,
+            "capturing", t_s, ring, reachable=False, margin_s=-math.inf, cage_length_m=ring.length,
             sphere=model, extra={**base, "reason": option.reason},
         )  # fmt: skip
     stations, timing, assignment = option.placed.stations_xyd_m, option.timing, option.assignment
     bottleneck_s = assignment.bottleneck_eta_s
     transits, etas = assigned_transits(option.routes, assignment.station_vehicle)
     arrival = entity_arrival_s(scn.terrain, (s.x_m, s.y_m), speed_m_s=cfg.entity.speed_m_s)
-    model = Sphere(s.x_m, s.y_m, s.depth_m, sphere.radius_m, time_to_capture_s=timing.time_to_capture_s)
+    if model is not None:
+        model = Sphere(s.x_m, s.y_m, s.depth_m, sphere.radius_m, time_to_capture_s=timing.time_to_capture_s)
     margin_s = timing.margin_m / cfg.entity.speed_m_s
     logger.info(
-        "capture at sighting %d: %d of %d stations in water, R %.0f m, closes %.0f s after it, margin %.0f m",
-        s.index, len(stations), sphere.auvs, sphere.radius_m, bottleneck_s, timing.margin_m,
+        "capture %s at sighting %d: %d of %d stations in water, R %.0f m, closes %.0f s after, margin %.0f m",
+        base["shape"], s.index, len(stations), sphere.auvs, sphere.radius_m, bottleneck_s, timing.margin_m,
     )  # fmt: skip
     return CagePhase(
-        "capturing", t_s, equator, 4.0 * math.pi * sphere.radius_m**2, equator.length, stations, stations,
+        "capturing", t_s, ring, cage_area_m2(option), ring.length, stations, stations,
         np.asarray(assignment.station_vehicle), etas, transits, t_s + bottleneck_s,
         t_s + bottleneck_s + margin_s, margin_s, bool(timing.closes_in_time),
         contaminated_polygon(scn.terrain, arrival, bottleneck_s), sphere=model,
@@ -521,3 +578,29 @@ def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
             "stations_dropped": len(option.placed.dropped), "points": sphere.points, "rule": sphere.rule,
         },
     )  # fmt: skip
+
+
+def cage_shape(option: CaptureOption) -> str:
+    """ "cylinder" or "sphere"."""
+    return "cylinder" if isinstance(option.sphere, CaptureCylinder) else "sphere"
+
+
+def cage_outline(option: CaptureOption) -> tuple[Sphere | None, LineString]:
+    """The sphere model (None for a cylinder) and the cage's trace: the sphere's equator or the N-gon."""
+    sph = option.sphere
+    c = option.centre_xyz_m
+    if isinstance(sph, CaptureCylinder):
+        xy = np.asarray(option.placed.stations_xyd_m)[:, :2]
+        return None, LineString(np.vstack([xy, xy[:1]]))
+    model = Sphere(
+        centre_x_m=float(c[0]), centre_y_m=float(c[1]), centre_depth_m=float(c[2]), radius_m=sph.radius_m
+    )
+    return model, LineString(model.equator_xy_m())
+
+
+def cage_area_m2(option: CaptureOption) -> float:
+    """Area of the cage's surface: the sphere's, or the N-gon's wall down to its sizing depth."""
+    sph = option.sphere
+    if isinstance(sph, CaptureCylinder):
+        return 2.0 * sph.auvs * sph.radius_m * math.sin(math.pi / sph.auvs) * sph.depth_m
+    return 4.0 * math.pi * sph.radius_m**2

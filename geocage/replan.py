@@ -26,8 +26,9 @@ import numpy as np
 from shapely.geometry import MultiLineString, Point
 
 from geocage import _simulate_kernels as sk
-from geocage.capture import RUN_CAPTURE, CapturePlan, plan_capture_from
+from geocage.capture import RUN_CAPTURE, CapturePlan, cage_outline, cage_shape, plan_capture_from
 from geocage.cut import Cage, solve_cage
+from geocage.cylinder import CaptureCylinder
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Sighting, Sphere, Transit
 from geocage.planner import CagePhase, Scenario, entity_first_region, search_containing_cage
@@ -60,7 +61,10 @@ def plan_capture_in_run(
     option = found.best
     if option is None:
         return None
-    hull = ConvexHull(np.asarray(option.sphere.unit_points)).equations
+    if isinstance(option.sphere, CaptureCylinder):
+        hull = option.sphere.hull_planes()
+    else:
+        hull = ConvexHull(np.asarray(option.sphere.unit_points)).equations
     return _capture_phase(scn, found), option.centre_xyz_m, hull, option.sphere
 
 
@@ -78,15 +82,18 @@ def _capture_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
         transits, etas = assigned_transits(option.routes, sv)
         close = found.depart_s + float(option.assignment.bottleneck_eta_s)
     centre = [float(v) for v in option.centre_xyz_m]
-    model_sphere = Sphere(centre[0], centre[1], centre[2], sph.radius_m, option.time_to_capture_s)
+    model_sphere, ring = cage_outline(option)
+    if model_sphere is not None:
+        model_sphere = Sphere(centre[0], centre[1], centre[2], sph.radius_m, option.time_to_capture_s)
     reach_m = cfg.entity.speed_m_s * (close - t_sight) if math.isfinite(close) else sph.radius_m
-    equator = MultiLineString([model_sphere.equator_xy_m()])
+    equator = MultiLineString([ring])
     return CagePhase(
-        "capturing", t_sight, equator, 0.0, 2.0 * math.pi * sph.radius_m, stations, stations.copy(), sv, etas,
+        "capturing", t_sight, equator, 0.0, ring.length, stations, stations.copy(), sv, etas,
         transits, close, math.inf,
         option.timing.margin_m / cfg.entity.speed_m_s, found.reachable,
         Point(centre[0], centre[1]).buffer(max(reach_m, 1e-3)), sphere=model_sphere,
         extra={
+            "shape": cage_shape(option),
             "margin_m": float(option.timing.margin_m),
             "auvs": int(sph.auvs),
             "stations_in_water": n,

@@ -308,10 +308,19 @@ class _Active:
     volume_m3: float = math.inf
     centre: np.ndarray | None = None
     hull: np.ndarray | None = None  # unit-hull planes (n, 4): n . u + b <= 0 inside, sphere frame
+    shrink_axes: np.ndarray = field(default_factory=lambda: np.ones(3))  # a cylinder keeps its depths
     radius0_m: float = 0.0
     capture_radius_m: float = 0.0
     ttc_s: float = 0.0
     claimed: bool = False
+
+    def shrunk(self, xyz: np.ndarray, radius_m: float) -> np.ndarray:
+        """Where stations at ``xyz`` (planned at ``radius0_m``) are when the cage has shrunk to ``radius_m``.
+
+        A sphere shrinks towards its centre, a cylinder towards its axis.
+        """
+        scale = 1.0 + (radius_m / self.radius0_m - 1.0) * self.shrink_axes
+        return self.centre + scale * (xyz - self.centre)
 
     def radius_at(self, t_s: float, fleet_speed_m_s: float) -> float:
         """Station radius of a capturing sphere at ``t_s`` (shrinks after closing)."""
@@ -621,7 +630,7 @@ class _Run:
             if tau < a.close_s:
                 continue
             radius = a.radius_at(tau, v_p)
-            sensors = a.centre + (radius / a.radius0_m) * (a.sensors_xyz - a.centre)
+            sensors = a.shrunk(a.sensors_xyz, radius)
             dist = np.linalg.norm(sensors - e[None, :], axis=1)
             j = int(np.argmin(dist))
             if dist[j] <= self.r_s * (1 + _RANGE_TOL):
@@ -713,15 +722,18 @@ class _Run:
         phase, centre, hull, sphere = cap
         a = self._adopt(i, phase, kind="capturing", depart_s=depart, planned_s=t_sight)
         a.centre, a.hull = centre, hull
+        if phase.extra.get("shape") == "cylinder":
+            a.shrink_axes = np.array([1.0, 1.0, 0.0])
         a.radius0_m = sphere.radius_m
         a.capture_radius_m = float(phase.extra["capture_radius_m"])
         a.ttc_s = float(phase.extra["time_to_capture_s"])
         times = self.s.times_s
         k = int(np.searchsorted(times, a.close_s))
         if k < times.size:
-            scale = np.array([a.radius_at(t, self.cfg.fleet.speed_m_s) for t in times[k:]]) / a.radius0_m
+            radii = np.array([a.radius_at(t, self.cfg.fleet.speed_m_s) for t in times[k:]])
+            scale = 1.0 + (radii[:, None] / a.radius0_m - 1.0) * a.shrink_axes[None, :]
             for j, v in enumerate(a.station_vehicle):
-                self.veh[k:, v] = a.centre + scale[:, None] * (a.sensors_xyz[j] - a.centre)
+                self.veh[k:, v] = a.centre + scale * (a.sensors_xyz[j] - a.centre)
         self._planned(a, t_sight, sighting, source, source=source)
 
     def _adopt_containing(

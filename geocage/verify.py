@@ -140,6 +140,13 @@ class _PlanGeometry:
     area: BaseGeometry
     cage_lines: BaseGeometry | None
     sighting_xyz: tuple[float, float, float] | None
+    capture_shape: str = "sphere"  # a capturing cage: "sphere" (its shell) or "cylinder" (its wall)
+
+    @property
+    def sphere(self) -> bool:
+        """A capturing sphere: the cage is its shell around the later sighting, not a wall."""
+        capturing = self.cage_type == "capturing" and self.sighting_xyz is not None
+        return capturing and self.capture_shape == "sphere"
 
 
 # ---------------------------------------------------------------- reading
@@ -278,7 +285,9 @@ def _parse_plan(doc: Any, summary: dict, terrain: Terrain, source: Path) -> _Pla
         msg = f"{source} has no contaminated_area feature; re-run geocage plan"
         raise InputError(msg)
     lines = _union(tf, by_kind.get("cage", []))
-    return _PlanGeometry(cage_type, sensors, area, lines, _last_sighting(tf, by_kind.get("sighting", [])))
+    shape = str((summary.get("capture") or {}).get("shape", "sphere"))
+    sighting = _last_sighting(tf, by_kind.get("sighting", []))
+    return _PlanGeometry(cage_type, sensors, area, lines, sighting, shape)
 
 
 def _union(tf: Transformer, features: list[dict]) -> BaseGeometry | None:
@@ -413,7 +422,7 @@ def _seeds(grid: vk.VoxelGrid, terrain: Terrain, plan: _PlanGeometry) -> tuple[n
     columns = _rasterize(area, grid.shape[1:], grid.transform)
     fine = columns[None] & ((grid.kind != vk.KIND_SOLID)[None])
     fine = np.broadcast_to(fine, grid.shape).copy()
-    if plan.cage_type == "capturing" and plan.sighting_xyz is not None:
+    if plan.sphere:
         import shapely
 
         cx, cy, cz = plan.sighting_xyz
@@ -448,7 +457,7 @@ def _flood(grid, terrain, water, sensed, seeds) -> vk.Flood:
 
 def _band(grid: vk.VoxelGrid, plan: _PlanGeometry) -> np.ndarray | None:
     """Voxels every path out of the cage must enter: the trace's columns, or the sphere's shell."""
-    if plan.cage_type == "capturing" and plan.sighting_xyz is not None:
+    if plan.sphere:
         c = np.asarray(plan.sighting_xyz)
         radius = float(np.median([np.linalg.norm(np.subtract(s.station_xyz, c)) for s in plan.sensors]))
         k, j, i = np.indices(grid.shape, sparse=True)

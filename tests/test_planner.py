@@ -33,7 +33,9 @@ def test_reachable_cage_closes_before_the_entity_reaches_its_wall(firth):
     cfg = load_config(ROOT / "pipelines" / "firth_of_lorn.toml")
     deploy_s = (cfg.fleet.deploy_time - cfg.entity.sightings[0].time).total_seconds()
     assert max(etas) == pytest.approx(firth.phases[0].close_s - deploy_s)
-    assert summary["auv_count"] == len(containing.stations) <= summary["auvs_available"]
+    # the summary counts the vehicles of the cage it decided for (a later capture, if reachable)
+    decided = plan.phases[-1] if summary["cage_type"] == "capturing" else containing
+    assert summary["auv_count"] == len(decided.stations) <= summary["auvs_available"]
     assert len({s.auv_id for s in containing.stations}) == len(containing.stations)
     # every evaluated design time is in the summary, and the chosen one is reachable
     chosen = [t for t in summary["search"] if t["design_s"] == summary["design_time_s"]]

@@ -696,7 +696,10 @@ def test_real_plan_without_one_station_leaks_there(name, tmp_path_factory):
     to_work = Transformer.from_crs(
         4326, json.loads((folder / "summary.json").read_text())["work_crs"], always_xy=True
     )
-    for gone in (stations[0], stations[len(stations) // 2]):
+    # the two stations over the deepest water: a capturing cylinder also keeps stations over
+    # shoals a metre deep, where the voxels (a layer is tens of metres) see no water to leak through
+    deepest = sorted(stations, key=lambda f: -f["properties"]["depth_m"])[:2]
+    for gone in deepest:
         out = tmp_path_factory.mktemp(f"{name}-minus")
         for item in folder.iterdir():
             if item.is_file():
@@ -742,8 +745,9 @@ def test_real_plan_holds_under_station_keeping_drift_and_not_beyond(name, tmp_pa
     cage closed; one station moved well beyond it, out of reach of its wall patch, opens it."""
     folder = real_plan(name, tmp_path_factory.getbasetemp())
     summary = json.loads((folder / "summary.json").read_text())
-    if summary["cage_type"] != "containing" or not summary.get("reachable"):
-        pytest.skip(f"{name}: no reachable containing cage to drift")
+    wall = summary["cage_type"] == "containing" or summary["capture"].get("shape") == "cylinder"
+    if not (wall and summary.get("reachable")):
+        pytest.skip(f"{name}: no reachable wall (containing cage or capturing cylinder) to drift")
     _, stations = _stations_of(folder)
     rng = np.random.default_rng(7)
     unit = rng.normal(size=(len(stations), 3))
@@ -753,7 +757,7 @@ def test_real_plan_holds_under_station_keeping_drift_and_not_beyond(name, tmp_pa
     _shift_stations(folder, out, {k: drift * unit[k] for k in range(len(stations))})
     result = verify_plan(out)
     assert result.closed, result.message
-    k = len(stations) // 2
+    k = int(np.argmax([f["properties"]["depth_m"] for f in stations]))  # over deep water (see above)
     away = 2.5 * stations[k]["properties"]["sensor_range_m"]
     out = tmp_path_factory.mktemp(f"{name}-moved")
     _shift_stations(folder, out, {k: np.array([away, 0.0, 0.0])})
