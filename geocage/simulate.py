@@ -6,8 +6,9 @@ onto land; it escapes when it reaches unknown water or the map frame) and
 the vehicles move along their planned routes at ``fleet.speed_m_s`` and hold
 at their stations. At every sighting the planner runs the paper's
 Algorithm 1 from the vehicles' *current* positions: a reachable capturing
-sphere centred on the sighting, else a reachable containing cage smaller
-than the current one, else the current cage stays.
+sphere centred on the sighting (in shallow water, where no sphere closes, a
+capturing cylinder: :mod:`geocage.cylinder`), else a reachable containing
+cage smaller than the current one, else the current cage stays.
 
 Entity models (``simulate.entity_model``)
 ------------------------------------------
@@ -50,11 +51,13 @@ event and makes the run "escaped"):
   sighting (``entity_arrival_s`` is a lower bound);
 * when a reachable cage closes the entity is inside it (the smoothed inside
   region of the min cut for a containing cage, the hull of the stations for
-  a capturing sphere);
+  a capturing sphere, the stations' N-gon prism for a cylinder);
 * after it closed the entity leaves it only through a sensor ball (for a
   containing cage: the crossing point of the cage line, at the entity's
   depth clamped to the seabed, is within range of a holding vehicle's
-  station; for a sphere: the entity is in the shrinking hull or sensed);
+  station; for a sphere or a cylinder: the entity is in the shrinking hull
+  or sensed; a sphere shrinks towards its centre, a cylinder towards its
+  axis with every vehicle holding its depth);
 * a claimed capture (the sphere shrunk to the capture radius) has the
   entity within sensor range of a vehicle.
 
