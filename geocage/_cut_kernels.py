@@ -51,6 +51,7 @@ from scipy import ndimage
 BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
 _CHUNK = 4_000_000
 _MAX_SLOTS = 64  # arc slots per vertex of the OR-tools arc table (16-neighbourhood: 17)
+_ORTOOLS_BLOCK = 1 << 14  # vertices per add_arcs_with_capacity call (arrays of ~1 MB, reused)
 LINE_SMOOTHING_CELLS = 1.0  # Gaussian sigma of the cage-line field
 LINE_CLAMP = 0.05  # inside cells >= 0.5 + clamp, outside <= 0.5 - clamp
 # Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
@@ -89,15 +90,23 @@ class Reducer:
         self.problem = Reduced(self.m, cells, np.zeros(self.m), np.zeros(self.m), chunks=[])
 
     def add(self, tail: np.ndarray, head: np.ndarray, capacity_m2: np.ndarray) -> None:
-        """Add undirected edges (flat cell indices, capacities > 0)."""
+        """Add undirected edges (flat cell indices, capacities > 0).
+
+        Only the few edges that touch a terminal are worked on apart (by their indices, not
+        with full-size masks): fresh memory is what the first call in a process pays for.
+        """
         m, p = self.m, self.problem
         a, b = self.code[tail], self.code[head]
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        inner = hi < m
+        inner = np.less(a, m)
+        inner &= b < m
         p.chunks.append((a[inner], b[inner], capacity_m2[inner]))
+        outer = np.flatnonzero(~inner)
+        del inner
         p.edge_count += int(capacity_m2.size)
         if capacity_m2.size:
             p.min_capacity_m2 = min(p.min_capacity_m2, float(capacity_m2.min()))
+        a, b, capacity_m2 = a[outer], b[outer], capacity_m2[outer]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
         for terminal, acc in ((m, p.source_m2), (m + 1, p.sink_m2)):
             sel = (lo < m) & (hi == terminal)
             acc += np.bincount(lo[sel], weights=capacity_m2[sel], minlength=m)
@@ -215,26 +224,23 @@ def _add_ortools_arcs(solver, problem: Reduced, scale: float, limit: float) -> n
     OR-tools builds its graph about twice as fast from arcs sorted by tail, and its
     push-relabel runs 20–40 % faster when the vertices are numbered in reverse breadth-first
     order from T (bench/bench_cut.py), so the vertices are renumbered so. The arcs are laid
-    out in (slots, m) tables (:func:`_arc_table`), permuted by columns and read out vertex
-    by vertex. Returns ``rank``, the solver's number of each vertex (S and T keep m and m + 1).
+    out in (slots, m) tables (:func:`_arc_table`) and read out in the new numbering, a
+    block of vertices at a time (:func:`_ranked_blocks`). Returns ``rank``, the
+    solver's number of each vertex (S and T keep m and m + 1).
     """
     m = problem.m
     runs = _slot_runs(problem.chunks)
     if runs is None:  # not a grid graph: sorted, not renumbered
         solver.add_arcs_with_capacity(*_tail_sorted_arcs(problem, scale, limit))
         return np.arange(m + 2, dtype=np.int32)
-    slots = 1 + sum(len(r) for r in runs)
-    head, cap = _arc_table(problem, runs, slots, scale, limit)
-    order = _sink_bfs_order(head, np.flatnonzero(problem.sink_m2 > 0))
+    head, cap = _arc_table(problem, runs, scale, limit)
+    order = _sink_bfs_order(head[1:], np.flatnonzero(problem.sink_m2 > 0))
     rank = np.empty(m + 2, dtype=np.int32)
     rank[order] = np.arange(m, dtype=np.int32)
     rank[m:] = (m, m + 1)
-    cap = np.take(cap, order, axis=1).T  # (m, slots) views in the solver's numbering
-    head = np.take(head, order, axis=1).T
-    valid = cap > 0  # empty slots (and edges that round to 0) carry nothing
-    tails = np.repeat(np.arange(m, dtype=np.int32), np.count_nonzero(valid, axis=1))
-    solver.add_arcs_with_capacity(tails, np.take(rank, head[valid]), cap[valid])
-    del tails, head, cap, valid
+    for tails, heads, caps in _ranked_blocks(head, cap, order, rank):
+        solver.add_arcs_with_capacity(tails, heads, caps)
+    del head, cap
     s_nodes = np.flatnonzero(problem.source_m2 > 0)
     s_nodes = s_nodes[np.argsort(rank[s_nodes])]
     solver.add_arcs_with_capacity(
@@ -264,34 +270,59 @@ def _slot_runs(chunks: list) -> list[list[slice]] | None:
 
 
 def _arc_table(
-    problem: Reduced, runs: list[list[slice]], slots: int, scale: float, limit: float
+    problem: Reduced, runs: list[list[slice]], scale: float, limit: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The inner vertices' arcs as (slots, m) tables of heads and integer capacities.
 
     Row 0 holds the arcs to T; an empty entry is an arc of capacity 0 to T. Slot-major, so
-    that each run fills its row in increasing order. Consumes the chunks.
+    that each run fills its row in increasing order (a vertex-major table, written with a
+    stride, takes 2–3× longer). The capacities are rounded run by run through one small
+    buffer, without chunk-sized temporaries. Consumes the chunks.
     """
     m = problem.m
+    slots = 1 + sum(len(r) for r in runs)
     head = np.full((slots, m), m + 1, dtype=np.int32)
     cap = np.zeros((slots, m), dtype=np.int64)
     cap[0] = _quantize(problem.sink_m2, scale, limit, np.int64)
+    buf = np.empty(max((r.stop - r.start for found in runs for r in found), default=0))
     slot = 1
     for fwd, rev in zip(runs[::2], runs[1::2], strict=True):
         tail, other, capacity = problem.chunks.pop(0)
-        q = _quantize(capacity, scale, limit, np.int64)
         for x, y, found in ((tail, other, fwd), (other, tail, rev)):
             for run in found:
+                q = buf[: run.stop - run.start]
+                np.multiply(capacity[run], scale, out=q)
+                np.rint(q, out=q)
+                np.minimum(q, limit, out=q)
                 head[slot, x[run]] = y[run]
-                cap[slot, x[run]] = q[run]
+                cap[slot, x[run]] = q  # integral floats below 2**53: exact
                 slot += 1
-        del tail, other, capacity, q
+        del tail, other, capacity
     return head, cap
+
+
+def _ranked_blocks(head: np.ndarray, cap: np.ndarray, order: np.ndarray, rank: np.ndarray):
+    """Yield (tails, heads, capacities) of the table's arcs in the solver's numbering, by tail.
+
+    A block of vertices at a time, in ``order``, leaving out empty slots: the arrays
+    OR-tools copies stay small and are reused, instead of permuted copies of the whole
+    tables (int32, int32, int64 and contiguous: OR-tools takes them without a copy).
+    """
+    m = head.shape[1]
+    for start in range(0, m, _ORTOOLS_BLOCK):
+        stop = min(start + _ORTOOLS_BLOCK, m)
+        columns = order[start:stop]
+        block_cap = np.take(cap, columns, axis=1).T  # (block, slots)
+        valid = block_cap > 0  # empty slots (and edges that round to 0) carry nothing
+        tails = np.repeat(np.arange(start, stop, dtype=np.int32), np.count_nonzero(valid, axis=1))
+        yield tails, np.take(rank, np.take(head, columns, axis=1).T[valid]), block_cap[valid]
 
 
 def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
     """Inner vertices in reverse breadth-first order from T, then those T does not reach.
 
-    ``head`` is the head table of :func:`_arc_table`; one vectorised step per layer.
+    ``head`` is the head table of :func:`_arc_table` without its row of arcs to T; one
+    vectorised step per layer.
     """
     m = head.shape[1]
     seen = np.zeros(m + 2, dtype=bool)
