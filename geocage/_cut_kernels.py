@@ -321,8 +321,11 @@ def _ranked_blocks(head: np.ndarray, cap: np.ndarray, order: np.ndarray, rank: n
 def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
     """Inner vertices in reverse breadth-first order from T, then those T does not reach.
 
-    ``head`` is the head table of :func:`_arc_table` without its row of arcs to T; one
-    vectorised step per layer.
+    Each layer (vertices at one distance from T) is sorted, so neighbours in the grid stay
+    neighbours in memory within a layer too: OR-tools' push-relabel then takes about 10 %
+    less time than with the layers in discovery order (bench/bench_cut.py, 500 x 500,
+    1000 x 1000 and Kattegat, 16-neighbourhood). ``head`` is the head table of
+    :func:`_arc_table` without its row of arcs to T; one vectorised step per layer.
     """
     m = head.shape[1]
     seen = np.zeros(m + 2, dtype=bool)
@@ -335,7 +338,7 @@ def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
         found = found[~seen[found]]
         where = np.arange(found.size)
         claim[found] = where  # keep one copy of each vertex: the last writer
-        found = found[claim[found] == where]
+        found = np.sort(found[claim[found] == where])
         seen[found] = True
         layers.append(found)
         frontier = found
