@@ -52,6 +52,7 @@ BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
 _CHUNK = 4_000_000
 _MAX_SLOTS = 64  # arc slots per vertex of the OR-tools arc table (16-neighbourhood: 17)
 _ORTOOLS_BLOCK = 1 << 14  # vertices per add_arcs_with_capacity call (arrays of ~1 MB, reused)
+_GATHER_BLOCK = 1 << 16  # indices converted to intp at a time (take_blocks, mark_blocks)
 LINE_SMOOTHING_CELLS = 1.0  # Gaussian sigma of the cage-line field
 LINE_CLAMP = 0.05  # inside cells >= 0.5 + clamp, outside <= 0.5 - clamp
 # Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
@@ -96,7 +97,7 @@ class Reducer:
         with full-size masks): fresh memory is what the first call in a process pays for.
         """
         m, p = self.m, self.problem
-        a, b = self.code[tail], self.code[head]
+        a, b = take_blocks(self.code, tail), take_blocks(self.code, head)
         inner = np.less(a, m)
         inner &= b < m
         p.chunks.append((a[inner], b[inner], capacity_m2[inner]))
@@ -111,6 +112,37 @@ class Reducer:
             sel = (lo < m) & (hi == terminal)
             acc += np.bincount(lo[sel], weights=capacity_m2[sel], minlength=m)
         p.direct_m2 += float(capacity_m2[(lo == m) & (hi == m + 1)].sum())
+
+
+def take_blocks(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``values[index]`` for a long int32 ``index``, converted to intp a block at a time.
+
+    numpy gathers with int32 indices half as fast as with intp ones, and ``np.take``
+    converts the whole index first (a temporary twice its size).
+    """
+    out = np.empty(index.shape, dtype=values.dtype)
+    for start in range(0, index.size, _GATHER_BLOCK):
+        stop = start + _GATHER_BLOCK
+        np.take(values, index[start:stop], out=out[start:stop])
+    return out
+
+
+def mark_blocks(mask: np.ndarray, index: np.ndarray) -> None:
+    """``mask[index] = True`` for a long int32 ``index``, converted to intp a block at a time.
+
+    numpy scatters with int32 indices half as fast as with intp ones.
+    """
+    for start in range(0, index.size, _GATHER_BLOCK):
+        mask[index[start : start + _GATHER_BLOCK].astype(np.intp)] = True
+
+
+def crossing_edges(inside: np.ndarray, tail: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """Indices of the edges with one end inside, a block at a time (no edge-sized masks)."""
+    found = []
+    for start in range(0, tail.size, _GATHER_BLOCK):
+        stop = start + _GATHER_BLOCK
+        found.append(np.flatnonzero(inside.take(tail[start:stop]) != inside.take(head[start:stop])) + start)
+    return np.concatenate(found) if found else np.zeros(0, dtype=np.intp)
 
 
 def reduce_problem(

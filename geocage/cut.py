@@ -107,8 +107,10 @@ from geocage._cut_kernels import (
     Reduced,
     Reducer,
     available_backend,
+    crossing_edges,
     inner_edge_count,
     line_field,
+    mark_blocks,
     reduce_problem,
     solve_reduced,
 )
@@ -242,7 +244,7 @@ def min_cut(
     keep = keep & ~graph.sink.ravel()
     problem = reduce_problem(graph.tail, graph.head, graph.capacity_m2, src, keep)
     inside, flow_m2, scale, name = _solve(problem, src, backend)
-    cut_edges = np.flatnonzero(inside[graph.tail] != inside[graph.head])
+    cut_edges = crossing_edges(inside, graph.tail, graph.head)
     value = float(graph.capacity_m2[cut_edges].sum())
     return GraphCut(
         inside=inside.reshape(graph.shape),
@@ -257,8 +259,8 @@ def min_cut(
 def _touched(graph: GridGraph) -> np.ndarray:
     """Flat mask of the cells that have an edge: the others (land) are left out of the problem."""
     touched = np.zeros(graph.node_count, dtype=bool)
-    touched[graph.tail] = True
-    touched[graph.head] = True
+    mark_blocks(touched, graph.tail)
+    mark_blocks(touched, graph.head)
     return touched
 
 
@@ -301,9 +303,9 @@ def _cut_terrain(
     inside, _, scale, name = _solve(problem, src, backend)
     value, count = 0.0, 0
     for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
-        crossing = inside[tail] != inside[head]
+        crossing = crossing_edges(inside, tail, head)
         value += float(capacity[crossing].sum())
-        count += int(crossing.sum())
+        count += crossing.size
     bound = _rounding_bound(value, count, problem, scale)
     return inside.reshape(terrain.shape), value, bound, name
 
