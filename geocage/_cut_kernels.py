@@ -363,10 +363,10 @@ def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
     seen = np.zeros(m + 2, dtype=bool)
     seen[m:] = True  # S and T
     seen[t_nodes] = True
-    claim = np.zeros(m, dtype=np.int64)
+    claim = np.zeros(m, dtype=np.intp)
     layers, frontier = [t_nodes], t_nodes
     while frontier.size:
-        found = head[:, frontier].ravel()
+        found = head[:, frontier].ravel().astype(np.intp)  # indexes four times: intp is faster
         found = found[~seen[found]]
         where = np.arange(found.size)
         claim[found] = where  # keep one copy of each vertex: the last writer
