@@ -20,9 +20,31 @@ Back ends (all exact; measured in bench/bench_cut.py):
     in half the time (0.12 s instead of 0.25 s), and with the vertices
     numbered in reverse breadth-first order from T, so that the vertices of
     one height are neighbours in memory, its push-relabel takes 0.3 s
-    instead of 0.55 s (row-major numbering; a random one takes 2 s). For a
-    grid graph the arcs are laid out in a (slot, vertex) table, one slot per
-    edge family and direction, which gives both orders without a sort.
+    instead of 0.55 s (row-major numbering; a random one takes 2 s); with
+    the cells of each breadth-first layer sorted it takes 10–35 % less
+    again at 1000 x 1000 and on Kattegat. For a grid graph the arcs are
+    laid out in a (slot, vertex) table, one slot per edge family and
+    direction, which gives both orders without a sort; it is read out a
+    block of vertices at a time.
+
+    Of one ``min_cut`` at 500 x 500 (about 0.6 s of CPU when warm) OR-tools
+    takes about 0.46 s (0.055 s to copy the arcs in, 0.12 s to build its
+    graph, the rest push-relabel) and the preparation here about 0.15 s.
+    The first call in a process used to cost up to 0.35 s more, in the
+    kernel: fresh memory is dear on these machines (the first touch of the
+    200 MB arc table at 1000 x 1000 takes 0.4 s of system time), so the
+    preparation makes no edge-sized temporaries beyond the table (blocks
+    of vertices, runs and 65536 indices at a time) and the first call now
+    costs about what the later ones do. Tried and not kept (no gain, or
+    slower): a vertex-major table (strided writes, 2–3× slower to fill);
+    writing each arc straight into its final place (scattered writes, 0.14
+    s instead of 0.10 s); building the table in the solver's numbering
+    after the search; one table of (head, capacity) records; handing the
+    arcs over in one call instead of blocks (same time); ordering each
+    vertex's arcs by head; each layer sorted the other way, in Z order, or
+    by angle around the sources (16 % faster at 500 x 500 only); a
+    Euclidean distance order instead of the search (slower at 1000 x 1000
+    and on Kattegat).
 ``pymaxflow``
     PyMaxflow's Boykov–Kolmogorov, float capacities.
 ``scipy``
@@ -354,10 +376,10 @@ def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
     """Inner vertices in reverse breadth-first order from T, then those T does not reach.
 
     Each layer (vertices at one distance from T) is sorted, so neighbours in the grid stay
-    neighbours in memory within a layer too: OR-tools' push-relabel then takes about 10 %
-    less time than with the layers in discovery order (bench/bench_cut.py, 500 x 500,
-    1000 x 1000 and Kattegat, 16-neighbourhood). ``head`` is the head table of
-    :func:`_arc_table` without its row of arcs to T; one vectorised step per layer.
+    neighbours in memory within a layer too: OR-tools' push-relabel then takes 10–35 % less
+    time than with the layers in discovery order at 1000 x 1000 and on Kattegat, about 4 %
+    less at 500 x 500 (16-neighbourhood). ``head`` is the head table of :func:`_arc_table`
+    without its row of arcs to T; one vectorised step per layer.
     """
     m = head.shape[1]
     seen = np.zeros(m + 2, dtype=bool)

@@ -11,16 +11,18 @@ Max-flow back end
 -----------------
 Measured on the same graphs (bench/bench_cut.py, CPU seconds, 2 shared
 cores; synthetic seabed with islands, contaminated disc in the middle, frame
-as sink):
+as sink). The OR-tools column is the whole :func:`min_cut` with it (the
+first call in a process; 2000 x 2000 with the 16-neighbourhood: the whole
+streamed ``solve_cage`` with ``backend="ortools"``):
 
 ============  =====  =========  ========  =========  =========
 grid          nbhd   edges      OR-tools  PyMaxflow  scipy
 ============  =====  =========  ========  =========  =========
-500 x 500     16     1.9 M      0.6 s     2.9 s      -
-1000 x 1000   16     7.7 M      4.2 s     19 s       ~80 s
-1000 x 1000   4      1.9 M      1.2 s     1.8 s      ~200 s
-2000 x 2000   4      7.8 M      6.8 s     6.3 s      -
-2000 x 2000   16     31 M       (27 s)    107 s      -
+500 x 500     16     1.9 M      0.65 s    2.9 s      -
+1000 x 1000   16     7.7 M      3.7 s     19 s       ~80 s
+1000 x 1000   4      1.9 M      1.1 s     1.8 s      ~200 s
+2000 x 2000   4      7.8 M      7.2 s     6.6 s      -
+2000 x 2000   16     31 M       23 s      102 s      -
 Kattegat      16     2.2 M      0.9 s     2.8–5.7 s  8–14 s
 ============  =====  =========  ========  =========  =========
 
@@ -30,14 +32,13 @@ OR-tools' push-relabel ``SimpleMaxFlow`` is the fastest exact solver here:
 long augmenting paths), about as fast with the 4-neighbourhood, and 10–80×
 faster than ``scipy.sparse.csgraph.maximum_flow`` (Dinic), once it gets its
 arcs sorted by tail and its vertices numbered in breadth-first order from
-the sinks (:mod:`geocage._cut_kernels`; 1.5× faster than in row-major order,
-the 2000 x 2000 16-neighbourhood figure in brackets predates that). But it
-needs about 130 bytes per edge (two arcs per undirected edge, each with a
-reverse arc, plus its input copy): 4.0 GB at 2000 x 2000 with the
-16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"`` takes
-OR-tools while its estimate stays under 3 GB, else PyMaxflow (a 2000 x 2000
-default cage: 3.1 GB peak, 107 s), else scipy. A hand-written kernel was not
-needed.
+the sinks (:mod:`geocage._cut_kernels`; 1.5–2× faster than in row-major
+order). But it needs about 130 bytes per edge (two arcs per undirected edge,
+each with a reverse arc, plus its input copy): 4.1 GB peak at 2000 x 2000
+with the 16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"``
+takes OR-tools while its estimate stays under 3 GB, else PyMaxflow (a
+2000 x 2000 default cage: 3.1 GB peak, 102 s), else scipy. A hand-written
+kernel was not needed.
 
 OR-tools and scipy need integer capacities: they are scaled so the source
 capacity is 2**50 (2**28 for scipy's int32) and rounded; the returned cut then
