@@ -34,8 +34,10 @@ Back ends (all exact; measured in bench/bench_cut.py):
     kernel: fresh memory is dear on these machines (the first touch of the
     200 MB arc table at 1000 x 1000 takes 0.4 s of system time), so the
     preparation makes no edge-sized temporaries beyond the table (blocks
-    of vertices, runs and 65536 indices at a time) and the first call now
-    costs about what the later ones do. Tried and not kept (no gain, or
+    of vertices, runs and 65536 indices at a time); the first call now
+    costs about 0.05 s more than the later ones (median of 12 processes;
+    OR-tools' own arrays, 20 000 more page faults), with spikes of up to
+    0.3 s when the machine is busy. Tried and not kept (no gain, or
     slower): a vertex-major table (strided writes, 2–3× slower to fill);
     writing each arc straight into its final place (scattered writes, 0.14
     s instead of 0.10 s); building the table in the solver's numbering
