@@ -20,9 +20,33 @@ Back ends (all exact; measured in bench/bench_cut.py):
     in half the time (0.12 s instead of 0.25 s), and with the vertices
     numbered in reverse breadth-first order from T, so that the vertices of
     one height are neighbours in memory, its push-relabel takes 0.3 s
-    instead of 0.55 s (row-major numbering; a random one takes 2 s). For a
-    grid graph the arcs are laid out in a (slot, vertex) table, one slot per
-    edge family and direction, which gives both orders without a sort.
+    instead of 0.55 s (row-major numbering; a random one takes 2 s); with
+    the cells of each breadth-first layer sorted it takes 10–35 % less
+    again at 1000 x 1000 and on Kattegat. For a grid graph the arcs are
+    laid out in a (slot, vertex) table, one slot per edge family and
+    direction, which gives both orders without a sort; it is read out a
+    block of vertices at a time.
+
+    Of one ``min_cut`` at 500 x 500 (about 0.6 s of CPU when warm) OR-tools
+    takes about 0.46 s (0.055 s to copy the arcs in, 0.12 s to build its
+    graph, the rest push-relabel) and the preparation here about 0.15 s.
+    The first call in a process used to cost up to 0.35 s more, in the
+    kernel: fresh memory is dear on these machines (the first touch of the
+    200 MB arc table at 1000 x 1000 takes 0.4 s of system time), so the
+    preparation makes no edge-sized temporaries beyond the table (blocks
+    of vertices, runs and 65536 indices at a time); the first call now
+    costs about 0.05 s more than the later ones (median of 12 processes;
+    OR-tools' own arrays, 20 000 more page faults), with spikes of up to
+    0.3 s when the machine is busy. Tried and not kept (no gain, or
+    slower): a vertex-major table (strided writes, 2–3× slower to fill);
+    writing each arc straight into its final place (scattered writes, 0.14
+    s instead of 0.10 s); building the table in the solver's numbering
+    after the search; one table of (head, capacity) records; handing the
+    arcs over in one call instead of blocks (same time); ordering each
+    vertex's arcs by head; each layer sorted the other way, in Z order, or
+    by angle around the sources (16 % faster at 500 x 500 only); a
+    Euclidean distance order instead of the search (slower at 1000 x 1000
+    and on Kattegat).
 ``pymaxflow``
     PyMaxflow's Boykov–Kolmogorov, float capacities.
 ``scipy``
@@ -51,6 +75,8 @@ from scipy import ndimage
 BACKENDS = ("auto", "ortools", "pymaxflow", "scipy")
 _CHUNK = 4_000_000
 _MAX_SLOTS = 64  # arc slots per vertex of the OR-tools arc table (16-neighbourhood: 17)
+_ORTOOLS_BLOCK = 1 << 14  # vertices per add_arcs_with_capacity call (arrays of ~1 MB, reused)
+_GATHER_BLOCK = 1 << 16  # indices converted to intp at a time (take_blocks, mark_blocks)
 LINE_SMOOTHING_CELLS = 1.0  # Gaussian sigma of the cage-line field
 LINE_CLAMP = 0.05  # inside cells >= 0.5 + clamp, outside <= 0.5 - clamp
 # Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
@@ -89,19 +115,58 @@ class Reducer:
         self.problem = Reduced(self.m, cells, np.zeros(self.m), np.zeros(self.m), chunks=[])
 
     def add(self, tail: np.ndarray, head: np.ndarray, capacity_m2: np.ndarray) -> None:
-        """Add undirected edges (flat cell indices, capacities > 0)."""
+        """Add undirected edges (flat cell indices, capacities > 0).
+
+        Only the few edges that touch a terminal are worked on apart (by their indices, not
+        with full-size masks): fresh memory is what the first call in a process pays for.
+        """
         m, p = self.m, self.problem
-        a, b = self.code[tail], self.code[head]
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        inner = hi < m
+        a, b = take_blocks(self.code, tail), take_blocks(self.code, head)
+        inner = np.less(a, m)
+        inner &= b < m
         p.chunks.append((a[inner], b[inner], capacity_m2[inner]))
+        outer = np.flatnonzero(~inner)
+        del inner
         p.edge_count += int(capacity_m2.size)
         if capacity_m2.size:
             p.min_capacity_m2 = min(p.min_capacity_m2, float(capacity_m2.min()))
+        a, b, capacity_m2 = a[outer], b[outer], capacity_m2[outer]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
         for terminal, acc in ((m, p.source_m2), (m + 1, p.sink_m2)):
             sel = (lo < m) & (hi == terminal)
             acc += np.bincount(lo[sel], weights=capacity_m2[sel], minlength=m)
         p.direct_m2 += float(capacity_m2[(lo == m) & (hi == m + 1)].sum())
+
+
+def take_blocks(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``values[index]`` for a long int32 ``index``, converted to intp a block at a time.
+
+    numpy gathers with int32 indices half as fast as with intp ones, and ``np.take``
+    converts the whole index first (a temporary twice its size).
+    """
+    out = np.empty(index.shape, dtype=values.dtype)
+    for start in range(0, index.size, _GATHER_BLOCK):
+        stop = start + _GATHER_BLOCK
+        np.take(values, index[start:stop], out=out[start:stop])
+    return out
+
+
+def mark_blocks(mask: np.ndarray, index: np.ndarray) -> None:
+    """``mask[index] = True`` for a long int32 ``index``, converted to intp a block at a time.
+
+    numpy scatters with int32 indices half as fast as with intp ones.
+    """
+    for start in range(0, index.size, _GATHER_BLOCK):
+        mask[index[start : start + _GATHER_BLOCK].astype(np.intp)] = True
+
+
+def crossing_edges(inside: np.ndarray, tail: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """Indices of the edges with one end inside, a block at a time (no edge-sized masks)."""
+    found = []
+    for start in range(0, tail.size, _GATHER_BLOCK):
+        stop = start + _GATHER_BLOCK
+        found.append(np.flatnonzero(inside.take(tail[start:stop]) != inside.take(head[start:stop])) + start)
+    return np.concatenate(found) if found else np.zeros(0, dtype=np.intp)
 
 
 def reduce_problem(
@@ -215,26 +280,23 @@ def _add_ortools_arcs(solver, problem: Reduced, scale: float, limit: float) -> n
     OR-tools builds its graph about twice as fast from arcs sorted by tail, and its
     push-relabel runs 20–40 % faster when the vertices are numbered in reverse breadth-first
     order from T (bench/bench_cut.py), so the vertices are renumbered so. The arcs are laid
-    out in (slots, m) tables (:func:`_arc_table`), permuted by columns and read out vertex
-    by vertex. Returns ``rank``, the solver's number of each vertex (S and T keep m and m + 1).
+    out in (slots, m) tables (:func:`_arc_table`) and read out in the new numbering, a
+    block of vertices at a time (:func:`_ranked_blocks`). Returns ``rank``, the
+    solver's number of each vertex (S and T keep m and m + 1).
     """
     m = problem.m
     runs = _slot_runs(problem.chunks)
     if runs is None:  # not a grid graph: sorted, not renumbered
         solver.add_arcs_with_capacity(*_tail_sorted_arcs(problem, scale, limit))
         return np.arange(m + 2, dtype=np.int32)
-    slots = 1 + sum(len(r) for r in runs)
-    head, cap = _arc_table(problem, runs, slots, scale, limit)
-    order = _sink_bfs_order(head, np.flatnonzero(problem.sink_m2 > 0))
+    head, cap = _arc_table(problem, runs, scale, limit)
+    order = _sink_bfs_order(head[1:], np.flatnonzero(problem.sink_m2 > 0))
     rank = np.empty(m + 2, dtype=np.int32)
     rank[order] = np.arange(m, dtype=np.int32)
     rank[m:] = (m, m + 1)
-    cap = np.take(cap, order, axis=1).T  # (m, slots) views in the solver's numbering
-    head = np.take(head, order, axis=1).T
-    valid = cap > 0  # empty slots (and edges that round to 0) carry nothing
-    tails = np.repeat(np.arange(m, dtype=np.int32), np.count_nonzero(valid, axis=1))
-    solver.add_arcs_with_capacity(tails, np.take(rank, head[valid]), cap[valid])
-    del tails, head, cap, valid
+    for tails, heads, caps in _ranked_blocks(head, cap, order, rank):
+        solver.add_arcs_with_capacity(tails, heads, caps)
+    del head, cap
     s_nodes = np.flatnonzero(problem.source_m2 > 0)
     s_nodes = s_nodes[np.argsort(rank[s_nodes])]
     solver.add_arcs_with_capacity(
@@ -264,47 +326,75 @@ def _slot_runs(chunks: list) -> list[list[slice]] | None:
 
 
 def _arc_table(
-    problem: Reduced, runs: list[list[slice]], slots: int, scale: float, limit: float
+    problem: Reduced, runs: list[list[slice]], scale: float, limit: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The inner vertices' arcs as (slots, m) tables of heads and integer capacities.
 
     Row 0 holds the arcs to T; an empty entry is an arc of capacity 0 to T. Slot-major, so
-    that each run fills its row in increasing order. Consumes the chunks.
+    that each run fills its row in increasing order (a vertex-major table, written with a
+    stride, takes 2–3× longer). The capacities are rounded run by run through one small
+    buffer, without chunk-sized temporaries. Consumes the chunks.
     """
     m = problem.m
+    slots = 1 + sum(len(r) for r in runs)
     head = np.full((slots, m), m + 1, dtype=np.int32)
     cap = np.zeros((slots, m), dtype=np.int64)
     cap[0] = _quantize(problem.sink_m2, scale, limit, np.int64)
+    buf = np.empty(max((r.stop - r.start for found in runs for r in found), default=0))
     slot = 1
     for fwd, rev in zip(runs[::2], runs[1::2], strict=True):
         tail, other, capacity = problem.chunks.pop(0)
-        q = _quantize(capacity, scale, limit, np.int64)
         for x, y, found in ((tail, other, fwd), (other, tail, rev)):
             for run in found:
+                q = buf[: run.stop - run.start]
+                np.multiply(capacity[run], scale, out=q)
+                np.rint(q, out=q)
+                np.minimum(q, limit, out=q)
                 head[slot, x[run]] = y[run]
-                cap[slot, x[run]] = q[run]
+                cap[slot, x[run]] = q  # integral floats below 2**53: exact
                 slot += 1
-        del tail, other, capacity, q
+        del tail, other, capacity
     return head, cap
+
+
+def _ranked_blocks(head: np.ndarray, cap: np.ndarray, order: np.ndarray, rank: np.ndarray):
+    """Yield (tails, heads, capacities) of the table's arcs in the solver's numbering, by tail.
+
+    A block of vertices at a time, in ``order``, leaving out empty slots: the arrays
+    OR-tools copies stay small and are reused, instead of permuted copies of the whole
+    tables (int32, int32, int64 and contiguous: OR-tools takes them without a copy).
+    """
+    m = head.shape[1]
+    for start in range(0, m, _ORTOOLS_BLOCK):
+        stop = min(start + _ORTOOLS_BLOCK, m)
+        columns = order[start:stop]
+        block_cap = np.take(cap, columns, axis=1).T  # (block, slots)
+        valid = block_cap > 0  # empty slots (and edges that round to 0) carry nothing
+        tails = np.repeat(np.arange(start, stop, dtype=np.int32), np.count_nonzero(valid, axis=1))
+        yield tails, np.take(rank, np.take(head, columns, axis=1).T[valid]), block_cap[valid]
 
 
 def _sink_bfs_order(head: np.ndarray, t_nodes: np.ndarray) -> np.ndarray:
     """Inner vertices in reverse breadth-first order from T, then those T does not reach.
 
-    ``head`` is the head table of :func:`_arc_table`; one vectorised step per layer.
+    Each layer (vertices at one distance from T) is sorted, so neighbours in the grid stay
+    neighbours in memory within a layer too: OR-tools' push-relabel then takes 10–35 % less
+    time than with the layers in discovery order at 1000 x 1000 and on Kattegat, about 4 %
+    less at 500 x 500 (16-neighbourhood). ``head`` is the head table of :func:`_arc_table`
+    without its row of arcs to T; one vectorised step per layer.
     """
     m = head.shape[1]
     seen = np.zeros(m + 2, dtype=bool)
     seen[m:] = True  # S and T
     seen[t_nodes] = True
-    claim = np.zeros(m, dtype=np.int64)
+    claim = np.zeros(m, dtype=np.intp)
     layers, frontier = [t_nodes], t_nodes
     while frontier.size:
-        found = head[:, frontier].ravel()
+        found = head[:, frontier].ravel().astype(np.intp)  # indexes four times: intp is faster
         found = found[~seen[found]]
         where = np.arange(found.size)
         claim[found] = where  # keep one copy of each vertex: the last writer
-        found = found[claim[found] == where]
+        found = np.sort(found[claim[found] == where])
         seen[found] = True
         layers.append(found)
         frontier = found
