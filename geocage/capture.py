@@ -30,8 +30,9 @@ Where no sphere closes in time (shallow water: the sphere is wider than the
 water is deep), a capturing *cylinder* (:mod:`geocage.cylinder`, beyond the
 paper) is tried with the same routing, assignment and timing: a regular
 N-gon of stations around the sighting, surface to seabed, proven hole-free
-down to its capture radius, of the policy's sizes (the planner: the fleet,
-half and a quarter of it).
+down to its capture radius. Sizes are tried from 4 vehicles up and the first
+that closes in time is taken: the fewest vehicles (no station to spare, so
+each one matters) and the smallest ring to shrink.
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _SHRINK_CHECKS = 4
+_CYLINDER_SIZES = (4, 6, 8, 10, 12, 16, 20, 24, 32, 48, 64)
 _WINDOW_PAD = 10  # cells around the vehicles and stations for quick routes
 
 
@@ -299,10 +301,13 @@ def plan_capture_from(
         ctx = _Context(scn, veh, centre, shift_m, sighting_s, depart, policy)
         options = [ctx.evaluate(n) for n in sizes]
         chosen = _choose(scn.terrain, options, policy)
-        if chosen is None:  # no sphere closes: shallow water, try cylinders
-            cylinders = (ctx.evaluate_cylinder(n) for n in _cylinder_sizes(policy, len(veh)))
-            options += [o for o in cylinders if o is not None]
-            chosen = _choose(scn.terrain, options, policy)
+        for n in _cylinder_sizes(len(veh)) if chosen is None else ():  # shallow water: try cylinders
+            option = ctx.evaluate_cylinder(n)
+            if option is not None:
+                options.append(option)
+                if option.closes_in_time:  # the fewest vehicles that close it: the shortest shrink
+                    chosen = option
+                    break
     return CapturePlan(sighting, float(sighting_s), depart, tuple(options), chosen)
 
 
@@ -318,10 +323,9 @@ def _choose(terrain: Terrain, options: list[CaptureOption], policy: CapturePolic
     )
 
 
-def _cylinder_sizes(policy: CapturePolicy, fleet: int) -> tuple[int, ...]:
-    """Vehicle counts of the cylinders to try: the policy's sizes, else the fleet, a half and a quarter."""
-    sizes = policy.sizes if policy.sizes is not None else (fleet, fleet // 2, fleet // 4)
-    return tuple(sorted({k for k in sizes if 3 <= k <= fleet}, reverse=True))
+def _cylinder_sizes(fleet: int) -> tuple[int, ...]:
+    """Vehicle counts of the cylinders to try, fewest first, up to the fleet."""
+    return tuple(sorted({k for k in (*_CYLINDER_SIZES, fleet) if 3 <= k <= fleet}))
 
 
 def _by_margin(options) -> list[CaptureOption]:

@@ -56,6 +56,7 @@ _SHRINK_STEP = 0.96  # R is cut by this factor until the ring is proven
 _TRIES = 40
 _SHRINK_CHECKS = 4  # radii proven between R and the capture radius
 _RAY_SAMPLES = 24  # seabed samples along a station's path to the axis
+_MIN_WATER_M = 1.0  # the least water a vehicle holds a station in along its path
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -155,17 +156,24 @@ def _deepest_inside(terrain: Terrain, centre_xy: tuple[float, float], radius: fl
 def _station_depths(terrain: Terrain, centre_xy, unit: np.ndarray, r_out: float, r_in: float, r_s: float):
     """Each station's depth: the middle of the shallowest water column on its path to the axis.
 
-    NaN for a station whose path crosses land, unknown water or water too
-    shallow to hold it: no vehicle can follow the shrink there, so it can
-    only be left out (where land closes the ring).
+    NaN for a station whose path crosses a land cell, unknown water or less
+    than ``_MIN_WATER_M`` of water (the bilinear seabed is a few centimetres
+    deep in a coastal land cell): no vehicle can follow the shrink there, so
+    it can only be left out, where land closes the ring.
     """
     t = np.linspace(r_in, r_out, _RAY_SAMPLES)
-    x = centre_xy[0] + unit[:, 0:1] * t[None, :]
-    y = centre_xy[1] + unit[:, 1:2] * t[None, :]
-    seabed = terrain.depth_at(x.ravel(), y.ravel()).reshape(x.shape)
-    shallowest = np.where(np.all(np.isfinite(seabed), axis=1), np.nanmin(seabed, axis=1), np.nan)
+    x = (centre_xy[0] + unit[:, 0:1] * t[None, :]).ravel()
+    y = (centre_xy[1] + unit[:, 1:2] * t[None, :]).ravel()
+    seabed = terrain.depth_at(x, y).reshape(len(unit), -1)
+    col_f, row_f = ~terrain.transform @ (x, y)
+    rows, cols = np.floor(row_f).astype(int), np.floor(col_f).astype(int)
+    inside = (rows >= 0) & (rows < terrain.shape[0]) & (cols >= 0) & (cols < terrain.shape[1])
+    land = np.ones(x.size, bool)
+    land[inside] = terrain.land[rows[inside], cols[inside]]
+    clear = np.all(np.isfinite(seabed), axis=1) & ~land.reshape(len(unit), -1).any(axis=1)
+    shallowest = np.where(clear, np.nanmin(seabed, axis=1), np.nan)
     with np.errstate(invalid="ignore"):
-        held = shallowest > 2 * ck.clearance(np.nan_to_num(shallowest), r_s)
+        held = shallowest >= np.maximum(2 * ck.clearance(np.nan_to_num(shallowest), r_s), _MIN_WATER_M)
     return np.where(held, 0.5 * shallowest, np.nan)
 
 

@@ -280,11 +280,18 @@ def _parse_plan(doc: Any, summary: dict, terrain: Terrain, source: Path) -> _Pla
         raise InputError(msg)
     shape_default = summary.get("sensor_shape", "sphere")
     sensors = tuple(_sensor(tf, f, i, shape_default, source) for i, f in enumerate(of_type))
-    area = _union(tf, by_kind.get("contaminated_area", []))
+    areas = by_kind.get("contaminated_area", [])
+    if cage_type == "capturing" and areas:  # the capture's: the area when it closes, the last one
+        areas = [max(areas, key=lambda f: str((f.get("properties") or {}).get("at_time", "")))]
+    area = _union(tf, areas)
     if area is None or area.is_empty:
         msg = f"{source} has no contaminated_area feature; re-run geocage plan"
         raise InputError(msg)
-    lines = _union(tf, by_kind.get("cage", []))
+
+    def of_cage(f: dict) -> bool:
+        return (f.get("properties") or {}).get("cage_type", cage_type) == cage_type
+
+    lines = _union(tf, [f for f in by_kind.get("cage", []) if of_cage(f)])
     shape = str((summary.get("capture") or {}).get("shape", "sphere"))
     sighting = _last_sighting(tf, by_kind.get("sighting", []))
     return _PlanGeometry(cage_type, sensors, area, lines, sighting, shape)
