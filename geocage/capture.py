@@ -383,13 +383,7 @@ class _Context:
         option = CaptureOption(sph, centre, placed, capture_radius_m=cap_r, time_to_capture_s=ttc)
         if not 0 < len(targets) <= len(self.veh):
             return replace(option, reason=f"{len(targets)} stations in water for {len(self.veh)} vehicles")
-        if not policy.quick_routes:
-            routes = transit_routes(
-                self.scn.terrain, self.veh, targets, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True
-            )
-            assignment = assign_vehicles(routes.eta_s)
-            return replace(option, timing=self._timing(sph, assignment), routes=routes, assignment=assignment)
-        return self._quick(option, targets)
+        return self._route(option, targets)
 
     def evaluate_cylinder(self, n: int) -> CaptureOption | None:
         """Place, route, assign and time the capturing cylinder of ``n`` vehicles (None: none fits)."""
@@ -405,19 +399,29 @@ class _Context:
         option = CaptureOption(
             cyl, centre, placed, capture_radius_m=cyl.capture_radius_m, time_to_capture_s=ttc
         )
-        targets = np.asarray(placed.stations_xyd_m, dtype=float)
-        if len(targets) > len(self.veh):
-            return None
-        if not policy.quick_routes:
-            routes = transit_routes(
-                self.scn.terrain, self.veh, targets, speed_m_s=cfg.fleet.speed_m_s, allow_unreachable=True
-            )
-            try:
-                assignment = assign_vehicles(routes.eta_s)
-            except InfeasibleError as exc:
-                return replace(option, reason=str(exc))
-            return replace(option, timing=self._timing(cyl, assignment), routes=routes, assignment=assignment)
-        return self._quick(option, targets)
+        try:
+            return self._route(option, np.asarray(placed.stations_xyd_m, dtype=float))
+        except InfeasibleError as exc:  # a station no vehicle can reach: the next size may do
+            return replace(option, reason=str(exc))
+
+    def _route(self, option: CaptureOption, targets: np.ndarray) -> CaptureOption:
+        """Route, assign and time an option's stations (quick routes if the policy says so).
+
+        Raises InfeasibleError, on routes over the whole terrain, if a station is unreachable.
+        """
+        if self.policy.quick_routes:
+            return self._quick(option, targets)
+        routes = transit_routes(
+            self.scn.terrain,
+            self.veh,
+            targets,
+            speed_m_s=self.scn.config.fleet.speed_m_s,
+            allow_unreachable=True,
+        )
+        assignment = assign_vehicles(routes.eta_s)
+        return replace(
+            option, timing=self._timing(option.sphere, assignment), routes=routes, assignment=assignment
+        )
 
     def _timing(self, sph: CaptureSphere | CaptureCylinder, assignment: Assignment) -> CaptureTiming:
         cfg = self.scn.config

@@ -147,8 +147,9 @@ def _deepest_inside(terrain: Terrain, centre_xy: tuple[float, float], radius: fl
     if r0 < 0 or c0 < 0 or r1 >= rows or c1 >= cols:
         return math.nan
     block = (slice(r0, r1 + 1), slice(c0, c1 + 1))
-    x, y = terrain.cell_centres()
-    near = np.hypot(x[block] - x0, y[block] - y0) <= reach
+    cols, rows = np.meshgrid(np.arange(c0, c1 + 1) + 0.5, np.arange(r0, r1 + 1) + 0.5)
+    x, y = terrain.transform @ (cols, rows)
+    near = np.hypot(x - x0, y - y0) <= reach
     depth = np.where(terrain.land[block], 0.0, terrain.depth_m[block])[near]
     return float(depth.max(initial=0.0)) if np.all(np.isfinite(depth)) else math.nan
 
