@@ -394,7 +394,7 @@ class _Context:
         except (InfeasibleError, InputError) as exc:
             logger.info("capture cylinder of %d: %s", n, exc)
             return None
-        centre = np.array([self.centre[0], self.centre[1], float(np.nanmean(cyl.depths_m))])
+        centre = np.asarray(placed.centre_xyd_m, dtype=float)  # the axis, at the stations' mean depth
         ttc = max(cyl.radius_m - cyl.capture_radius_m, 0.0) / cfg.fleet.speed_m_s
         option = CaptureOption(
             cyl, centre, placed, capture_radius_m=cyl.capture_radius_m, time_to_capture_s=ttc

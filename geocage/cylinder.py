@@ -76,7 +76,8 @@ class CaptureCylinder:
     capture_radius_m : float
         Circumradius at which every point inside is within ``r_s`` of a station.
     depths_m : ndarray (n,)
-        Station depths, held through the shrink.
+        Station depths, held through the shrink (NaN where no vehicle can
+        follow the shrink: land or shoal on its path).
     kept : ndarray of int
         The stations that need a vehicle; the others stand where land closes
         the ring at every radius of the shrink (then the capture radius is
@@ -313,7 +314,8 @@ def place_cylinder(
                 dropped = tuple(
                     (int(i), "land closes the ring there") for i in np.setdiff1d(np.arange(auvs), k)
                 )
-                placed = PlacedCylinder((x0, y0, 0.0), radius, r_s, k, stations, dropped)
+                centre = (x0, y0, float(np.mean(stations[:, 2])))
+                placed = PlacedCylinder(centre, radius, r_s, k, stations, dropped)
                 logger.info(
                     "capture cylinder: %d of %d stations, R %.1f m, seabed to %.1f m, capture at R %.1f m",
                     k.size, auvs, radius, deepest, found.capture_radius_m,
