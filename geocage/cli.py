@@ -14,6 +14,7 @@ import copy
 import functools
 import json
 import logging
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -161,10 +162,16 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
         result.plan, result.terrain, out_dir, overwrite=overwrite, figures=result.figures
     )
     summary = result.plan.summary
+    capture = summary.get("capture") or {}
+    if summary.get("cage_type") == "capturing":
+        what = (
+            f"capturing {capture.get('shape', 'sphere')}, radius {capture.get('radius_m', math.nan):,.0f} m"
+        )
+    else:
+        what = f"containing cage, wall {summary.get('wall_area_m2', 0):,.0f} m²"
     click.echo(
-        f"{summary.get('cage_type')} cage: {summary.get('auv_count')} AUVs, wall "
-        f"{summary.get('wall_area_m2', 0):,.0f} m², reachable={summary.get('reachable')}, "
-        f"margin {summary.get('containment_margin_s', float('nan')):,.0f} s"
+        f"{what}: {summary.get('auv_count')} AUVs, reachable={summary.get('reachable')}, "
+        f"margin {summary.get('containment_margin_s', math.nan):,.0f} s"
     )
     click.echo(f"wrote {len(paths)} files to {out_dir}")
     if not summary.get("reachable", False):
