@@ -1,7 +1,9 @@
-"""Plans, summaries and files of a simulated run (private to :mod:`geocage.simulate`).
+"""Result, plans, summaries and files of a simulated run (private to :mod:`geocage.simulate`).
 
-The :class:`~geocage.model.Plan` of every planning phase (the ``phase-K/``
-plan files), the run's ``summary.json`` figures, the lon/lat track, and
+:class:`SimulationResult` (with its :data:`OUTCOMES` and :data:`EVENTS`;
+:mod:`geocage.simulate` re-exports all three), the
+:class:`~geocage.model.Plan` of every planning phase (the ``phase-K/`` plan
+files), the run's ``summary.json`` figures, the lon/lat track, and
 :func:`write_simulation`, which writes them all or nothing.
 """
 
@@ -13,6 +15,7 @@ import math
 import os
 import secrets
 import shutil
+from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,10 +30,13 @@ from geocage.terrain import Terrain
 
 if TYPE_CHECKING:
     from geocage.planner import CagePhase
-    from geocage.simulate import SimulationResult, SimulationSetup, _Active, _Run
+    from geocage.simulate import SimulationSetup, _Active, _Run
 
 __all__ = [
+    "EVENTS",
     "MAX_WRITTEN_STEPS",
+    "OUTCOMES",
+    "SimulationResult",
     "advice",
     "check_output_free",
     "iso_time",
@@ -46,6 +52,60 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 MAX_WRITTEN_STEPS = 2000
+OUTCOMES = ("captured", "contained", "escaped", "not_containable")
+EVENTS = (
+    "cage_planned",
+    "cage_closed",
+    "sighting",
+    "capture_planned",
+    "shrink_started",
+    "captured",
+    "escaped",
+    "guarantee_violated",
+)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SimulationResult:
+    """One simulated run.
+
+    Attributes
+    ----------
+    outcome : str
+        "captured", "contained", "escaped" or "not_containable" (:data:`OUTCOMES`).
+    message : str
+        One line saying why.
+    seed : int
+    events : list of dict
+        ``{"t_s", "time", "event", ...}`` in time order (:data:`EVENTS`).
+    steps : list of dict
+        ``{"t_s", "entity": [lon, lat, depth_m], "vehicles": [[lon, lat, depth_m], ...]}``.
+    phases : list of (Plan, Terrain)
+        The plan of every planning phase, in order.
+    figures : dict
+        Figures for the report (none yet).
+    summary : dict
+        The run's figures (``summary.json``).
+    times_s, entity_xyz_m, vehicles_xyz_m : ndarray
+        The same track in the work CRS: (n,), (n, 3), (n, vehicles, 3).
+    """
+
+    outcome: str
+    message: str
+    seed: int
+    events: list[dict[str, Any]]
+    steps: list[dict[str, Any]]
+    phases: list[tuple[Plan, Terrain]]
+    figures: dict[str, Any]
+    summary: dict[str, Any]
+    times_s: np.ndarray
+    entity_xyz_m: np.ndarray
+    vehicles_xyz_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.outcome not in OUTCOMES:
+            msg = f"simulation outcome {self.outcome!r}; use one of {OUTCOMES}"
+            raise InputError(msg)
 
 
 def phase_plan(

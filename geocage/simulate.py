@@ -80,7 +80,10 @@ import shapely
 
 from geocage import _simulate_kernels as sk
 from geocage._simulate_io import (
+    EVENTS,
     MAX_WRITTEN_STEPS,
+    OUTCOMES,
+    SimulationResult,
     advice,
     check_output_free,
     iso_time,
@@ -94,7 +97,6 @@ from geocage._simulate_io import (
 )
 from geocage.config import ScenarioConfig
 from geocage.cut import Cage
-from geocage.errors import InputError
 from geocage.model import Plan, Sighting
 from geocage.planner import CagePhase, Scenario, prepare_scenario, search_containing_cage
 from geocage.reach import entity_arrival_s
@@ -118,17 +120,6 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-OUTCOMES = ("captured", "contained", "escaped", "not_containable")
-EVENTS = (
-    "cage_planned",
-    "cage_closed",
-    "sighting",
-    "capture_planned",
-    "shrink_started",
-    "captured",
-    "escaped",
-    "guarantee_violated",
-)
 REPLAN_COOLDOWN_S = 600.0
 _RANGE_TOL = 1e-6  # relative slack on sensor-range checks (float error only)
 
@@ -166,49 +157,6 @@ class SimulationSetup:
     times_s: np.ndarray
     scheduled: tuple[tuple[float, int], ...]
     fields: dict[Any, np.ndarray] = field(default_factory=dict)
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class SimulationResult:
-    """One simulated run.
-
-    Attributes
-    ----------
-    outcome : str
-        "captured", "contained", "escaped" or "not_containable" (:data:`OUTCOMES`).
-    message : str
-        One line saying why.
-    seed : int
-    events : list of dict
-        ``{"t_s", "time", "event", ...}`` in time order (:data:`EVENTS`).
-    steps : list of dict
-        ``{"t_s", "entity": [lon, lat, depth_m], "vehicles": [[lon, lat, depth_m], ...]}``.
-    phases : list of (Plan, Terrain)
-        The plan of every planning phase, in order.
-    figures : dict
-        Figures for the report (none yet).
-    summary : dict
-        The run's figures (``summary.json``).
-    times_s, entity_xyz_m, vehicles_xyz_m : ndarray
-        The same track in the work CRS: (n,), (n, 3), (n, vehicles, 3).
-    """
-
-    outcome: str
-    message: str
-    seed: int
-    events: list[dict[str, Any]]
-    steps: list[dict[str, Any]]
-    phases: list[tuple[Plan, Terrain]]
-    figures: dict[str, Any]
-    summary: dict[str, Any]
-    times_s: np.ndarray
-    entity_xyz_m: np.ndarray
-    vehicles_xyz_m: np.ndarray
-
-    def __post_init__(self) -> None:
-        if self.outcome not in OUTCOMES:
-            msg = f"simulation outcome {self.outcome!r}; use one of {OUTCOMES}"
-            raise InputError(msg)
 
 
 def prepare_simulation(cfg: ScenarioConfig) -> SimulationSetup:
