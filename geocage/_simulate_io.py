@@ -4,7 +4,9 @@
 :mod:`geocage.simulate` re-exports all three), the
 :class:`~geocage.model.Plan` of every planning phase (the ``phase-K/`` plan
 files), the run's ``summary.json`` figures, the lon/lat track, and
-:func:`write_simulation`, which writes them all or nothing.
+:func:`write_simulation`, which writes them all or nothing. The result type
+is here, below the run loop (:mod:`geocage._simulate_run`), so that the loop
+builds it without importing :mod:`geocage.simulate`.
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ from geocage.model import Plan, Sighting, Station
 from geocage.terrain import Terrain
 
 if TYPE_CHECKING:
+    from geocage._simulate_run import Active, Run
     from geocage.planner import CagePhase
-    from geocage.simulate import SimulationSetup, _Active, _Run
+    from geocage.simulate import SimulationSetup
 
 __all__ = [
     "EVENTS",
@@ -109,7 +112,7 @@ class SimulationResult:
 
 
 def phase_plan(
-    setup: SimulationSetup, a: _Active, s: Sighting, source: str, t0: datetime, *, search=None
+    setup: SimulationSetup, a: Active, s: Sighting, source: str, t0: datetime, *, search=None
 ) -> Plan:
     """The :class:`Plan` of one planning phase (for the phase-K plan files)."""
     cfg, ph = setup.config, a.phase
@@ -198,7 +201,7 @@ def advice(setup: SimulationSetup, phase: CagePhase) -> str:
     )
 
 
-def run_summary(run: _Run, times: np.ndarray) -> dict[str, Any]:
+def run_summary(run: Run, times: np.ndarray) -> dict[str, Any]:
     cfg, first = run.cfg, run.s.first
     counts: dict[str, int] = {}
     for ev in run.events:
