@@ -28,7 +28,6 @@ from shapely.geometry import MultiLineString, Point
 from geocage import _simulate_kernels as sk
 from geocage.capture import RUN_CAPTURE, CapturePlan, cage_outline, cage_shape, plan_capture_from
 from geocage.cut import Cage, solve_cage
-from geocage.cylinder import CaptureCylinder
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Sighting, Sphere, Transit
 from geocage.planner import CagePhase, Scenario, entity_first_region, search_containing_cage
@@ -53,7 +52,6 @@ def plan_capture_in_run(
         unreachable one (``reachable`` False); None if no sphere can be
         placed and timed at all.
     """
-    from scipy.spatial import ConvexHull
 
     found = plan_capture_from(
         scn, vehicle_xyz_m, sighting, sighting_s=t_sight, depart_s=depart_s, policy=RUN_CAPTURE
@@ -61,11 +59,7 @@ def plan_capture_in_run(
     option = found.best
     if option is None:
         return None
-    if isinstance(option.sphere, CaptureCylinder):
-        hull = option.sphere.hull_planes()
-    else:
-        hull = ConvexHull(np.asarray(option.sphere.unit_points)).equations
-    return _capture_phase(scn, found), option.centre_xyz_m, hull, option.sphere
+    return _capture_phase(scn, found), option.centre_xyz_m, option.sphere.hull_planes(), option.sphere
 
 
 def _capture_phase(scn: Scenario, found: CapturePlan) -> CagePhase:

@@ -140,6 +140,12 @@ class CaptureSphere:
         """``radius_m − enclosed_radius_m``: the slack to add to the entity's reach."""
         return self.radius_m - self.enclosed_radius_m
 
+    def hull_planes(self) -> np.ndarray:
+        """Faces of the unit points' convex hull, (f, 4): ``n . u + b <= 0`` inside at unit radius."""
+        from scipy.spatial import ConvexHull
+
+        return ConvexHull(np.asarray(self.unit_points)).equations
+
     def to_dict(self) -> dict[str, object]:
         """The JSON object of ``geocage sphere --json`` (CONTRACT.md)."""
         return {
