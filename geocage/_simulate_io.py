@@ -126,6 +126,7 @@ def phase_plan(
             cage_type=a.kind,
             eta_s=float(ph.etas_s[j]) if math.isfinite(ph.etas_s[j]) else None,
             vehicle_xyz_m=tuple(float(u) for u in ph.vehicle_xyz_m[j]),
+            capture_xyz_m=None if ph.capture_xyz_m is None else tuple(float(u) for u in ph.capture_xyz_m[j]),
         )
         for j, ((x, y, d), v) in enumerate(zip(ph.stations_xyz_m, ph.station_vehicle, strict=True))
     )

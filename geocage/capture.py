@@ -85,6 +85,7 @@ __all__ = [
     "plan_capture",
     "plan_capture_from",
     "position_along",
+    "shrink_end_xyz",
     "vehicle_positions_at",
 ]
 
@@ -583,6 +584,7 @@ def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
         np.asarray(assignment.station_vehicle), etas, transits, t_s + bottleneck_s,
         t_s + bottleneck_s + margin_s, margin_s, bool(timing.closes_in_time),
         contaminated_polygon(scn.terrain, arrival, bottleneck_s), sphere=model,
+        capture_xyz_m=shrink_end_xyz(option),
         extra={
             **base, "close_after_sighting_s": bottleneck_s, "margin_m": timing.margin_m,
             "time_to_capture_s": timing.time_to_capture_s, "capture_radius_m": timing.capture_radius_m,
@@ -607,6 +609,21 @@ def cage_outline(option: CaptureOption) -> tuple[Sphere | None, LineString]:
         centre_x_m=float(c[0]), centre_y_m=float(c[1]), centre_depth_m=float(c[2]), radius_m=sph.radius_m
     )
     return model, LineString(model.equator_xy_m())
+
+
+def shrink_end_xyz(option: CaptureOption) -> np.ndarray | None:
+    """Where each kept station is when the shrink reaches the capture radius, (n, 3) (x, y, depth).
+
+    A sphere shrinks towards its centre, a cylinder towards its axis with each
+    vehicle holding its depth (as the simulator moves them). None if not placed.
+    """
+    if option.placed is None:
+        return None
+    stations = np.asarray(option.placed.stations_xyd_m, dtype=float)
+    centre = np.asarray(option.centre_xyz_m, dtype=float)
+    axes = np.array([1.0, 1.0, 0.0]) if isinstance(option.sphere, CaptureCylinder) else np.ones(3)
+    scale = option.capture_radius_m / float(option.placed.radius_m)
+    return centre + (1.0 + (scale - 1.0) * axes) * (stations - centre)
 
 
 def cage_area_m2(option: CaptureOption) -> float:

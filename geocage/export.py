@@ -224,6 +224,10 @@ def _station_features(tf: Transformer, plan: Plan) -> list[dict]:
             heading = _heading_deg(tf, s)
             if heading is not None:
                 props["heading_deg"] = round(heading, 2)  # the way the vehicle faces: along its cone
+        if s.capture_xyz_m is not None:  # where the vehicle ends the shrink of a capturing cage
+            props["capture_position"] = _position(
+                tf, *s.capture_xyz_m, f"capture position of vehicle {s.auv_id}"
+            )
         point = {"type": "Point", "coordinates": _position(tf, s.x_m, s.y_m, s.depth_m, what)}
         features.append(_feature(point, props))
     return features

@@ -49,28 +49,33 @@ def vehicle_route(plan: Plan, auv_id: int, *, tolerance_m: float = 5.0) -> tuple
 
     Each phase in which the vehicle has a station adds its leg
     (:func:`route_xyz_m`); a later leg starts where the previous one held,
-    so its first vertex is not repeated.
+    so its first vertex is not repeated. A capturing station with a shrink
+    (``Station.capture_xyz_m``) adds one more hold where the shrink ends.
 
     Returns
     -------
     route : ndarray, shape (n, 3)
         (x_m, y_m, depth_m) in the work CRS.
     holds : ndarray of bool, shape (n,)
-        True at the station ending each leg.
+        True at the station ending each leg (and at the end of a shrink).
     """
-    legs = [
-        route_xyz_m(phase, auv_id, tolerance_m=tolerance_m)
-        for phase in plan.phases
-        if any(s.auv_id == auv_id for s in phase.stations)
-    ]
+    legs = []
+    for phase in plan.phases:
+        station = next((s for s in phase.stations if s.auv_id == auv_id), None)
+        if station is not None:
+            leg = route_xyz_m(phase, auv_id, tolerance_m=tolerance_m)
+            holds = np.arange(len(leg)) == len(leg) - 1
+            if station.capture_xyz_m is not None:  # the shrink: straight on to the capture radius
+                leg, holds = np.vstack([leg, station.capture_xyz_m]), np.r_[holds, True]
+            legs.append((leg, holds))
     if not legs:
         msg = f"vehicle {auv_id} has no station in the plan; use one of {_fleet_ids(plan)}"
         raise InputError(msg)
-    points, holds = [legs[0]], [np.arange(len(legs[0])) == len(legs[0]) - 1]
-    for leg in legs[1:]:
-        rest = leg[1:] if len(leg) > 1 else leg
-        points.append(rest)
-        holds.append(np.arange(len(rest)) == len(rest) - 1)
+    points, holds = [legs[0][0]], [legs[0][1]]
+    for leg, hold in legs[1:]:
+        skip = 1 if len(leg) > 1 else 0  # a later leg starts where the previous one held
+        points.append(leg[skip:])
+        holds.append(hold[skip:])
     return np.vstack(points), np.concatenate(holds)
 
 

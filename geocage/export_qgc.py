@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
@@ -112,6 +113,32 @@ def hold_headings(plan: Plan, auv_id: int) -> list[float | None]:
     return out
 
 
+def _holds(plan: Plan, auv_id: int, hold_s: float) -> list[tuple[float, float | None]]:
+    """(hold s, heading) at each hold of :func:`geocage.export_gpx.vehicle_route`, in order.
+
+    A station holds ``hold_s``, facing its heading (:func:`hold_headings`).
+    A capturing station with a shrink holds until the last vehicle of its
+    cage has arrived (the largest ETA of the phase less its own, so that the
+    shrink starts together), then moves on to where the shrink ends and holds
+    ``hold_s`` there.
+    """
+    headings = iter(hold_headings(plan, auv_id))
+    out: list[tuple[float, float | None]] = []
+    for phase in plan.phases:
+        station = next((s for s in phase.stations if s.auv_id == auv_id), None)
+        if station is None:
+            continue
+        heading = next(headings)
+        if station.capture_xyz_m is None:
+            out.append((hold_s, heading))
+            continue
+        etas = [s.eta_s for s in phase.stations if s.eta_s is not None and math.isfinite(s.eta_s)]
+        own = station.eta_s if station.eta_s is not None and math.isfinite(station.eta_s) else 0.0
+        wait = min(max(max(etas, default=own) - own, 0.0), 65535.0)
+        out += [(round(wait, 1), heading), (hold_s, None)]
+    return out
+
+
 def _qgc_speed_m_s(transit: Transit | None) -> float:
     if transit is None or not transit.eta_s > 0 or not transit.length_m > 0:
         return 1.0
@@ -177,16 +204,12 @@ def qgc_plan(
         home = (float(lon[0]), float(lat[0]))
         if len(route) > 1:  # the start is home, not a waypoint
             route, holds, lon, lat = route[1:], holds[1:], lon[1:], lat[1:]
-    headings = iter(hold_headings(plan, auv_id)[-int(holds.sum()) :])
+    at_holds = iter(_holds(plan, auv_id, hold_s)[-int(holds.sum()) :])
     items = []
     for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
         depth = _depth(d, f"route of vehicle {auv_id}")
-        items.append(
-            _qgc_item(
-                len(items) + 1, float(y), float(x), depth, hold_s if holds[i] else 0, acceptance_radius_m
-            )
-        )
-        heading = next(headings) if holds[i] else None
+        wait, heading = next(at_holds) if holds[i] else (0, None)
+        items.append(_qgc_item(len(items) + 1, float(y), float(x), depth, wait, acceptance_radius_m))
         if heading is not None:
             items.append(_qgc_yaw_item(len(items) + 1, heading))
     speed = _qgc_speed_m_s(transit)

@@ -47,7 +47,9 @@ class Station:
 
     ``vehicle_xyz_m`` is where the vehicle itself holds (x_m, y_m, depth_m):
     the station for a spherical sensor, a point ``cone_height_m`` off the
-    wall for a cone.
+    wall for a cone. ``capture_xyz_m``, for a capturing cage, is where the
+    vehicle is when the shrink reaches the capture radius: once every vehicle
+    holds, it moves there straight from its station at fleet speed.
     """
 
     auv_id: int
@@ -58,6 +60,7 @@ class Station:
     cage_type: CageType
     eta_s: float | None = None
     vehicle_xyz_m: tuple[float, float, float] | None = None
+    capture_xyz_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.cage_type not in CAGE_TYPES:

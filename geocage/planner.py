@@ -115,6 +115,7 @@ class CagePhase:
     auv_lower_bound: float = float("nan")
     sphere: Sphere | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    capture_xyz_m: np.ndarray | None = None  # a capturing cage: each station's end of the shrink
 
     @classmethod
     def empty(
@@ -450,6 +451,9 @@ def _stations(phase: CagePhase, sensor_range_m: float) -> list[Station]:
                 cage_type=phase.cage_type,
                 eta_s=float(phase.etas_s[j]),
                 vehicle_xyz_m=(float(vx), float(vy), float(vd)),
+                capture_xyz_m=None
+                if phase.capture_xyz_m is None
+                else tuple(map(float, phase.capture_xyz_m[j])),
             )
         )
     return out

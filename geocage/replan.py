@@ -26,7 +26,14 @@ import numpy as np
 from shapely.geometry import MultiLineString, Point
 
 from geocage import _simulate_kernels as sk
-from geocage.capture import RUN_CAPTURE, CapturePlan, cage_outline, cage_shape, plan_capture_from
+from geocage.capture import (
+    RUN_CAPTURE,
+    CapturePlan,
+    cage_outline,
+    cage_shape,
+    plan_capture_from,
+    shrink_end_xyz,
+)
 from geocage.cut import Cage, solve_cage
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Sighting, Sphere, Transit
@@ -86,6 +93,7 @@ def _capture_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
         transits, close, math.inf,
         option.timing.margin_m / cfg.entity.speed_m_s, found.reachable,
         Point(centre[0], centre[1]).buffer(max(reach_m, 1e-3)), sphere=model_sphere,
+        capture_xyz_m=shrink_end_xyz(option),
         extra={
             "shape": cage_shape(option),
             "margin_m": float(option.timing.margin_m),

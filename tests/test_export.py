@@ -14,6 +14,7 @@ import dataclasses
 import itertools
 import json
 import math
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -442,3 +443,49 @@ def test_qgc_cone_vehicles_turn_to_face_their_station(containing):
         assert feature["properties"]["heading_deg"] == items[yaws[0]]["params"][0]
     sphere_items = export_qgc.qgc_plan(containing, 1)["mission"]["items"]
     assert all(i["command"] != export_qgc.MAV_CMD_CONDITION_YAW for i in sphere_items)
+
+
+def _with_shrink(plan, fraction: float = 0.4):
+    """The capturing fixture with each station's shrink ending ``fraction`` of the way to the centre."""
+    c = plan.sphere
+    centre = np.array([c.centre_x_m, c.centre_y_m, c.centre_depth_m])
+    stations = tuple(
+        replace(
+            s, capture_xyz_m=tuple(centre + (1 - fraction) * (np.array([s.x_m, s.y_m, s.depth_m]) - centre))
+        )
+        for s in plan.stations
+    )
+    return replace(plan, stations=stations)
+
+
+def test_capture_missions_wait_for_the_last_vehicle_then_shrink(tmp_path):
+    """A capturing station holds until its cage's last vehicle arrives, then flies to the end of
+    the shrink and holds there; GeoJSON and GPX carry the same point."""
+    terrain = make_fixture_terrain()
+    plan = _with_shrink(make_capturing_plan(terrain))
+    to_work = _to_work(plan)
+    last = max(s.eta_s for s in plan.stations)
+    fc = export.plan_feature_collection(plan)
+    for s in plan.stations:
+        items = export_qgc.qgc_plan(plan, s.auv_id, hold_s=900.0)["mission"]["items"]
+        waits = [it["params"][0] for it in items]
+        assert waits[-2] == pytest.approx(last - s.eta_s, abs=0.1) and waits[-1] == 900.0
+        assert all(w == 0 for w in waits[:-2])
+        for item, xyz in ((items[-2], (s.x_m, s.y_m, s.depth_m)), (items[-1], s.capture_xyz_m)):
+            px, py = to_work.transform(item["params"][5], item["params"][4])
+            assert math.hypot(px - xyz[0], py - xyz[1]) < 0.2
+            assert item["params"][6] == pytest.approx(-xyz[2], abs=0.005)
+        route, holds = export_gpx.vehicle_route(plan, s.auv_id)
+        assert np.allclose(route[-1], s.capture_xyz_m) and holds[-1] and holds[-2]
+        feature = next(
+            f for f in fc["features"]
+            if f["properties"]["kind"] == "station" and f["properties"]["auv_id"] == s.auv_id
+            and f["properties"]["cage_type"] == "capturing"
+        )  # fmt: skip
+        lon, lat, z = feature["properties"]["capture_position"]
+        px, py = to_work.transform(lon, lat)
+        assert math.hypot(px - s.capture_xyz_m[0], py - s.capture_xyz_m[1]) < 0.2
+        assert z == pytest.approx(-s.capture_xyz_m[2], abs=0.005)
+    validator = _qgc_validator()
+    for p in export_qgc.write_qgc_plans(plan, tmp_path):
+        assert sorted(validator.iter_errors(json.loads(p.read_text())), key=str) == []

@@ -763,3 +763,31 @@ def test_real_plan_holds_under_station_keeping_drift_and_not_beyond(name, tmp_pa
     _shift_stations(folder, out, {k: np.array([away, 0.0, 0.0])})
     result = verify_plan(out)
     assert not result.closed, result.message
+
+
+@pytest.mark.parametrize("name", REAL_SCENARIOS)
+def test_real_capture_stations_end_their_shrink_at_the_capture_radius(name, tmp_path_factory):
+    """A capturing cylinder's stations move straight towards the axis, holding their depth, to the
+    capture radius: plan.geojson says where (``capture_position``), and each mission flies there."""
+    folder = real_plan(name, tmp_path_factory.getbasetemp())
+    summary = json.loads((folder / "summary.json").read_text())
+    capture = summary.get("capture") or {}
+    if summary["cage_type"] != "capturing" or capture.get("shape") != "cylinder":
+        pytest.skip(f"{name}: no capturing cylinder")
+    to_work = Transformer.from_crs(4326, summary["work_crs"], always_xy=True)
+    doc, stations = _stations_of(folder)
+    sighting = [f for f in doc["features"] if f["properties"]["kind"] == "sighting"][-1]
+    cx, cy = to_work.transform(*sighting["geometry"]["coordinates"][:2])
+    for f in stations:
+        (sx, sy), (ex, ey) = (
+            to_work.transform(*c[:2])
+            for c in (f["geometry"]["coordinates"], f["properties"]["capture_position"])
+        )
+        assert math.hypot(sx - cx, sy - cy) == pytest.approx(capture["radius_m"], rel=1e-3)
+        assert math.hypot(ex - cx, ey - cy) == pytest.approx(capture["capture_radius_m"], rel=1e-3)
+        assert f["properties"]["capture_position"][2] == pytest.approx(
+            f["geometry"]["coordinates"][2], abs=0.01
+        )
+        mission = json.loads((folder / f"mission-auv{f['properties']['auv_id']}.plan").read_text())
+        lat, lon = mission["mission"]["items"][-1]["params"][4:6]
+        assert math.hypot(*np.subtract(to_work.transform(lon, lat), (ex, ey))) < 0.5
