@@ -77,12 +77,13 @@ class Active:
     ttc_s: float = 0.0
     claimed: bool = False
 
-    def shrunk(self, xyz: np.ndarray, radius_m: float) -> np.ndarray:
+    def shrunk(self, xyz: np.ndarray, radius_m: float | np.ndarray) -> np.ndarray:
         """Where stations at ``xyz`` (planned at ``radius0_m``) are when the cage has shrunk to ``radius_m``.
 
-        A sphere shrinks towards its centre, a cylinder towards its axis.
+        A sphere shrinks towards its centre, a cylinder towards its axis. An
+        array of radii gives one row of positions per radius.
         """
-        scale = 1.0 + (radius_m / self.radius0_m - 1.0) * self.shrink_axes
+        scale = 1.0 + (np.asarray(radius_m, float)[..., None] / self.radius0_m - 1.0) * self.shrink_axes
         return self.centre + scale * (xyz - self.centre)
 
     def radius_at(self, t_s: float, fleet_speed_m_s: float) -> float:
@@ -485,8 +486,7 @@ class Run:
         phase, centre, hull, sphere = cap
         a = self._adopt(i, phase, kind="capturing", depart_s=depart, planned_s=t_sight)
         a.centre, a.hull = centre, hull
-        if phase.extra.get("shape") == "cylinder":
-            a.shrink_axes = np.array([1.0, 1.0, 0.0])
+        a.shrink_axes = sphere.shrink_axes
         a.radius0_m = sphere.radius_m
         a.capture_radius_m = float(phase.extra["capture_radius_m"])
         a.ttc_s = float(phase.extra["time_to_capture_s"])
@@ -494,9 +494,8 @@ class Run:
         k = int(np.searchsorted(times, a.close_s))
         if k < times.size:
             radii = np.array([a.radius_at(t, self.cfg.fleet.speed_m_s) for t in times[k:]])
-            scale = 1.0 + (radii[:, None] / a.radius0_m - 1.0) * a.shrink_axes[None, :]
             for j, v in enumerate(a.station_vehicle):
-                self.veh[k:, v] = a.centre + scale * (a.sensors_xyz[j] - a.centre)
+                self.veh[k:, v] = a.shrunk(a.sensors_xyz[j], radii)
         self._planned(a, t_sight, sighting, source, source=source)
 
     def _adopt_containing(

@@ -284,7 +284,7 @@ def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
     cfg, s, t_s = scn.config, found.sighting, found.sighting_s
     option = found.best if found.best is not None else found.options[0]
     sphere = option.sphere
-    model, ring = cage_outline(option)
+    model, ring = cage_outline(option, centre_xyz_m=(s.x_m, s.y_m, s.depth_m))
     base = {
         "shape": cage_shape(option), "radius_m": sphere.radius_m,
         "enclosed_radius_m": sphere.enclosed_radius_m, "sighting": s.index,
@@ -298,8 +298,9 @@ def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
     bottleneck_s = assignment.bottleneck_eta_s
     transits, etas = assigned_transits(option.routes, assignment.station_vehicle)
     arrival = entity_arrival_s(scn.terrain, (s.x_m, s.y_m), speed_m_s=cfg.entity.speed_m_s)
-    if model is not None:
-        model = Sphere(s.x_m, s.y_m, s.depth_m, sphere.radius_m, time_to_capture_s=timing.time_to_capture_s)
+    model, _ = cage_outline(
+        option, centre_xyz_m=(s.x_m, s.y_m, s.depth_m), time_to_capture_s=timing.time_to_capture_s
+    )
     margin_s = timing.margin_m / cfg.entity.speed_m_s
     logger.info(
         "capture %s at sighting %d: %d of %d stations in water, R %.0f m, closes %.0f s after, margin %.0f m",
@@ -324,16 +325,18 @@ def cage_shape(option: CaptureOption) -> str:
     return "cylinder" if isinstance(option.sphere, CaptureCylinder) else "sphere"
 
 
-def cage_outline(option: CaptureOption) -> tuple[Sphere | None, LineString]:
-    """The sphere model (None for a cylinder) and the cage's trace: the sphere's equator or the N-gon."""
+def cage_outline(
+    option: CaptureOption, *, centre_xyz_m=None, time_to_capture_s: float | None = None
+) -> tuple[Sphere | None, LineString]:
+    """The sphere model (None for a cylinder) and the cage's trace: the sphere's equator or the N-gon.
+
+    ``centre_xyz_m`` (default the option's centre) and ``time_to_capture_s`` go into the model.
+    """
     sph = option.sphere
-    c = option.centre_xyz_m
+    c = option.centre_xyz_m if centre_xyz_m is None else centre_xyz_m
     if isinstance(sph, CaptureCylinder):
-        xy = np.asarray(option.placed.stations_xyd_m)[:, :2]
-        return None, LineString(np.vstack([xy, xy[:1]]))
-    model = Sphere(
-        centre_x_m=float(c[0]), centre_y_m=float(c[1]), centre_depth_m=float(c[2]), radius_m=sph.radius_m
-    )
+        return None, sph.trace((float(c[0]), float(c[1])))
+    model = Sphere(float(c[0]), float(c[1]), float(c[2]), sph.radius_m, time_to_capture_s=time_to_capture_s)
     return model, LineString(model.equator_xy_m())
 
 
@@ -347,9 +350,8 @@ def shrink_end_xyz(option: CaptureOption) -> np.ndarray | None:
         return None
     stations = np.asarray(option.placed.stations_xyd_m, dtype=float)
     centre = np.asarray(option.centre_xyz_m, dtype=float)
-    axes = np.array([1.0, 1.0, 0.0]) if isinstance(option.sphere, CaptureCylinder) else np.ones(3)
     scale = option.capture_radius_m / float(option.placed.radius_m)
-    return centre + (1.0 + (scale - 1.0) * axes) * (stations - centre)
+    return centre + (1.0 + (scale - 1.0) * option.sphere.shrink_axes) * (stations - centre)
 
 
 def cage_area_m2(option: CaptureOption) -> float:

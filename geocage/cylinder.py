@@ -110,6 +110,15 @@ class CaptureCylinder:
         """``radius_m - enclosed_radius_m``: the slack to add to the entity's reach."""
         return self.radius_m - self.enclosed_radius_m
 
+    @property
+    def shrink_axes(self) -> np.ndarray:
+        """The shrink moves stations towards the axis horizontally; each keeps its depth."""
+        return np.array([1.0, 1.0, 0.0])
+
+    def trace(self, centre_xy: tuple[float, float]) -> LineString:
+        """The whole N-gon around ``centre_xy`` (stations left out where land closes it included)."""
+        return _ring(centre_xy, self.unit_points, self.radius_m)
+
     def hull_planes(self) -> np.ndarray:
         """Vertical planes of the unit N-gon, (n, 4): ``n . u + b <= 0`` inside at unit radius."""
         mid = np.arctan2(self.unit_points[:, 1], self.unit_points[:, 0]) + math.pi / self.auvs

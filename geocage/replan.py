@@ -36,7 +36,7 @@ from geocage.capture import (
 )
 from geocage.cut import Cage, solve_cage
 from geocage.errors import InfeasibleError, InputError
-from geocage.model import Sighting, Sphere, Transit
+from geocage.model import Sighting, Transit
 from geocage.planner import CagePhase, Scenario, entity_first_region, search_containing_cage
 from geocage.reach import assigned_transits, contaminated_mask, entity_arrival_s, fleet_arrival_s
 from geocage.terrain import Terrain
@@ -83,9 +83,7 @@ def _capture_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
         transits, etas = assigned_transits(option.routes, sv)
         close = found.depart_s + float(option.assignment.bottleneck_eta_s)
     centre = [float(v) for v in option.centre_xyz_m]
-    model_sphere, ring = cage_outline(option)
-    if model_sphere is not None:
-        model_sphere = Sphere(centre[0], centre[1], centre[2], sph.radius_m, option.time_to_capture_s)
+    model_sphere, ring = cage_outline(option, time_to_capture_s=option.time_to_capture_s)
     reach_m = cfg.entity.speed_m_s * (close - t_sight) if math.isfinite(close) else sph.radius_m
     equator = MultiLineString([ring])
     return CagePhase(

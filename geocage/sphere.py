@@ -140,6 +140,11 @@ class CaptureSphere:
         """``radius_m − enclosed_radius_m``: the slack to add to the entity's reach."""
         return self.radius_m - self.enclosed_radius_m
 
+    @property
+    def shrink_axes(self) -> np.ndarray:
+        """The shrink moves stations straight towards the centre, in depth too."""
+        return np.ones(3)
+
     def hull_planes(self) -> np.ndarray:
         """Faces of the unit points' convex hull, (f, 4): ``n . u + b <= 0`` inside at unit radius."""
         from scipy.spatial import ConvexHull

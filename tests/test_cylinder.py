@@ -104,6 +104,9 @@ def test_land_across_the_ring_closes_it_and_spares_a_vehicle():
         assert cy._proven(terrain, CENTRE, cyl.unit_points, radius, cyl.depths_m, R_S, placed.kept) is None
     # without the ridge the same stations leave a hole
     assert cy._proven(sea(30.0), CENTRE, cyl.unit_points, cyl.radius_m, cyl.depths_m, R_S, placed.kept)
+    # the cage's trace is the whole N-gon, over the ridge too, not the polygon of the kept stations
+    trace = np.asarray(cyl.trace(CENTRE).coords)
+    assert len(trace) == 13 and np.allclose(trace[0], (CENTRE[0] + cyl.radius_m, CENTRE[1]))
     gap = max(np.nanmax(cyl.depths_m), 30.0 - np.nanmin(cyl.depths_m))
     assert cyl.capture_radius_m <= 0.5 * math.sqrt(R_S**2 - gap**2) + 1e-9
 
