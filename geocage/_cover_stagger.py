@@ -20,13 +20,23 @@ condition is exact there and sufficient in general; arc length is never
 shorter than the chord, so it is safe for spheres, and it is the cone
 model's own metric. The depths are taken in cells of ``r / 24``, each with
 the least reach over the cell (exact: ``h`` is concave between its
-breakpoints).
+breakpoints). Where a cell's whole stretch is needed the condition is
+``h_a + h_b >= L``, and the least of that sum is taken exactly (at the cell's
+edges and both columns' breakpoints), not as the sum of the two least reaches:
+at the lattice's triple point one reach falls to zero as the other rises, and
+the sum of the least reaches lost 1.5 % of the gap there (a station in 66 on
+a flat 60 m wall). Column a's reach is its *envelope*: the furthest past it
+that it or any column before it covers at that depth. On a sloping seabed the
+bottom station before a reaches past a's top-only column near the seabed,
+which a zigzag down a slope needs (its gap is 12 % wider).
 
 Search. A DP over the station count keeps, for every count and column type,
 the furthest column position reached with everything before it covered
 (as :func:`dp_columns` does for single columns). Each step extends every
 live state by every plausible type as far as it goes (the gap is the fixed
-point of the slab condition, then shrunk until it holds). Dry stretches
+point of the slab condition; where it fails at the columns' own positions,
+the widest of a few shrink factors that holds, refined by bisection towards
+the next wider one). Dry stretches
 split a part into wet segments, solved one by one, each with bare ends. The
 result is proven by the certificate like any other placement and used when
 it needs fewer stations.
@@ -46,6 +56,8 @@ _BIG = 1e9  # "no reach": a depth the column does not reach at all
 _CELLS_PER_RADIUS = 24
 _BEHIND = 3.0  # a state this many radii behind the furthest state of its count is dropped
 _SHRINK = (0.97, 0.93, 0.87, 0.75)
+_REACH_FIELDS = ("z", "inner", "edge", "env_inner", "env_edge")
+_BISECT = 3  # bisection steps between a shrink factor that holds and the next wider one
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,9 +175,9 @@ def _reach(z_st: np.ndarray, z: np.ndarray, radius: float) -> np.ndarray:
     -BIG where no station of the column reaches that depth.
     """
     q = np.full(np.broadcast_shapes((z_st.shape[0], 1), z.shape), -1.0)
+    far = np.where(np.isnan(z_st), 1e6, z_st)  # an empty slot is far from every depth
     for j in range(int(np.count_nonzero(~np.isnan(z_st), axis=1).max(initial=0))):
-        zj = np.nan_to_num(z_st[:, j : j + 1], nan=1e6)  # an empty slot is far from every depth
-        np.maximum(q, radius * radius - (z - zj) ** 2, out=q)
+        np.maximum(q, radius * radius - (z - far[:, j : j + 1]) ** 2, out=q)
     return np.where(q >= 0, np.sqrt(np.maximum(q, 0.0)), -_BIG)
 
 
@@ -173,14 +185,30 @@ def _reach(z_st: np.ndarray, z: np.ndarray, radius: float) -> np.ndarray:
 class _Reach:
     """Columns' reach over the depth cells: ``inner[k]`` is the least over cell k but its
     lower edge, ``edge[k]`` the reach at depth ``k dz`` (so a cell's least is the min of the two);
-    ``z`` the stations' depths (NaN-padded)."""
+    ``z`` the stations' depths (NaN-padded). ``env_inner`` and ``env_edge`` are the same for
+    the envelope of the column and every column before it in the DP: how far past the
+    column the wall is covered at each depth (on a sloping seabed the station before
+    reaches past its neighbour near the seabed)."""
 
     z: np.ndarray
     inner: np.ndarray
     edge: np.ndarray
+    env_inner: np.ndarray
+    env_edge: np.ndarray
 
     def take(self, idx: np.ndarray) -> _Reach:
-        return _Reach(self.z[idx], self.inner[idx], self.edge[idx])
+        return _Reach(*(getattr(self, f)[idx] for f in _REACH_FIELDS))
+
+    def behind(self, a: _Reach, gap: np.ndarray) -> _Reach:
+        """These columns with the envelope of the columns ``a`` (one row each) ``gap`` before them."""
+        g = gap[:, None]
+        return _Reach(
+            self.z,
+            self.inner,
+            self.edge,
+            np.maximum(self.inner, a.env_inner - g),
+            np.maximum(self.edge, a.env_edge - g),
+        )
 
     def over(self, wall: _Wall, deepest: np.ndarray) -> np.ndarray:
         """Least reach per cell, the last cell only down to ``deepest`` (the slab's seabed)."""
@@ -206,33 +234,73 @@ def _cell_reach(z_st: np.ndarray, wall: _Wall) -> _Reach:
         ok = ~np.isnan(mids) & (cell >= 0) & (cell < nk)
         rows = np.broadcast_to(np.arange(n)[:, None], mids.shape)
         np.minimum.at(inner, (rows[ok], cell[ok]), h_m[ok])
-    return _Reach(z_st, inner, h_e)
+    return _Reach(z_st, inner, h_e, inner, h_e)
 
 
 def _bare(wall: _Wall, width: int) -> _Reach:
     """A segment's bare end: reaches 0 (it covers only its own point, where the wall has no height)."""
-    return _Reach(np.full((1, width), np.nan), np.zeros((1, wall.n_cells)), np.zeros((1, wall.n_cells + 1)))
+    inner, edge = np.zeros((1, wall.n_cells)), np.zeros((1, wall.n_cells + 1))
+    return _Reach(np.full((1, width), np.nan), inner, edge, inner, edge)
 
 
 def _pair_gap(wall: _Wall, a: _Reach, s_a: np.ndarray, b: _Reach, s_b: np.ndarray) -> np.ndarray:
     """Widest gap at which the columns a at ``s_a`` and b at ``s_b`` cover the slab between them."""
     deep = wall.deepest(s_a, s_b)
     lo, hi = wall.spans(s_a, s_b)
-    return _slab_gap(a.over(wall, deep), b.over(wall, deep), lo, hi, s_b - s_a)
+    gap = s_b - s_a
+    h_a = np.maximum(a.over(wall, deep), np.minimum(a.env_inner, a.env_edge[:, 1:]))
+    bound = _slab_bound(h_a, b.over(wall, deep), lo, hi, gap)
+    full = (lo <= 1e-9) & (hi >= gap[:, None] - 1e-9)
+    if full.any():
+        bound = np.where(full, np.maximum(bound, _sum_min(wall, a, b, deep)), bound)
+    return bound.min(axis=1)
 
 
-def _slab_gap(
+def _slab_bound(
     h_a: np.ndarray, h_b: np.ndarray, lo: np.ndarray, hi: np.ndarray, gap: np.ndarray
 ) -> np.ndarray:
-    """Widest gap L at which columns a and b cover every needed stretch [lo, hi] of the slab.
+    """Per depth cell, the widest gap L at which columns a and b cover its needed stretch [lo, hi].
 
-    At a depth cell, a covers [0, h_a] and b covers [L - h_b, L]: the stretch is
-    covered if ``h_a >= hi`` or ``L <= h_b + max(h_a, lo)``. Where the stretch
-    runs to b (the trial gap ``gap``), a alone also covers it for L <= h_a.
+    At a depth cell, a covers [0, h_a] and b covers [L - h_b, L] (``h_a``,
+    ``h_b``: their least reach over the cell): the stretch is covered if
+    ``h_a >= hi`` or ``L <= h_b + max(h_a, lo)``. Where the stretch runs to b
+    (the trial gap ``gap``), a alone also covers it for L <= h_a.
     """
     bound = h_b + np.maximum(h_a, lo)
     bound = np.where(hi >= gap[:, None] - 1e-9, np.maximum(bound, h_a), bound)
-    return np.where(h_a >= hi, np.inf, bound).min(axis=1)
+    return np.where(h_a >= hi, np.inf, bound)
+
+
+def _breaks(z_st: np.ndarray, radius: float) -> np.ndarray:
+    """Depths where a column's reach changes formula: z_j -+ r, mid points between stations (NaN-padded)."""
+    mids = 0.5 * (z_st[:, 1:] + z_st[:, :-1])
+    return np.concatenate([z_st - radius, z_st + radius, mids], axis=1)
+
+
+def _sum_min(wall: _Wall, a: _Reach, b: _Reach, deep: np.ndarray) -> np.ndarray:
+    """Per depth cell (down to ``deep``), the least of ``max(h_a, 0) + max(h_b, 0)`` over the cell, exactly.
+
+    Where a cell's whole stretch is needed (from a to b), it is covered iff
+    this sum is at least the gap. Each clipped reach is 0 or one station's
+    ``sqrt(r**2 - (z - z_j)**2)`` between the breakpoints of :func:`_breaks`,
+    so the sum is concave between the breakpoints of both columns and its
+    least over a cell is at a cell edge or one of them. The least reach of
+    each column alone (:meth:`_Reach.over`) is looser where one reach falls
+    as the other rises: at a station's reach limit ``z_j - r``, the hexagonal
+    lattice's triple point.
+    """
+    n, nk, dz = deep.size, wall.n_cells, wall.dz
+    g_edge = np.maximum(a.edge, 0.0) + np.maximum(b.edge, 0.0)  # (pairs, cells + 1)
+    below = np.arange(1, nk + 1)[None, :] * dz > deep[:, None] + 1e-12
+    out = np.minimum(g_edge[:, :-1], np.where(below, np.inf, g_edge[:, 1:]))
+    zq = np.concatenate([_breaks(a.z, wall.radius), _breaks(b.z, wall.radius), deep[:, None]], axis=1)
+    ok = ~np.isnan(zq) & (zq >= 0.0) & (zq <= deep[:, None])
+    zq = np.where(ok, zq, 0.0)
+    g = np.maximum(_reach(a.z, zq, wall.radius), 0.0) + np.maximum(_reach(b.z, zq, wall.radius), 0.0)
+    cell = np.clip(np.floor(zq / dz).astype(int), 0, nk - 1)
+    rows = np.broadcast_to(np.arange(n)[:, None], zq.shape)
+    np.minimum.at(out, (rows[ok], cell[ok]), g[ok])
+    return out
 
 
 @dataclass(slots=True)
@@ -267,25 +335,57 @@ def _extend(wall: _Wall, types: _Types, states: list[_State], end: float) -> lis
         s_b = np.minimum(s_a + gap, end)
         b, _ = _columns_at(wall, types, pt, s_b)
         gap = np.clip(_pair_gap(wall, a, s_a, b, s_b), 0.0, 2 * r)
+
+    def fits(idx: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray, _Reach]:
+        s_b = np.minimum(s_a[idx] + width, end)
+        b, valid = _columns_at(wall, types, pt[idx], s_b)
+        fit = _pair_gap(wall, a.take(idx), s_a[idx], b, s_b) >= s_b - s_a[idx] - 1e-9
+        return valid & fit & (s_b > s_a[idx] + 0.05 * r), s_b, b
+
     out = []
-    todo = np.flatnonzero(gap > 0.05 * r)
-    for factor in (1.0, *_SHRINK):  # then shrunk until the pair holds at its own positions
-        if todo.size == 0:
-            break
-        s_b = np.minimum(s_a[todo] + gap[todo] * factor, end)
-        b, valid = _columns_at(wall, types, pt[todo], s_b)
-        fit = _pair_gap(wall, a.take(todo), s_a[todo], b, s_b) >= s_b - s_a[todo] - 1e-9
-        good = valid & fit & (s_b > s_a[todo] + 0.05 * r)
-        out += [
-            (int(pi[todo[k]]), int(pt[todo[k]]), float(s_b[k]), b.take(np.array([k])))
+
+    def keep(idx: np.ndarray, good: np.ndarray, s_b: np.ndarray, b: _Reach) -> None:
+        b = b.behind(a.take(idx), s_b - s_a[idx])
+        out.extend(
+            (int(pi[idx[k]]), int(pt[idx[k]]), float(s_b[k]), b.take(np.array([k])))
             for k in np.flatnonzero(good)
-        ]
-        todo = todo[~good]
+        )
+
+    todo = np.flatnonzero(gap > 0.05 * r)
+    good, s_b, b = fits(todo, gap[todo])
+    keep(todo, good, s_b, b)
+    todo = todo[~good]
+    if todo.size == 0:
+        return out
+    # failed at its own positions: the widest shrunk gap that holds, then bisection towards the next wider
+    factors = np.array(_SHRINK)
+    trial = np.repeat(todo, factors.size)
+    ok, s_t, b_t = fits(trial, gap[trial] * np.tile(factors, todo.size))
+    ok = ok.reshape(todo.size, factors.size)
+    first = np.argmax(ok, axis=1)
+    found = np.flatnonzero(ok.any(axis=1))
+    todo, first = todo[found], first[found]
+    lo, hi = factors[first], np.r_[1.0, factors][first]
+    row = found * factors.size + first
+    best_s, best_b = s_t[row], b_t.take(row)
+    for _ in range(_BISECT):
+        mid = 0.5 * (lo + hi)
+        ok, s_m, b_m = fits(todo, gap[todo] * mid)
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        best_s = np.where(ok, s_m, best_s)
+        best_b = _choose(ok, b_m, best_b)
+    keep(todo, np.ones(todo.size, bool), best_s, best_b)
     return out
 
 
+def _choose(mask: np.ndarray, a: _Reach, b: _Reach) -> _Reach:
+    """Row-wise a where ``mask``, else b."""
+    pick = mask[:, None]
+    return _Reach(*(np.where(pick, getattr(a, f), getattr(b, f)) for f in _REACH_FIELDS))
+
+
 def _stack(items: list[_Reach]) -> _Reach:
-    return _Reach(*(np.concatenate([getattr(x, f) for x in items]) for f in ("z", "inner", "edge")))
+    return _Reach(*(np.concatenate([getattr(x, f) for x in items]) for f in _REACH_FIELDS))
 
 
 def _columns_at(wall: _Wall, types: _Types, t: np.ndarray, s: np.ndarray) -> tuple[_Reach, np.ndarray]:

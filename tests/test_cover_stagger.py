@@ -119,6 +119,73 @@ def test_a_pair_the_slab_condition_accepts_leaves_no_hole(depth, slope, za, zb, 
         assert brute_uncovered(cols, depth_of, s_a, s_b, count=20_000).size == 0
 
 
+@settings(max_examples=25, deadline=None)
+@given(
+    depth=st.floats(20.0, 100.0),
+    slope=st.floats(-0.3, 0.3),
+    zp=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
+    za=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
+    zb=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
+    fp=st.floats(0.2, 1.0),
+    frac=st.floats(0.2, 1.0),
+)
+def test_a_pair_behind_a_column_the_condition_accepts_leaves_no_hole(depth, slope, zp, za, zb, fp, frac):
+    """Three columns p, a, b on a sloping seabed: where a's envelope (p's reach past a counted)
+    accepts the gap to b, the stations of p, a and b leave no hole between a and b."""
+    length = 500.0
+    terrain, line = straight_wall(lambda x: np.clip(depth + slope * (x - 250.0), 1.0, None), length)
+    part = problem(terrain, line).lines[0]
+    wall = sg._Wall.of(part, R, 0.0, length)
+    s_p = 230.0
+    s_a = s_p + fp * 2 * R
+    s_b = s_a + frac * 2 * R
+    _, d, _ = part.at(np.array([s_p, s_a, s_b]))
+    cols = [(s, np.sort(np.array(z)) * dd) for s, z, dd in zip((s_p, s_a, s_b), (zp, za, zb), d, strict=True)]
+    pad = [np.pad(z, (0, 3 - z.size), constant_values=np.nan)[None, :] for _, z in cols]
+    p, a, b = (sg._cell_reach(z, wall) for z in pad)
+    a = a.behind(p, np.array([s_a - s_p]))
+    if sg._pair_gap(wall, a, np.array([s_a]), b, np.array([s_b]))[0] >= s_b - s_a:
+        assert brute_uncovered(cols, lambda s: part.at(s)[1], s_a, s_b, count=20_000).size == 0
+
+
+def test_zigzag_down_a_slope_counts_the_station_behind():
+    """Where the seabed rises, a zigzag's bottom station reaches past its top-only neighbour:
+    counted, the gap to the next bottom station is wider, and still leaves no hole."""
+    terrain, line = straight_wall(lambda x: 60 + 40 * np.sin(2 * np.pi * x / 1000.0), 1000.0)
+    part = problem(terrain, line).lines[0]
+    wall = sg._Wall.of(part, R * cp.R_OPT, 0.0, 1000.0)
+    types = sg._Types.upto(3)
+
+    def kind(k):
+        return np.array([int(np.flatnonzero((types.rows == 2) & (types.kind == k) & types.hexed)[0])])
+
+    s_p, s_a = 480.0, 499.0
+    p, _ = sg._columns_at(wall, types, kind(2), np.array([s_p]))  # bottom only
+    a, _ = sg._columns_at(wall, types, kind(1), np.array([s_a]))  # top only
+
+    def widest(col_a):
+        ok = [
+            g
+            for g in np.arange(10.0, 30.0, 0.1)
+            if sg._pair_gap(
+                wall,
+                col_a,
+                np.array([s_a]),
+                sg._columns_at(wall, types, kind(2), np.array([s_a + g]))[0],
+                np.array([s_a + g]),
+            )[0]
+            >= g
+        ]
+        return max(ok)
+
+    alone, behind = widest(a), widest(a.behind(p, np.array([s_a - s_p])))
+    assert behind > 1.05 * alone
+    b, _ = sg._columns_at(wall, types, kind(2), np.array([s_a + behind]))
+    cols = [(s_p, p.z[0][~np.isnan(p.z[0])]), (s_a, a.z[0][~np.isnan(a.z[0])])]
+    cols.append((s_a + behind, b.z[0][~np.isnan(b.z[0])]))
+    assert brute_uncovered(cols, lambda s: part.at(s)[1], s_a, s_a + behind, count=40_000).size == 0
+
+
 def test_strip_needs_fewer_stations_than_columns_and_stays_proven():
     """The brief's sinusoidal strip (300 m of it): staggered columns beat plain ones, no hole."""
     terrain, line = straight_wall(lambda x: 60 + 40 * np.sin(2 * np.pi * x / 1000.0), 300.0)
