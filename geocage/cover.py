@@ -55,6 +55,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,8 +65,8 @@ from shapely.geometry.base import BaseGeometry
 
 from geocage import _cover_kernels as ck
 from geocage._cover_bound import lower_bound
-from geocage._cover_cone import cone_model, fit_band, flat_cone
-from geocage._cover_problem import build_problem
+from geocage._cover_cone import ConeSpec, cone_model, fit_band, flat_cone
+from geocage._cover_problem import Problem, build_problem
 from geocage._cover_solve import bound_candidates, cone_repair, find_stations, place_vehicles
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import Terrain
@@ -345,6 +346,30 @@ def _check_fleet(count: int, bound: float, max_stations: int | None) -> None:
     raise InfeasibleError(msg)
 
 
+def _bound(
+    terrain: Terrain,
+    wall: tuple[WallProfile, ...],
+    shape: str,
+    prob: Problem,
+    cone: ConeSpec | None,
+    deadline: float,
+) -> float:
+    """The proven lower bound on the station count, rounded up to a whole count.
+
+    Independent of the stations, so :func:`cover_wall` runs it on a thread
+    beside the placement (HiGHS and numpy release the GIL): the 2000 m strip
+    took 5.1 s one after the other, 3.1 s side by side on two cores. A cone's
+    bound is for the flat disc its vehicle's standoff allows.
+    """
+    flat = (
+        prob
+        if cone is None
+        else build_problem(terrain, wall, shape, flat_cone(cone).radius_m, flat_cone(cone))
+    )
+    bound = lower_bound(flat, bound_candidates(flat), deadline)
+    return float(math.ceil(bound - _BOUND_TOL))  # a station count is a whole number
+
+
 def cover_wall(
     terrain: Terrain,
     cage_lines: BaseGeometry,
@@ -450,22 +475,25 @@ def cover_wall(
         r = cone.radius_m
     _check_surface(wall, r, max_stations)
     prob = build_problem(terrain, wall, shape, r, cone)
-    st, used = find_stations(prob, method, started + _SAFETY * time_limit_s)
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="geocage-bound")
+    try:
+        bounding = (
+            pool.submit(_bound, terrain, wall, shape, prob, cone, started + time_limit_s)
+            if compute_bound
+            else None
+        )
+        st, used = find_stations(prob, method, started + _SAFETY * time_limit_s)
+        bound = math.nan if bounding is None else bounding.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
     vehicles = place_vehicles(prob, st) if cone is None or not len(st) else None
     if vehicles is None:
         n_model = len(st)
         st, vehicles = cone_repair(prob, st)
         if len(st) > n_model:
             logger.info("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
-    bound = 0.0 if not len(st) else math.nan
-    if compute_bound and len(st):
-        flat = (
-            prob
-            if cone is None
-            else build_problem(terrain, wall, shape, flat_cone(cone).radius_m, flat_cone(cone))
-        )
-        bound = lower_bound(flat, bound_candidates(flat), started + time_limit_s)
-        bound = float(math.ceil(bound - _BOUND_TOL))  # a station count is a whole number
+    if not len(st):
+        bound = 0.0
     count = len(st)
     _check_fleet(count, bound, max_stations)
     gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)
