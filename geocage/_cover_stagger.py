@@ -328,54 +328,78 @@ def _extend(wall: _Wall, types: _Types, states: list[_State], end: float) -> lis
         pair_st.append(np.full(ok.size, i))
         pair_t.append(ok)
     pi, pt = np.concatenate(pair_st), np.concatenate(pair_t)
-    s_a = np.array([states[i].s for i in pi])
-    a = _stack([states[i].reach for i in pi])
-    gap = np.full(pi.size, r)
-    for _ in range(2):  # the gap's fixed point (the columns' depths follow the seabed where they stand)
-        s_b = np.minimum(s_a + gap, end)
-        b, _ = _columns_at(wall, types, pt, s_b)
-        gap = np.clip(_pair_gap(wall, a, s_a, b, s_b), 0.0, 2 * r)
+    trial = _Trial(
+        wall, types, _stack([states[i].reach for i in pi]), np.array([states[i].s for i in pi]), pt, end
+    )
+    idx, s_b, b = _widest(trial, trial.fixed_gap())
+    b = b.behind(trial.a.take(idx), s_b - trial.s_a[idx])
+    return [(int(pi[k]), int(pt[k]), float(s_b[n]), b.take(np.array([n]))) for n, k in enumerate(idx)]
 
-    def fits(idx: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray, _Reach]:
-        s_b = np.minimum(s_a[idx] + width, end)
-        b, valid = _columns_at(wall, types, pt[idx], s_b)
-        fit = _pair_gap(wall, a.take(idx), s_a[idx], b, s_b) >= s_b - s_a[idx] - 1e-9
-        return valid & fit & (s_b > s_a[idx] + 0.05 * r), s_b, b
 
-    out = []
+@dataclass(frozen=True, slots=True, eq=False)
+class _Trial:
+    """Extensions on trial: columns ``a`` (one row each) at ``s_a``, each followed by one of type ``t``."""
 
-    def keep(idx: np.ndarray, good: np.ndarray, s_b: np.ndarray, b: _Reach) -> None:
-        b = b.behind(a.take(idx), s_b - s_a[idx])
-        out.extend(
-            (int(pi[idx[k]]), int(pt[idx[k]]), float(s_b[k]), b.take(np.array([k])))
-            for k in np.flatnonzero(good)
-        )
+    wall: _Wall
+    types: _Types
+    a: _Reach
+    s_a: np.ndarray
+    t: np.ndarray
+    end: float
 
-    todo = np.flatnonzero(gap > 0.05 * r)
-    good, s_b, b = fits(todo, gap[todo])
-    keep(todo, good, s_b, b)
+    def fixed_gap(self) -> np.ndarray:
+        """The gap's fixed point (the next column's depths follow the seabed where it stands)."""
+        r = self.wall.radius
+        gap = np.full(self.s_a.size, r)
+        for _ in range(2):
+            s_b = np.minimum(self.s_a + gap, self.end)
+            b, _ = _columns_at(self.wall, self.types, self.t, s_b)
+            gap = np.clip(_pair_gap(self.wall, self.a, self.s_a, b, s_b), 0.0, 2 * r)
+        return gap
+
+    def fits(self, idx: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray, _Reach]:
+        """Does extension ``idx`` hold at gap ``width``? With the next column's position and reach."""
+        s_a = self.s_a[idx]
+        s_b = np.minimum(s_a + width, self.end)
+        b, valid = _columns_at(self.wall, self.types, self.t[idx], s_b)
+        fit = _pair_gap(self.wall, self.a.take(idx), s_a, b, s_b) >= s_b - s_a - 1e-9
+        return valid & fit & (s_b > s_a + 0.05 * self.wall.radius), s_b, b
+
+
+def _widest(trial: _Trial, gap: np.ndarray) -> tuple[np.ndarray, np.ndarray, _Reach]:
+    """The extensions that hold (index, next position, next reach), each about as wide as it can be.
+
+    An extension is tried at its fixed-point gap; where that fails at the
+    columns' own positions, at the widest of the ``_SHRINK`` factors that
+    holds, refined by bisection towards the next wider factor.
+    """
+    todo = np.flatnonzero(gap > 0.05 * trial.wall.radius)
+    good, s_b, b = trial.fits(todo, gap[todo])
+    done = [(todo[good], s_b[good], b.take(np.flatnonzero(good)))]
     todo = todo[~good]
     if todo.size == 0:
-        return out
-    # failed at its own positions: the widest shrunk gap that holds, then bisection towards the next wider
+        return done[0]
     factors = np.array(_SHRINK)
-    trial = np.repeat(todo, factors.size)
-    ok, s_t, b_t = fits(trial, gap[trial] * np.tile(factors, todo.size))
+    trial_rows = np.repeat(todo, factors.size)
+    ok, s_t, b_t = trial.fits(trial_rows, gap[trial_rows] * np.tile(factors, todo.size))
     ok = ok.reshape(todo.size, factors.size)
-    first = np.argmax(ok, axis=1)
     found = np.flatnonzero(ok.any(axis=1))
-    todo, first = todo[found], first[found]
+    first = np.argmax(ok, axis=1)[found]
+    todo = todo[found]
     lo, hi = factors[first], np.r_[1.0, factors][first]
     row = found * factors.size + first
     best_s, best_b = s_t[row], b_t.take(row)
     for _ in range(_BISECT):
         mid = 0.5 * (lo + hi)
-        ok, s_m, b_m = fits(todo, gap[todo] * mid)
+        ok, s_m, b_m = trial.fits(todo, gap[todo] * mid)
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-        best_s = np.where(ok, s_m, best_s)
-        best_b = _choose(ok, b_m, best_b)
-    keep(todo, np.ones(todo.size, bool), best_s, best_b)
-    return out
+        best_s, best_b = np.where(ok, s_m, best_s), _choose(ok, b_m, best_b)
+    done.append((todo, best_s, best_b))
+    return (
+        np.concatenate([d[0] for d in done]),
+        np.concatenate([d[1] for d in done]),
+        _stack([d[2] for d in done]),
+    )
 
 
 def _choose(mask: np.ndarray, a: _Reach, b: _Reach) -> _Reach:
