@@ -487,6 +487,36 @@ def test_a_flat_cone_on_a_tight_ring_is_repaired_where_the_wall_bends_off_it():
     assert_in_water(terrain, cover.vehicle_xyz_m)
 
 
+def test_wide_cones_on_a_tight_ring_are_also_placed_for_a_narrower_band(monkeypatch):
+    """A 45-degree cone 40 m high on a 55 m ring in 10 m of water: the wall leaves a disc's plane
+    by about a third of the cone's reach. Bending away from the vehicle, it bends to where the cone
+    is wider, so stations placed for 3/4 of that band need one fewer (7, not 8), still proven."""
+    import geocage.cover as cv
+
+    terrain = flat_terrain(10.0)
+    ring = Point(ORIGIN[0] + 300, ORIGIN[1] - 300).buffer(55, quad_segs=32).exterior
+
+    def cover():
+        return cover_wall(
+            terrain,
+            ring,
+            shape="cone",
+            range_m=40.0,
+            cone_height_m=40.0,
+            station_keeping_m=2.0,
+            time_limit_s=0.5,
+        )
+
+    swept = cover()
+    monkeypatch.setattr(cv, "_SWEEP_FACTORS", ())
+    whole_band = cover()
+    assert swept.station_count < whole_band.station_count
+    for c in (swept, whole_band):
+        assert uncovered_distance(c, terrain, ring) <= 1e-6
+        assert_in_water(terrain, c.vehicle_xyz_m)
+    assert swept.station_count >= swept.lower_bound
+
+
 def test_tiny_sensor_discs_fail_fast_against_the_fleet():
     """A 2 m cone with a 0.9 m drift covers a disc of about 2.4 m: the fleet check comes before placement."""
     terrain = bowl_terrain()
