@@ -9,17 +9,26 @@ proven (module notes of :mod:`geocage.cover`).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from geocage import _cover_kernels as ck
+from geocage._cover_bound import lower_bound
 from geocage._cover_columns import dp_columns
-from geocage._cover_cone import wall_offsets
-from geocage._cover_problem import EMPTY, R_OPT, Problem, candidate_grid, near, sample_grid
+from geocage._cover_cone import ConeSpec, flat_cone, wall_offsets
+from geocage._cover_problem import EMPTY, R_OPT, Problem, build_problem, candidate_grid, near, sample_grid
 from geocage._cover_stagger import dp_stagger
 from geocage.errors import InputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from geocage.cover import WallProfile
+    from geocage.terrain import Terrain
+
+logger = logging.getLogger("geocage.cover")
 
 _MILP_MAX_STATIONS = 24  # "auto" solves the whole wall exactly up to about this many stations
 # Work limits that make the stations the same on a busy machine as on an idle one (the
@@ -29,6 +38,10 @@ _MILP_ROUNDS = 6  # whole-wall MILPs, each with the holes the last one's proof f
 _MILP_NNZ = 60_000  # "auto" tries the whole-wall MILP only up to this many non-zeros
 _LNS_NODES = 50
 _LNS_WORK = 300_000  # non-zeros of the windows' LPs, MILPs counted 4 times (well under a second here)
+_BOUND_TOL = 1e-6  # the dual bound is rounded up to a whole station count past this much
+_SWEEP_FACTORS = (0.75, 0.5)  # shares of a bent wall's band that cones are placed for too
+_SWEEP_BAND = 0.2  # ... where the band is over this share of the cone's reach
+_SWEEP_MAX_STATIONS = 24  # ... and the wall needs at most this many stations
 
 
 def dp_stations(prob: Problem) -> ck.Pts:
@@ -328,3 +341,73 @@ def cone_repair(prob: Problem, st: ck.Pts) -> tuple[ck.Pts, np.ndarray]:
         "so flat a cone; use a taller cone_height_m, sphere sensors, or move the cage"
     )
     raise InputError(msg)
+
+
+def bound_count(
+    terrain: Terrain,
+    wall: tuple[WallProfile, ...],
+    shape: str,
+    prob: Problem,
+    cone: ConeSpec | None,
+    deadline: float,
+) -> float:
+    """The proven lower bound on the station count, rounded up to a whole count.
+
+    Independent of the stations, so :func:`cover_wall` runs it on a thread
+    beside the placement (HiGHS and numpy release the GIL): the 2000 m strip
+    took 5.1 s one after the other, 3.1 s side by side on two cores. A cone's
+    bound is for the flat disc its vehicle's standoff allows.
+    """
+    flat = (
+        prob
+        if cone is None
+        else build_problem(terrain, wall, shape, flat_cone(cone).radius_m, flat_cone(cone))
+    )
+    bound = lower_bound(flat, bound_candidates(flat), deadline)
+    return float(math.ceil(bound - _BOUND_TOL))  # a station count is a whole number
+
+
+def place(prob: Problem, method: str, search_end: float) -> tuple[ck.Pts, str, np.ndarray]:
+    """Stations, the method used, and the vehicles (a cone's proven and repaired)."""
+    st, used = find_stations(prob, method, search_end)
+    if prob.cone is None or not len(st):
+        return st, used, place_vehicles(prob, st)
+    n_model = len(st)
+    st, vehicles = cone_repair(prob, st)
+    if len(st) > n_model:
+        logger.info("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
+    return st, used, vehicles
+
+
+def sweep_bands(
+    terrain: Terrain,
+    wall: tuple[WallProfile, ...],
+    cone: ConeSpec,
+    method: str,
+    search_end: float,
+    first: tuple[ck.Pts, str, np.ndarray],
+) -> tuple[ck.Pts, str, np.ndarray]:
+    """On a tightly bent wall, cones placed for a narrower band too; the fewest proven stations win.
+
+    The band :func:`fit_band` allows for (how far the wall leaves a disc's
+    plane) shortens the standoff and so the disc stations are placed for.
+    But where the wall bends away from the vehicle, it bends to where the cone
+    is wider, and the exact cones (proven and repaired by :func:`cone_repair`
+    either way) cover more than that disc. On the Medes plan's wall (338 m
+    around a sighting, band 31 % of the reach) 3/4 of the band needs 7
+    stations where the whole band needs 8. Tried only on small walls
+    (``_SWEEP_MAX_STATIONS``) with a band over ``_SWEEP_BAND`` of the reach,
+    where it costs little.
+    """
+    st, used, vehicles = first
+    if len(st) > _SWEEP_MAX_STATIONS or cone.band_m <= _SWEEP_BAND * cone.reach_m:
+        return st, used, vehicles
+    for factor in _SWEEP_FACTORS:
+        narrow = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, cone.band_m * factor)
+        try:
+            got = place(build_problem(terrain, wall, "cone", narrow.radius_m, narrow), method, search_end)
+        except InputError:  # the narrower band leaves a hole its stations cannot cover
+            continue
+        if len(got[0]) < len(st):
+            st, used, vehicles = got
+    return st, used, vehicles

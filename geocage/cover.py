@@ -64,10 +64,9 @@ from shapely.geometry import LinearRing, LineString, MultiLineString
 from shapely.geometry.base import BaseGeometry
 
 from geocage import _cover_kernels as ck
-from geocage._cover_bound import lower_bound
-from geocage._cover_cone import ConeSpec, cone_model, fit_band, flat_cone
-from geocage._cover_problem import Problem, build_problem
-from geocage._cover_solve import bound_candidates, cone_repair, find_stations, place_vehicles
+from geocage._cover_cone import cone_model, fit_band
+from geocage._cover_problem import build_problem
+from geocage._cover_solve import bound_count, place, sweep_bands
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import Terrain
 
@@ -77,10 +76,6 @@ logger = logging.getLogger(__name__)
 
 SHAPES = ("sphere", "cone")
 METHODS = ("auto", "milp", "dp", "greedy")
-_BOUND_TOL = 1e-6  # the dual bound is rounded up to a whole station count past this much
-_SWEEP_FACTORS = (0.75, 0.5)  # shares of a bent wall's band that cones are placed for too
-_SWEEP_BAND = 0.2  # ... where the band is over this share of the cone's reach
-_SWEEP_MAX_STATIONS = 24  # ... and the wall needs at most this many stations
 _SAFETY = 4.0  # the placement stops at this many time limits even if the work limits are not reached
 
 
@@ -349,76 +344,6 @@ def _check_fleet(count: int, bound: float, max_stations: int | None) -> None:
     raise InfeasibleError(msg)
 
 
-def _bound(
-    terrain: Terrain,
-    wall: tuple[WallProfile, ...],
-    shape: str,
-    prob: Problem,
-    cone: ConeSpec | None,
-    deadline: float,
-) -> float:
-    """The proven lower bound on the station count, rounded up to a whole count.
-
-    Independent of the stations, so :func:`cover_wall` runs it on a thread
-    beside the placement (HiGHS and numpy release the GIL): the 2000 m strip
-    took 5.1 s one after the other, 3.1 s side by side on two cores. A cone's
-    bound is for the flat disc its vehicle's standoff allows.
-    """
-    flat = (
-        prob
-        if cone is None
-        else build_problem(terrain, wall, shape, flat_cone(cone).radius_m, flat_cone(cone))
-    )
-    bound = lower_bound(flat, bound_candidates(flat), deadline)
-    return float(math.ceil(bound - _BOUND_TOL))  # a station count is a whole number
-
-
-def _place(prob: Problem, method: str, search_end: float) -> tuple[ck.Pts, str, np.ndarray]:
-    """Stations, the method used, and the vehicles (a cone's proven and repaired)."""
-    st, used = find_stations(prob, method, search_end)
-    if prob.cone is None or not len(st):
-        return st, used, place_vehicles(prob, st)
-    n_model = len(st)
-    st, vehicles = cone_repair(prob, st)
-    if len(st) > n_model:
-        logger.info("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
-    return st, used, vehicles
-
-
-def _sweep_bands(
-    terrain: Terrain,
-    wall: tuple[WallProfile, ...],
-    cone: ConeSpec,
-    method: str,
-    search_end: float,
-    first: tuple[ck.Pts, str, np.ndarray],
-) -> tuple[ck.Pts, str, np.ndarray]:
-    """On a tightly bent wall, cones placed for a narrower band too; the fewest proven stations win.
-
-    The band :func:`fit_band` allows for (how far the wall leaves a disc's
-    plane) shortens the standoff and so the disc stations are placed for.
-    But where the wall bends away from the vehicle, it bends to where the cone
-    is wider, and the exact cones (proven and repaired by :func:`cone_repair`
-    either way) cover more than that disc. On the Medes plan's wall (338 m
-    around a sighting, band 31 % of the reach) 3/4 of the band needs 7
-    stations where the whole band needs 8. Tried only on small walls
-    (``_SWEEP_MAX_STATIONS``) with a band over ``_SWEEP_BAND`` of the reach,
-    where it costs little.
-    """
-    st, used, vehicles = first
-    if len(st) > _SWEEP_MAX_STATIONS or cone.band_m <= _SWEEP_BAND * cone.reach_m:
-        return st, used, vehicles
-    for factor in _SWEEP_FACTORS:
-        narrow = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, cone.band_m * factor)
-        try:
-            got = _place(build_problem(terrain, wall, "cone", narrow.radius_m, narrow), method, search_end)
-        except InputError:  # the narrower band leaves a hole its stations cannot cover
-            continue
-        if len(got[0]) < len(st):
-            st, used, vehicles = got
-    return st, used, vehicles
-
-
 def cover_wall(
     terrain: Terrain,
     cage_lines: BaseGeometry,
@@ -527,14 +452,14 @@ def cover_wall(
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="geocage-bound")
     try:
         bounding = (
-            pool.submit(_bound, terrain, wall, shape, prob, cone, started + time_limit_s)
+            pool.submit(bound_count, terrain, wall, shape, prob, cone, started + time_limit_s)
             if compute_bound
             else None
         )
         search_end = started + _SAFETY * time_limit_s
-        placed = _place(prob, method, search_end)
+        placed = place(prob, method, search_end)
         st, used, vehicles = (
-            placed if cone is None else _sweep_bands(terrain, wall, cone, method, search_end, placed)
+            placed if cone is None else sweep_bands(terrain, wall, cone, method, search_end, placed)
         )
         bound = math.nan if bounding is None else bounding.result()
     finally:

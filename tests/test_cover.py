@@ -491,8 +491,6 @@ def test_wide_cones_on_a_tight_ring_are_also_placed_for_a_narrower_band(monkeypa
     """A 45-degree cone 40 m high on a 55 m ring in 10 m of water: the wall leaves a disc's plane
     by about a third of the cone's reach. Bending away from the vehicle, it bends to where the cone
     is wider, so stations placed for 3/4 of that band need one fewer (7, not 8), still proven."""
-    import geocage.cover as cv
-
     terrain = flat_terrain(10.0)
     ring = Point(ORIGIN[0] + 300, ORIGIN[1] - 300).buffer(55, quad_segs=32).exterior
 
@@ -508,7 +506,7 @@ def test_wide_cones_on_a_tight_ring_are_also_placed_for_a_narrower_band(monkeypa
         )
 
     swept = cover()
-    monkeypatch.setattr(cv, "_SWEEP_FACTORS", ())
+    monkeypatch.setattr(cs, "_SWEEP_FACTORS", ())
     whole_band = cover()
     assert swept.station_count < whole_band.station_count
     for c in (swept, whole_band):
