@@ -101,6 +101,26 @@ def _finite(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+def _cage_figures(scn: Scenario, phase: CagePhase) -> dict[str, Any]:
+    """The figures of one cage: its vehicles, cover bound, wall, closing time and margin.
+
+    The summary's top level gives them for the cage decided on; a capturing
+    plan gives its containing cage's under ``containing``. (A capturing
+    cage's stations are its design, not a set cover: no bound or gap.)
+    """
+    return {
+        "auv_count": len(phase.stations_xyz_m),
+        "auv_lower_bound": _finite(phase.auv_lower_bound),
+        "cover_gap": phase.extra.get("cover_gap"),
+        "wall_area_m2": phase.wall_area_m2,
+        "cage_length_m": phase.cage_length_m,
+        "bottleneck_eta_s": _finite(float(np.max(phase.etas_s)) if len(phase.etas_s) else 0.0),
+        "close_time": _at(scn.sightings[0].time, phase.close_s).isoformat().replace("+00:00", "Z"),
+        "containment_margin_s": _finite(phase.margin_s),
+        "reachable": bool(phase.reachable),
+    }
+
+
 def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why: str) -> dict[str, Any]:
     cfg = scn.config
     t = cfg.terrain
@@ -116,16 +136,8 @@ def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why:
         "scenario": cfg.name,
         "cage_type": final.cage_type,
         "decision": decision,
-        "auv_count": len(final.stations_xyz_m),
         "auvs_available": len(cfg.fleet.starts),
-        "auv_lower_bound": _finite(containing.auv_lower_bound),
-        "cover_gap": containing.extra.get("cover_gap"),
-        "wall_area_m2": containing.wall_area_m2,
-        "cage_length_m": containing.cage_length_m,
-        "bottleneck_eta_s": _finite(float(np.max(final.etas_s)) if len(final.etas_s) else 0.0),
-        "close_time": _at(scn.sightings[0].time, final.close_s).isoformat().replace("+00:00", "Z"),
-        "containment_margin_s": _finite(final.margin_s),
-        "reachable": bool(final.reachable),
+        **_cage_figures(scn, final),
         "design_time_s": containing.design_s,
         "entity_speed_m_s": cfg.entity.speed_m_s,
         "fleet_speed_m_s": cfg.fleet.speed_m_s,
@@ -142,6 +154,8 @@ def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why:
         "search": trace,
         "search_stop": why,
     }
+    if final is not containing:
+        out["containing"] = _cage_figures(scn, containing)
     if not containing.reachable:
         out["advice"] = _advice(scn, containing)
     if len(phases) > 1:

@@ -42,6 +42,24 @@ def test_reachable_cage_closes_before_the_entity_reaches_its_wall(firth):
     assert chosen and chosen[0]["feasible"] is True
 
 
+def test_summary_figures_describe_the_cage_decided_on(firth):
+    """A capturing plan's top-level figures are the capture's (its wall, no set-cover bound); the
+    containing cage's, bound and gap included, are under "containing". Mixing them said 4 AUVs
+    with a lower bound of 5 on the Kattegat plan."""
+    plan, summary = firth.plan, firth.plan.summary
+    assert summary["cage_type"] == "capturing"  # the Firth of Lorn plan captures with a cylinder
+    decided, containing = plan.phases[-1], plan.phases[0]
+    assert summary["wall_area_m2"] == decided.wall_area_m2 != containing.wall_area_m2
+    assert summary["cage_length_m"] == decided.cage_length_m
+    assert summary["auv_lower_bound"] is None and summary["cover_gap"] is None
+    held = summary["containing"]
+    assert held["auv_count"] == len(containing.stations)
+    assert held["wall_area_m2"] == containing.wall_area_m2
+    assert 0 < held["auv_lower_bound"] <= held["auv_count"]
+    assert held["cover_gap"] == pytest.approx(held["auv_count"] / held["auv_lower_bound"] - 1)
+    assert held["reachable"] is True and held["containment_margin_s"] >= 0
+
+
 def test_contaminated_area_lies_inside_the_holding_cage(firth):
     containing = firth.phases[0]
     region = containing.extra["cage"].region
