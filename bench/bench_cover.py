@@ -7,10 +7,15 @@ count of ``cover_wall`` (method "auto"), its proven lower bound and their ratio,
 the column DP alone, the greedy baseline (the paper's suggestion: greedy set cover
 of wall samples, holes found by the certificate added as rows), and the times.
 
+With ``--plans`` it also covers the containing walls ``geocage plan`` cuts for
+the four real pipelines (``pipelines/*.toml``), with each pipeline's own
+sensor: the walls users get, where the bench's rings are chosen to be hard.
+
 Run from the repository root::
 
     .venv/bin/python bench/bench_cover.py            # all walls
     .venv/bin/python bench/bench_cover.py --quick    # the synthetic strips only
+    .venv/bin/python bench/bench_cover.py --plans    # and the planner's walls (a minute more)
 """
 
 from __future__ import annotations
@@ -62,6 +67,31 @@ def walls(quick: bool):
     yield "Sandy Strait ring 1.5 km, cone", lambda: ring(*sandy), "cone", 50.0, 20.0
 
 
+PIPELINES = ("kattegat", "firth_of_lorn", "medes", "sandy_strait")
+
+
+def plan_walls():
+    """The containing wall of each real pipeline's plan, with that pipeline's sensor."""
+    from geocage.config import load_config
+    from geocage.planner import plan_scenario
+
+    root = Path(__file__).resolve().parents[1] / "pipelines"
+    for name in PIPELINES:
+        cfg = load_config(root / f"{name}.toml")
+        result = plan_scenario(cfg)
+        cage = result.phases[0].cage_lines
+        sensor = cfg.sensor
+        kw = {"station_keeping_m": sensor.keeping_m}
+        yield (
+            f"plan {name}",
+            lambda r=result, c=cage: (r.terrain, c),
+            sensor.shape,
+            sensor.range_m,
+            sensor.cone_height_m,
+            kw,
+        )
+
+
 def timed(terrain, line, **options):
     """(cover, seconds) of one cover_wall call."""
     started = time.perf_counter()
@@ -72,6 +102,7 @@ def timed(terrain, line, **options):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="synthetic strips only")
+    parser.add_argument("--plans", action="store_true", help="also the real pipelines' containing walls")
     parser.add_argument("--time-limit", type=float, default=3.0, help="cover_wall time_limit_s")
     args = parser.parse_args()
     head = (
@@ -80,9 +111,12 @@ def main() -> None:
     )
     print(head)
     print("-" * len(head))
-    for name, make, shape, r, height in walls(args.quick):
+    cases = [(*w, {}) for w in walls(args.quick)]
+    if args.plans and DATA.exists():
+        cases += list(plan_walls())
+    for name, make, shape, r, height, extra in cases:
         terrain, line = make()
-        kw = {"shape": shape, "range_m": r, "cone_height_m": height}
+        kw = {"shape": shape, "range_m": r, "cone_height_m": height, **extra}
         best, t_best = timed(terrain, line, time_limit_s=args.time_limit, **kw)
         dp, t_dp = timed(terrain, line, method="dp", time_limit_s=0.0, compute_bound=False, **kw)
         greedy, t_gr = timed(terrain, line, method="greedy", time_limit_s=0.0, compute_bound=False, **kw)
