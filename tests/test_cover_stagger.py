@@ -89,63 +89,35 @@ def test_slab_condition_is_exact_on_the_lattice():
         assert (holes.size == 0) == covered
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=50, deadline=None)
 @given(
     depth=st.floats(5.0, 120.0),
     slope=st.floats(-0.3, 0.3),
+    zp=st.lists(st.floats(0.0, 1.0), min_size=0, max_size=3),
     za=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=4),
     zb=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=4),
+    fp=st.floats(0.2, 1.0),
     frac=st.floats(0.1, 1.2),
 )
-def test_a_pair_the_slab_condition_accepts_leaves_no_hole(depth, slope, za, zb, frac):
-    """Any two columns on a sloping seabed: a gap the condition accepts has no hole between them."""
-    length = 500.0
-    terrain, line = straight_wall(lambda x: np.clip(depth + slope * (x - 250.0), 1.0, None), length)
-    prob = problem(terrain, line)
-    part = prob.lines[0]
-    wall = sg._Wall.of(part, R, 0.0, length)
-    s_a = 250.0
-    s_b = s_a + frac * 2 * R
-    _, d, _ = part.at(np.array([s_a, s_b]))
-    cols = [(s_a, np.sort(np.array(za)) * d[0]), (s_b, np.sort(np.array(zb)) * d[1])]
-    width = max(len(za), len(zb))
-    pad = [np.pad(z, (0, width - z.size), constant_values=np.nan) for _, z in cols]
-    a, b = (sg._cell_reach(p[None, :], wall) for p in pad)
-    if sg._pair_gap(wall, a, np.array([s_a]), b, np.array([s_b]))[0] >= s_b - s_a:
-
-        def depth_of(s):
-            return part.at(s)[1]
-
-        assert brute_uncovered(cols, depth_of, s_a, s_b, count=20_000).size == 0
-
-
-@settings(max_examples=25, deadline=None)
-@given(
-    depth=st.floats(20.0, 100.0),
-    slope=st.floats(-0.3, 0.3),
-    zp=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
-    za=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
-    zb=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=3),
-    fp=st.floats(0.2, 1.0),
-    frac=st.floats(0.2, 1.0),
-)
-def test_a_pair_behind_a_column_the_condition_accepts_leaves_no_hole(depth, slope, zp, za, zb, fp, frac):
-    """Three columns p, a, b on a sloping seabed: where a's envelope (p's reach past a counted)
-    accepts the gap to b, the stations of p, a and b leave no hole between a and b."""
+def test_a_pair_the_slab_condition_accepts_leaves_no_hole(depth, slope, zp, za, zb, fp, frac):
+    """Columns a and b on a sloping seabed, with or without a column p before a: where the condition
+    (a's envelope counting p's reach past a) accepts the gap, p, a and b leave no hole between a and b."""
     length = 500.0
     terrain, line = straight_wall(lambda x: np.clip(depth + slope * (x - 250.0), 1.0, None), length)
     part = problem(terrain, line).lines[0]
     wall = sg._Wall.of(part, R, 0.0, length)
-    s_p = 230.0
-    s_a = s_p + fp * 2 * R
-    s_b = s_a + frac * 2 * R
+    s_a = 250.0
+    s_p, s_b = s_a - fp * 2 * R, s_a + frac * 2 * R
     _, d, _ = part.at(np.array([s_p, s_a, s_b]))
     cols = [(s, np.sort(np.array(z)) * dd) for s, z, dd in zip((s_p, s_a, s_b), (zp, za, zb), d, strict=True)]
-    pad = [np.pad(z, (0, 3 - z.size), constant_values=np.nan)[None, :] for _, z in cols]
+    pad = [np.pad(z, (0, 4 - z.size), constant_values=np.nan)[None, :] for _, z in cols]
     p, a, b = (sg._cell_reach(z, wall) for z in pad)
-    a = a.behind(p, np.array([s_a - s_p]))
+    if zp:
+        a = a.behind(p, np.array([s_a - s_p]))
     if sg._pair_gap(wall, a, np.array([s_a]), b, np.array([s_b]))[0] >= s_b - s_a:
-        assert brute_uncovered(cols, lambda s: part.at(s)[1], s_a, s_b, count=20_000).size == 0
+        assert (
+            brute_uncovered(cols[0 if zp else 1 :], lambda s: part.at(s)[1], s_a, s_b, count=20_000).size == 0
+        )
 
 
 def test_zigzag_down_a_slope_counts_the_station_behind():
