@@ -36,6 +36,7 @@ from scipy import sparse
 
 from geocage import _cover_kernels as ck
 from geocage import _cover_loads as cl
+from geocage import _cover_milp as cm
 
 if TYPE_CHECKING:  # pragma: no cover
     from geocage._cover_problem import Problem
@@ -203,7 +204,7 @@ def lower_bound(
     for _ in range(8):
         y = np.zeros(n_g)
         for rows, phi, a in wins:
-            y[rows] += phi * ck.lp_cover(a)[1]
+            y[rows] += phi * cm.lp_cover(a)[1]
         ys = y
         for _step in range(12):
             ys = smooth @ ys

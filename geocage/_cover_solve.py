@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from geocage import _cover_kernels as ck
+from geocage import _cover_milp as cm
 from geocage._cover_bound import lower_bound
 from geocage._cover_columns import dp_columns
 from geocage._cover_cone import ConeSpec, flat_cone, wall_offsets
@@ -128,12 +129,12 @@ def _resolve(
         smp = smp.take(np.flatnonzero(hit))
         done = ck.cover_matrix(prob.geom, smp, near_keep, prob.radius).getnnz(axis=1) > 0
         a = ck.cover_matrix(prob.geom, smp.take(np.flatnonzero(~done)), allc, rad)
-        lp, _ = ck.lp_cover(a)
+        lp, _ = cm.lp_cover(a)
         work[0] += a.nnz
         if math.ceil(lp - 1e-6) >= len(rem):
             return None
         work[0] += 4 * a.nnz
-        res = ck.solve_milp(a, time_limit_s=limit_s, node_limit=_LNS_NODES)
+        res = cm.solve_milp(a, time_limit_s=limit_s, node_limit=_LNS_NODES)
         if res is None or res[0].size >= len(rem):
             return None
         new = ck.Pts.concat([keep, allc.take(res[0])])
@@ -198,7 +199,7 @@ def solve_all_milp(
         a = ck.cover_matrix(prob.geom, prob.samples(), allc, rad)
         if max_nonzeros is not None and a.nnz > max_nonzeros:
             break
-        res = ck.solve_milp(a, time_limit_s=deadline - time.monotonic(), node_limit=_MILP_NODES)
+        res = cm.solve_milp(a, time_limit_s=deadline - time.monotonic(), node_limit=_MILP_NODES)
         if res is None:
             break
         new = allc.take(res[0])
@@ -223,7 +224,7 @@ def solve_greedy(prob: Problem) -> ck.Pts:
     smp = sample_grid(prob, h)
     cand = candidate_grid(prob, prob.radius / 8.0)
     reach = prob.radius * R_OPT - h / math.sqrt(2.0)
-    chosen = ck.solve_greedy(ck.cover_matrix(prob.geom, smp, cand, reach))
+    chosen = cm.solve_greedy(ck.cover_matrix(prob.geom, smp, cand, reach))
     for _ in range(100):
         st = cand.take(chosen)
         wit = prob.certify(st)
@@ -231,7 +232,7 @@ def solve_greedy(prob: Problem) -> ck.Pts:
             return st
         aw = ck.cover_matrix(prob.geom, wit, cand, prob.radius * R_OPT)
         aw = aw[np.flatnonzero(aw[:, chosen].getnnz(axis=1) == 0)]
-        extra = ck.solve_greedy(aw)
+        extra = cm.solve_greedy(aw)
         if extra.size == 0:
             return repair(prob, st)
         chosen = np.r_[chosen, extra]

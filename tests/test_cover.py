@@ -18,6 +18,7 @@ from shapely.geometry import LineString, MultiLineString, Point
 from geocage import _cover_bound as cb
 from geocage import _cover_kernels as ck
 from geocage import _cover_loads as cl
+from geocage import _cover_milp as cm
 from geocage import _cover_problem as cp
 from geocage import _cover_solve as cs
 from geocage._cover_cone import ConeSpec
@@ -341,12 +342,12 @@ def test_milp_is_optimal_on_small_instances(seed):
         for c in itertools.combinations(range(cols), k)
         if a[:, list(c)].any(axis=1).all()
     )
-    chosen, optimal = ck.solve_milp(sparse.csr_matrix(a), time_limit_s=5.0)
+    chosen, optimal = cm.solve_milp(sparse.csr_matrix(a), time_limit_s=5.0)
     assert optimal and chosen.size == best
     assert a[:, chosen].any(axis=1).all()
-    greedy = ck.solve_greedy(sparse.csr_matrix(a))
+    greedy = cm.solve_greedy(sparse.csr_matrix(a))
     assert a[:, greedy].any(axis=1).all() and greedy.size >= best
-    value, _ = ck.lp_cover(sparse.csr_matrix(a))
+    value, _ = cm.lp_cover(sparse.csr_matrix(a))
     assert value <= best + 1e-9
 
 
