@@ -1,10 +1,11 @@
 """One seeded simulation run (private to :mod:`geocage.simulate`): the time loop.
 
 :class:`Run` steps the entity and the vehicles, checks the guarantees at
-every step, and runs Algorithm 1 at each sighting; :class:`Active` is the
-cage the vehicles are building or holding. The model they implement is
-described in :mod:`geocage.simulate`, which prepares the setup every seed
-shares and calls :class:`Run` for each seed. The run builds its
+every step, and runs Algorithm 1 at each sighting; :class:`Active` (in
+:mod:`geocage._simulate_active`, re-exported here) is the cage the vehicles
+are building or holding. The model they implement is described in
+:mod:`geocage.simulate`, which prepares the setup every seed shares and
+calls :class:`Run` for each seed. The run builds its
 :class:`~geocage._simulate_io.SimulationResult` from :mod:`geocage._simulate_io`
 and needs :class:`~geocage.simulate.SimulationSetup` only as a type, so the
 imports go one way.
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from datetime import timedelta
 from typing import TYPE_CHECKING, Any
 
@@ -22,6 +23,7 @@ import numpy as np
 import shapely
 
 from geocage import _simulate_kernels as sk
+from geocage._simulate_active import Active, _set_region
 from geocage._simulate_io import (
     SimulationResult,
     advice,
@@ -32,7 +34,6 @@ from geocage._simulate_io import (
     run_summary,
     to_lonlat,
 )
-from geocage.cut import Cage
 from geocage.model import Plan, Sighting
 from geocage.planner import CagePhase
 from geocage.replan import plan_capture_in_run, plan_containing_in_run
@@ -47,49 +48,6 @@ logger = logging.getLogger(__name__)
 
 REPLAN_COOLDOWN_S = 600.0
 _RANGE_TOL = 1e-6  # relative slack on sensor-range checks (float error only)
-
-
-# --------------------------------------------------------------------------- the active cage
-
-
-@dataclass(slots=True, eq=False)
-class Active:
-    """The cage the vehicles are building or holding (mutable run state)."""
-
-    kind: str
-    phase: CagePhase
-    index: int
-    reachable: bool
-    planned_s: float
-    close_s: float
-    sensors_xyz: np.ndarray  # disc centres (x, y, depth), one per station
-    station_vehicle: np.ndarray
-    arrive_s: np.ndarray
-    closed: bool = False
-    region: Any = None
-    lines: Any = None
-    volume_m3: float = math.inf
-    centre: np.ndarray | None = None
-    hull: np.ndarray | None = None  # unit-hull planes (n, 4): n . u + b <= 0 inside, sphere frame
-    shrink_axes: np.ndarray = field(default_factory=lambda: np.ones(3))  # a cylinder keeps its depths
-    radius0_m: float = 0.0
-    capture_radius_m: float = 0.0
-    ttc_s: float = 0.0
-    claimed: bool = False
-
-    def shrunk(self, xyz: np.ndarray, radius_m: float | np.ndarray) -> np.ndarray:
-        """Where stations at ``xyz`` (planned at ``radius0_m``) are when the cage has shrunk to ``radius_m``.
-
-        A sphere shrinks towards its centre, a cylinder towards its axis. An
-        array of radii gives one row of positions per radius.
-        """
-        scale = 1.0 + (np.asarray(radius_m, float)[..., None] / self.radius0_m - 1.0) * self.shrink_axes
-        return self.centre + scale * (xyz - self.centre)
-
-    def radius_at(self, t_s: float, fleet_speed_m_s: float) -> float:
-        """Station radius of a capturing sphere at ``t_s`` (shrinks after closing)."""
-        shrink = max(0.0, t_s - self.close_s) * fleet_speed_m_s
-        return max(self.radius0_m - shrink, self.capture_radius_m)
 
 
 class Run:
@@ -527,18 +485,3 @@ class Run:
             entity_xyz_m=ent,
             vehicles_xyz_m=veh,
         )
-
-
-# --------------------------------------------------------------------------- geometry helpers
-
-
-def _set_region(a: Active, cage: Cage, terrain: Terrain) -> None:
-    """Inside test of a containing cage: its smoothed inside region (everything, for a closed basin)."""
-    if cage.closed_basin or cage.region.is_empty:
-        a.region = shapely.box(*terrain.bounds).buffer(1e9)
-    else:
-        a.region = cage.region
-    shapely.prepare(a.region)
-    a.lines = cage.lines
-    cell_m2 = terrain.cell_size_m**2
-    a.volume_m3 = float(np.nansum(np.where(cage.inside & terrain.water, terrain.depth_m, 0.0)) * cell_m2)
