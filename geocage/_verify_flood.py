@@ -107,6 +107,18 @@ def _seed_nodes(j: _Joined, seed_fine: np.ndarray, seed_coarse: np.ndarray) -> n
     return np.concatenate([fine[fine > 0], j.count + coarse[coarse > 0]])
 
 
+def _exits(
+    j: _Joined, terrain: Terrain, open_: np.ndarray, exit_fine: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The exit cells outside the window (passable, on the map frame or in unknown water) and the
+    exit nodes: components of open exit voxels and of those cells."""
+    coarse_exit = j.passable & (terrain.unknown | _frame_cells(terrain.shape))
+    exits = np.concatenate(
+        [np.unique(j.labels[exit_fine & open_]), j.count + np.unique(j.coarse[coarse_exit])]
+    )
+    return coarse_exit, exits
+
+
 def flood(
     grid: VoxelGrid,
     terrain: Terrain,
@@ -125,10 +137,7 @@ def flood(
     map frame or in unknown water.
     """
     j = _join(grid, terrain, open_)
-    coarse_exit = j.passable & (terrain.unknown | _frame_cells(terrain.shape))
-    exits = np.concatenate(
-        [np.unique(j.labels[exit_fine & open_]), j.count + np.unique(j.coarse[coarse_exit])]
-    )
+    coarse_exit, exits = _exits(j, terrain, open_, exit_fine)
     bad = np.intersect1d(j.comp[_seed_nodes(j, seed_fine & open_, seed_coarse)], j.comp[exits])
     leaking = np.flatnonzero(np.isin(j.comp, bad))
     leaking = leaking[leaking > 0]
@@ -155,10 +164,7 @@ def seed_side(
     """
     j = _join(grid, terrain, open_)
     seeds = _seed_nodes(j, seed_fine & open_, seed_coarse)
-    coarse_exit = j.passable & (terrain.unknown | _frame_cells(terrain.shape))
-    exits = np.concatenate(
-        [np.unique(j.labels[exit_fine & open_]), j.count + np.unique(j.coarse[coarse_exit])]
-    )
+    _, exits = _exits(j, terrain, open_, exit_fine)
     side = np.zeros(j.count + 1, dtype=bool)
     spill = np.zeros(j.count + 1, dtype=bool)
     for lut, comps in ((side, j.comp[seeds]), (spill, np.intersect1d(j.comp[seeds], j.comp[exits]))):
