@@ -354,10 +354,11 @@ def bound_count(
 ) -> float:
     """The proven lower bound on the station count, rounded up to a whole count.
 
-    Independent of the stations, so :func:`cover_wall` runs it on a thread
-    beside the placement (HiGHS and numpy release the GIL): the 2000 m strip
-    took 5.1 s one after the other, 3.1 s side by side on two cores. A cone's
-    bound is for the flat disc its vehicle's standoff allows.
+    Independent of the stations, so :func:`geocage.cover.cover_wall` runs it
+    on a thread beside the placement (HiGHS and numpy release the GIL): the
+    2000 m strip took 5.1-5.3 s one after the other, 3.1-4.1 s side by side
+    on two cores. A cone's bound is for the flat disc its vehicle's standoff
+    allows.
     """
     flat = (
         prob
@@ -394,9 +395,9 @@ def sweep_bands(
     plane) shortens the standoff and so the disc stations are placed for.
     But where the wall bends away from the vehicle, it bends to where the cone
     is wider, and the exact cones (proven and repaired by :func:`cone_repair`
-    either way) cover more than that disc. On the Medes plan's wall (338 m
-    around a sighting, band 31 % of the reach) 3/4 of the band needs 7
-    stations where the whole band needs 8. Tried only on small walls
+    either way) cover more than that disc. On the Medes plan's wall (about
+    330 m around the sighting, band about 30 % of the reach) 3/4 of the band
+    needs 6 stations where the whole band needs 8. Tried only on small walls
     (``_SWEEP_MAX_STATIONS``) with a band over ``_SWEEP_BAND`` of the reach,
     where it costs little.
     """

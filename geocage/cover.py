@@ -394,7 +394,8 @@ def cover_wall(
         "dp"; "greedy": the textbook greedy set cover (a baseline).
     time_limit_s : float
         Time budget of the lower bound, seconds (its first round always
-        runs). The stations do not depend on it: the MILP and the local
+        runs; it is computed on a second thread while the stations are
+        placed). The stations do not depend on it: the MILP and the local
         search stop at fixed work limits (branch-and-bound nodes, solver
         work), so a busy machine gives the same stations as an idle one; only
         past 4 times this budget are they cut short.
