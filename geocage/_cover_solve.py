@@ -397,7 +397,8 @@ def sweep_bands(
     is wider, and the exact cones (proven and repaired by :func:`cone_repair`
     either way) cover more than that disc. On the Medes plan's wall (about
     330 m around the sighting, band about 30 % of the reach) 3/4 of the band
-    needs 6 stations where the whole band needs 8. Tried only on small walls
+    needs 7 stations and half of it 6, where the whole band needs 8. Tried
+    only on small walls
     (``_SWEEP_MAX_STATIONS``) with a band over ``_SWEEP_BAND`` of the reach,
     where it costs little.
     """
