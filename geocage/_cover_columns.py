@@ -4,7 +4,9 @@ A column is a set of stations at one arc length whose depth chords cover
 the wall over a stretch [a, b] of it. :func:`dp_columns` finds the fewest
 stations in columns covering a part, by a dynamic program over the station
 count (exact for this model); :mod:`geocage._cover_stagger` adds the
-staggered patterns whose neighbouring columns share the wall between them.
+staggered patterns whose neighbouring columns share the wall between them;
+its wall in depth cells (:class:`DepthWall`) is kept here, beside the
+column geometry it shares.
 """
 
 from __future__ import annotations
@@ -195,3 +197,78 @@ def dp_columns(
 
 def _count(cols: list[Column]) -> int:
     return sum(c.depths.size for c in cols)
+
+
+DEPTH_CELLS_PER_RADIUS = 24  # the staggered DP's depth cells are r / 24 high
+
+
+@dataclass(slots=True)
+class DepthWall:
+    """One wet segment's seabed in depth cells, for the staggered DP (:mod:`geocage._cover_stagger`).
+
+    For each cell, where the wall reaches below it.
+
+    ``s_nodes`` are the line's nodes over the segment; the piece between two
+    nodes is monotone in depth and no deeper than ``piece_m`` (its deeper
+    end). ``first[k, i]`` is the first piece at or after ``i`` deeper than
+    cell k's top, ``last[k, i]`` the last one at or before ``i`` (-1 if none).
+    """
+
+    line: PartLine
+    radius: float
+    dz: float
+    n_cells: int
+    s_nodes: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    table: list[np.ndarray]
+
+    @staticmethod
+    def of(line: PartLine, radius: float, lo: float, hi: float) -> DepthWall:
+        s = line_s_unwrapped(line, lo, hi)
+        s = np.unique(np.r_[lo, s[(s > lo) & (s < hi)], hi])
+        _, d, _ = line.at(s)
+        piece_m = np.maximum(d[:-1], d[1:])
+        dz = radius / DEPTH_CELLS_PER_RADIUS
+        n_cells = max(math.ceil(float(piece_m.max()) / dz), 1)
+        deeper = piece_m[None, :] > (np.arange(n_cells) * dz)[:, None]
+        idx = np.arange(piece_m.size)
+        big = piece_m.size
+        first = np.minimum.accumulate(np.where(deeper, idx, big)[:, ::-1], axis=1)[:, ::-1]
+        last = np.maximum.accumulate(np.where(deeper, idx, -1), axis=1)
+        table = [piece_m]
+        while 2 ** len(table) <= piece_m.size:
+            prev, w = table[-1], 2 ** (len(table) - 1)
+            table.append(np.maximum(prev[:-w], prev[w:]))
+        return DepthWall(line, radius, dz, n_cells, s, first, last, table)
+
+    def _pieces(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n_pieces = self.s_nodes.size - 1
+        i = np.clip(np.searchsorted(self.s_nodes, a, side="right") - 1, 0, n_pieces - 1)
+        j = np.clip(np.searchsorted(self.s_nodes, b, side="left") - 1, 0, n_pieces - 1)
+        return i, np.maximum(i, j)
+
+    def deepest(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Deepest seabed of the pieces over [a, b]."""
+        i, j = self._pieces(a, b)
+        level = np.floor(np.log2(j - i + 1)).astype(int)
+        out = np.zeros(a.size)
+        for lv in np.unique(level):
+            sel = level == lv
+            t = self.table[lv]
+            out[sel] = np.maximum(t[i[sel]], t[j[sel] - 2**lv + 1])
+        return out
+
+    def spans(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per pair and cell, the stretch of [a, b] where the wall reaches below the cell, from a.
+
+        Returns (lo, hi), shape (pairs, cells); lo = +inf where nothing is needed.
+        """
+        n_pieces = self.s_nodes.size - 1
+        i, j = self._pieces(a, b)
+        f = self.first[:, i].T  # (pairs, cells)
+        g = self.last[:, j].T
+        need = (f <= j[:, None]) & (g >= i[:, None])
+        lo = np.maximum(self.s_nodes[np.minimum(f, n_pieces - 1)], a[:, None]) - a[:, None]
+        hi = np.minimum(self.s_nodes[np.maximum(g, 0) + 1], b[:, None]) - a[:, None]
+        return np.where(need, lo, np.inf), np.where(need, hi, -np.inf)

@@ -10,8 +10,8 @@ need 4 (a quarter fewer; on the brief's strip about a tenth).
 
 Model. Columns stand at arc lengths ``s_1 < s_2 < ...``; a column is a
 *type* (K rows, all of them or the odd or the even ones, spread evenly or
-hexagonally over the local depth) placed at ``s``. Unrolled, a station at
-``(s_c, z_c)`` reaches ``h(z) = sqrt(r**2 - (z - z_c)**2)`` along the wall
+hexagonally over the local depth: :data:`_SPREADS`) placed at ``s``.
+Unrolled, a station at ``(s_c, z_c)`` reaches ``h(z) = sqrt(r**2 - (z - z_c)**2)`` along the wall
 at depth z. Two neighbouring columns a and b, ``L`` apart, cover the slab
 between them if at every depth z down to the deepest seabed of the slab
 ``[0, L]`` lies in ``[0, h_a(z)] U [L - h_b(z), L]``. The nearest station
@@ -49,107 +49,51 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geocage._cover_columns import DepthWall as _Wall
 from geocage._cover_columns import line_s_unwrapped
 from geocage._cover_kernels import PartLine, clearance
 
 _BIG = 1e9  # "no reach": a depth the column does not reach at all
-_CELLS_PER_RADIUS = 24
 _BEHIND = 3.0  # a state this many radii behind the furthest state of its count is dropped
 _SHRINK = (0.97, 0.93, 0.87, 0.75)
 _REACH_FIELDS = ("z", "inner", "edge", "env_inner", "env_edge")
 _BISECT = 3  # bisection steps between a shrink factor that holds and the next wider one
 
 
+_SPREADS = ((0.0, 0), (1.0, 0), (1.0, 1), (1.0, 2), (0.9, 0))
+"""Types of a column of K > 1 rows, as (spread, kind).
+
+Spread 0 spaces the K rows evenly over the depth; spread f > 0 places them
+as the hexagonal lattice does, the end rows ``f c`` from the surface and
+the seabed (``c`` the lattice's own offset) and the rest evenly between.
+Kind 0 is all K rows, 1 the odd and 2 the even ones. The full column with
+its end rows a tenth nearer the surface and seabed (0.9) bridges two
+regimes of rows: it took the brief's strip from 51 stations to 50 (and 101
+to 100 over 2000 m), for a quarter more DP time; 0.8 and 1.25 did as well,
+0.6, 0.7 and staggered halves at 0.8 did not.
+"""
+
+
 @dataclass(frozen=True, slots=True)
 class _Types:
-    """Column types: K rows, which of them (0 all, 1 odd, 2 even) and their spread (hexagonal or not)."""
+    """Column types: K rows, which of them (0 all, 1 odd, 2 even) and their spread (:data:`_SPREADS`)."""
 
     rows: np.ndarray
     kind: np.ndarray
-    hexed: np.ndarray
+    spread: np.ndarray
     count: np.ndarray
 
     @staticmethod
     def upto(k_max: int) -> _Types:
-        rows, kind, hexed = [], [], []
+        rows, kind, spread = [], [], []
         for k in range(1, k_max + 1):
-            for hx, kd in ((False, 0), (True, 0), (True, 1), (True, 2)) if k > 1 else ((False, 0),):
+            for sp, kd in _SPREADS if k > 1 else ((0.0, 0),):
                 rows.append(k)
                 kind.append(kd)
-                hexed.append(hx)
+                spread.append(sp)
         r, kd = np.array(rows), np.array(kind)
         count = np.where(kd == 0, r, np.where(kd == 1, (r + 1) // 2, r // 2))
-        return _Types(r, kd, np.array(hexed), count)
-
-
-@dataclass(slots=True)
-class _Wall:
-    """One wet segment's seabed in depth cells: for each cell, where the wall reaches below it.
-
-    ``s_nodes`` are the line's nodes over the segment; the piece between two
-    nodes is monotone in depth and no deeper than ``piece_m`` (its deeper
-    end). ``first[k, i]`` is the first piece at or after ``i`` deeper than
-    cell k's top, ``last[k, i]`` the last one at or before ``i`` (-1 if none).
-    """
-
-    line: PartLine
-    radius: float
-    dz: float
-    n_cells: int
-    s_nodes: np.ndarray
-    first: np.ndarray
-    last: np.ndarray
-    table: list[np.ndarray]
-
-    @staticmethod
-    def of(line: PartLine, radius: float, lo: float, hi: float) -> _Wall:
-        s = line_s_unwrapped(line, lo, hi)
-        s = np.unique(np.r_[lo, s[(s > lo) & (s < hi)], hi])
-        _, d, _ = line.at(s)
-        piece_m = np.maximum(d[:-1], d[1:])
-        dz = radius / _CELLS_PER_RADIUS
-        n_cells = max(math.ceil(float(piece_m.max()) / dz), 1)
-        deeper = piece_m[None, :] > (np.arange(n_cells) * dz)[:, None]
-        idx = np.arange(piece_m.size)
-        big = piece_m.size
-        first = np.minimum.accumulate(np.where(deeper, idx, big)[:, ::-1], axis=1)[:, ::-1]
-        last = np.maximum.accumulate(np.where(deeper, idx, -1), axis=1)
-        table = [piece_m]
-        while 2 ** len(table) <= piece_m.size:
-            prev, w = table[-1], 2 ** (len(table) - 1)
-            table.append(np.maximum(prev[:-w], prev[w:]))
-        return _Wall(line, radius, dz, n_cells, s, first, last, table)
-
-    def _pieces(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n_pieces = self.s_nodes.size - 1
-        i = np.clip(np.searchsorted(self.s_nodes, a, side="right") - 1, 0, n_pieces - 1)
-        j = np.clip(np.searchsorted(self.s_nodes, b, side="left") - 1, 0, n_pieces - 1)
-        return i, np.maximum(i, j)
-
-    def deepest(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Deepest seabed of the pieces over [a, b]."""
-        i, j = self._pieces(a, b)
-        level = np.floor(np.log2(j - i + 1)).astype(int)
-        out = np.zeros(a.size)
-        for lv in np.unique(level):
-            sel = level == lv
-            t = self.table[lv]
-            out[sel] = np.maximum(t[i[sel]], t[j[sel] - 2**lv + 1])
-        return out
-
-    def spans(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per pair and cell, the stretch of [a, b] where the wall reaches below the cell, from a.
-
-        Returns (lo, hi), shape (pairs, cells); lo = +inf where nothing is needed.
-        """
-        n_pieces = self.s_nodes.size - 1
-        i, j = self._pieces(a, b)
-        f = self.first[:, i].T  # (pairs, cells)
-        g = self.last[:, j].T
-        need = (f <= j[:, None]) & (g >= i[:, None])
-        lo = np.maximum(self.s_nodes[np.minimum(f, n_pieces - 1)], a[:, None]) - a[:, None]
-        hi = np.minimum(self.s_nodes[np.maximum(g, 0) + 1], b[:, None]) - a[:, None]
-        return np.where(need, lo, np.inf), np.where(need, hi, -np.inf)
+        return _Types(r, kd, np.array(spread), count)
 
 
 def _depths(types: _Types, t: np.ndarray, d: np.ndarray, dl: np.ndarray, radius: float) -> np.ndarray:
@@ -158,9 +102,10 @@ def _depths(types: _Types, t: np.ndarray, d: np.ndarray, dl: np.ndarray, radius:
     k = types.rows[t][:, None].astype(float)
     j = np.arange(k_max)[None, :]
     even = (j + 0.5) * d[:, None] / k
-    c = np.clip((d[:, None] - (k - 1) * radius) / (k + 1), 0.0, d[:, None] / (2 * k))
+    spread = types.spread[t][:, None]
+    c = spread * np.clip((d[:, None] - (k - 1) * radius) / (k + 1), 0.0, d[:, None] / (2 * k))
     hexed = c + j * (d[:, None] - 2 * c) / np.maximum(k - 1, 1)
-    y = np.where(types.hexed[t][:, None], hexed, even)
+    y = np.where(spread > 0, hexed, even)
     kind = types.kind[t][:, None]
     pick = (j < k) & ((kind == 0) | ((kind == 1) & (j % 2 == 0)) | ((kind == 2) & (j % 2 == 1)))
     eps = clearance(dl, radius)[:, None]

@@ -129,7 +129,9 @@ def test_zigzag_down_a_slope_counts_the_station_behind():
     types = sg._Types.upto(3)
 
     def kind(k):
-        return np.array([int(np.flatnonzero((types.rows == 2) & (types.kind == k) & types.hexed)[0])])
+        return np.array(
+            [int(np.flatnonzero((types.rows == 2) & (types.kind == k) & (types.spread == 1.0))[0])]
+        )
 
     s_p, s_a = 480.0, 499.0
     p, _ = sg._columns_at(wall, types, kind(2), np.array([s_p]))  # bottom only
