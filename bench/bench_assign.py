@@ -1,4 +1,4 @@
-"""Benchmark geocage.assign.assign_vehicles against a plain threshold search.
+"""Benchmark geocage.fleet.assign.assign_vehicles against a plain threshold search.
 
 The baseline is the textbook LBAP: bisection over all sorted distinct etas,
 testing each threshold with ``scipy.optimize.linear_sum_assignment`` on a 0/1
@@ -16,7 +16,7 @@ import time
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from geocage.assign import assign_vehicles
+from geocage.fleet import assign_vehicles
 
 
 def baseline(eta: np.ndarray) -> tuple[float, float]:

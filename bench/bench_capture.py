@@ -2,9 +2,9 @@
 
 At the later sighting of the Kattegat and Firth of Lorn pipelines, for N
 vehicles: does the paper's capturing sphere (Thomson points, exact radius
-rule) fit into the terrain (:func:`geocage.sphere.place_sphere`: stations out
+rule) fit into the terrain (:func:`geocage.capture.sphere.place_sphere`: stations out
 of the water dropped where the surface, seabed and land close it), and does
-the capturing cylinder (:func:`geocage.cylinder.place_cylinder`: proven at
+the capturing cylinder (:func:`geocage.capture.cylinder.place_cylinder`: proven at
 its radius and through its shrink)? Prints the radius each holds (its
 enclosed radius: how far the entity may get before it closes), the time to
 place it, and why a sphere leaks. Both in the same process, at the
@@ -23,11 +23,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from geocage.capture import (  # noqa: E402
+    capture_sphere,
+    place_cylinder,
+    place_sphere,
+)
 from geocage.config import load_config  # noqa: E402
-from geocage.cylinder import place_cylinder  # noqa: E402
 from geocage.errors import InfeasibleError, InputError  # noqa: E402
-from geocage.planner import prepare_scenario  # noqa: E402
-from geocage.sphere import capture_sphere, place_sphere  # noqa: E402
+from geocage.plan import prepare_scenario  # noqa: E402
 
 REGIONS = ("kattegat", "firth_of_lorn")
 

@@ -1,4 +1,4 @@
-"""Benchmark geocage.cover: station count against the greedy set cover and the lower bound.
+"""Benchmark geocage.cover.wall: station count against the greedy set cover and the lower bound.
 
 Walls: the synthetic strip of the brief (1000 m, seabed 60 + 40 sin(2 pi s / 1000) m,
 r = 25 m), the same profile over 2000 m (about 100 stations), and rings around
@@ -73,7 +73,7 @@ PIPELINES = ("kattegat", "firth_of_lorn", "medes", "sandy_strait")
 def plan_walls():
     """The containing wall of each real pipeline's plan, with that pipeline's sensor."""
     from geocage.config import load_config
-    from geocage.planner import plan_scenario
+    from geocage.plan import plan_scenario
 
     root = Path(__file__).resolve().parents[1] / "pipelines"
     for name in PIPELINES:

@@ -3,10 +3,10 @@
 Every case runs in its own subprocess (so peak memory is the case's own) on the
 same grid graph for all solvers: a synthetic seabed (smooth random depth 2–60 m,
 islands, 100 m cells) with a contaminated disc in the middle and the frame as
-the sink, or the real Kattegat raster. "ours" is :func:`geocage.cut.min_cut`
+the sink, or the real Kattegat raster. "ours" is :func:`geocage.cage.cut.min_cut`
 (reduction + the default back end + cut extraction) on a prebuilt graph: the median
 of up to three calls while they total under 2 s (the first call is shown too);
-"cage" is the whole :func:`geocage.cut.solve_cage` (graph, cut, lines, wall).
+"cage" is the whole :func:`geocage.cage.cut.solve_cage` (graph, cut, lines, wall).
 The baselines get the same reduced problem (terminals merged); PyMaxflow and
 OR-tools are timed for building their graph and solving, networkx for
 ``minimum_cut`` alone (building its Python graph is reported apart). No import
@@ -36,9 +36,12 @@ from scipy import ndimage
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from geocage._cut_kernels import reduce_problem, solve_reduced  # noqa: E402
-from geocage.cut import min_cut, solve_cage  # noqa: E402
-from geocage.grid import build_grid_graph  # noqa: E402
+from geocage.cage import (  # noqa: E402
+    build_grid_graph,
+    min_cut,
+    solve_cage,
+)
+from geocage.cage.maxflow import reduce_problem, solve_reduced  # noqa: E402
 from geocage.terrain import make_terrain, read_terrain  # noqa: E402
 
 KATTEGAT = ROOT.parent / "shared" / "data" / "kattegat_danish_straits"

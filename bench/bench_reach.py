@@ -1,4 +1,4 @@
-"""Benchmark geocage.reach on the real Kattegat grid (600 x 1000 cells of 400 m).
+"""Benchmark geocage.reach.fields on the real Kattegat grid (600 x 1000 cells of 400 m).
 
 Prints, in one process:
 
@@ -23,8 +23,8 @@ import networkx as nx
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from geocage import _reach_kernels as kernels
-from geocage import reach
+from geocage.reach import fields as reach
+from geocage.reach import kernels as kernels
 from geocage.terrain import read_terrain
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,8 +1,8 @@
-"""Benchmark and audit geocage.simulate: 100+ seeded runs per region, planned once.
+"""Benchmark and audit geocage.simulate.simulation: 100+ seeded runs per region, planned once.
 
 For every region of ../shared/data and each variant (the pipeline config as
 it is, a containable variant whose cage the fleet can close, a too-slow
-fleet) the first plan is made once (:func:`geocage.simulate.prepare_simulation`)
+fleet) the first plan is made once (:func:`geocage.simulate.simulation.prepare_simulation`)
 and the entity is simulated for many seeds (:func:`simulate_prepared`), the
 entity model cycling random_walk, straight, adversary. Printed per variant:
 

@@ -17,7 +17,7 @@ import logging
 import sys
 import time
 
-from geocage import sphere_points as sp
+from geocage.capture import sphere_points as sp
 
 
 def measure(n: int, starts: int, covering_starts: int) -> list[dict]:

@@ -1,7 +1,7 @@
 """The plan: what the pipeline hands to export, report and verify.
 
 A :class:`Plan` holds every geometry in the projected work CRS (metres) with
-depths positive down; only :mod:`geocage.export` converts to EPSG:4326. The
+depths positive down; only :mod:`geocage.export.geojson` converts to EPSG:4326. The
 field names match the feature properties of ``plan.geojson`` in
 ../shared/CONTRACT.md.
 """

@@ -4,7 +4,7 @@ The terrain is a 5 km x 6 km bowl in the Kattegat (EPSG:32632, around 56.0N
 10.9E): a west coast, two islands that the cage rests on, a rock inside the
 contaminated area (a hole in its polygon) and a patch of unknown water in the
 south-east corner. Plans are built by hand, not by the pipeline, so that the
-export tests depend on nothing but geocage.model and geocage.terrain.
+export tests depend on nothing but geocage.model and geocage.terrain.read.
 """
 
 from __future__ import annotations

@@ -46,6 +46,6 @@ def region_terrain(name: str):
 @pytest.fixture(scope="session")
 def sample_survey(tmp_path_factory) -> tuple[Path, Path]:
     """The embedded sample survey written once per session."""
-    from geocage.sample import write_sample
+    from geocage.terrain import write_sample
 
     return write_sample(tmp_path_factory.mktemp("sample"))

@@ -1,4 +1,4 @@
-"""Tests for geocage.assign: exact bottleneck assignment, checked by brute force."""
+"""Tests for geocage.fleet.assign: exact bottleneck assignment, checked by brute force."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from geocage.assign import Assignment, assign_vehicles
 from geocage.errors import InfeasibleError, InputError
+from geocage.fleet import Assignment, assign_vehicles
 
 
 def brute_force(eta: np.ndarray) -> tuple[float, float]:

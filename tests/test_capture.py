@@ -1,4 +1,4 @@
-"""Tests of geocage.capture: capturing spheres planned from given vehicle positions.
+"""Tests of geocage.capture.planning: capturing spheres planned from given vehicle positions.
 
 A synthetic basin 400 m deep (so a sphere of 50 m sensors fits in the water
 column) with an island west of the sighting; the properties are exact
@@ -23,7 +23,7 @@ from geocage.capture import (
 )
 from geocage.config import load_config
 from geocage.model import Sighting
-from geocage.planner import CagePhase, prepare_scenario
+from geocage.plan import CagePhase, prepare_scenario
 from tests.test_simulate import X0, Y0, _write_scenario
 
 CELL_M = 50.0

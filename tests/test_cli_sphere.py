@@ -9,7 +9,7 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from geocage.cli_sphere import sphere, table1
+from geocage.cli import sphere, table1
 from geocage.errors import InputError
 
 KEYS = {"auvs", "sensor_range_m", "points", "rule", "radius_m", "energy", "max_edge_unit",

@@ -1,4 +1,4 @@
-"""Tests of geocage.cover: stations that leave no hole in the cage wall."""
+"""Tests of geocage.cover.wall: stations that leave no hole in the cage wall."""
 
 from __future__ import annotations
 
@@ -15,14 +15,14 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 from shapely.geometry import LineString, MultiLineString, Point
 
-from geocage import _cover_bound as cb
-from geocage import _cover_kernels as ck
-from geocage import _cover_loads as cl
-from geocage import _cover_milp as cm
-from geocage import _cover_problem as cp
-from geocage import _cover_solve as cs
-from geocage._cover_cone import ConeSpec
 from geocage.cover import WallCover, cover_wall, sample_wall
+from geocage.cover import bound as cb
+from geocage.cover import kernels as ck
+from geocage.cover import loads as cl
+from geocage.cover import milp as cm
+from geocage.cover import problem as cp
+from geocage.cover import solve as cs
+from geocage.cover.cone import ConeSpec
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain
 
@@ -51,7 +51,7 @@ def bowl_terrain():
 
 
 def wall_points(terrain, lines, count: int, seed: int = 0):
-    """Random wall points, found without geocage.cover: (part, s, x, y, z)."""
+    """Random wall points, found without geocage.cover.wall: (part, s, x, y, z)."""
     rng = np.random.default_rng(seed)
     parts = list(lines.geoms) if isinstance(lines, MultiLineString) else [lines]
     lengths = np.array([p.length for p in parts])

@@ -1,4 +1,4 @@
-"""Tests of geocage._cover_stagger: staggered columns that share the wall between them."""
+"""Tests of geocage.cover.stagger: staggered columns that share the wall between them."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString
 
-from geocage import _cover_problem as cp
-from geocage import _cover_solve as cs
-from geocage import _cover_stagger as sg
-from geocage import cover as cv
 from geocage.cover import cover_wall
+from geocage.cover import problem as cp
+from geocage.cover import solve as cs
+from geocage.cover import stagger as sg
+from geocage.cover import wall as cv
 from geocage.terrain import make_terrain
 
 ORIGIN = (500_000.0, 6_001_000.0)

@@ -1,4 +1,4 @@
-"""Tests for geocage.cut: the containing cage (min cut), its lines and its errors."""
+"""Tests for geocage.cage.cut: the containing cage (min cut), its lines and its errors."""
 
 from __future__ import annotations
 
@@ -19,9 +19,9 @@ from scipy import ndimage
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
-from geocage.cut import Cage, min_cut, solve_cage
+from geocage.cage import Cage, min_cut, solve_cage
+from geocage.cage.grid import UNKNOWN_CLEARANCE_CELLS, build_grid_graph, family_lengths_m, sink_mask
 from geocage.errors import InfeasibleError, InputError
-from geocage.grid import UNKNOWN_CLEARANCE_CELLS, build_grid_graph, family_lengths_m, sink_mask
 from geocage.terrain import make_terrain, read_terrain
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -188,7 +188,7 @@ def test_closed_basin_returns_an_empty_cage_and_logs(caplog):
     depth[:, 17:] = 30.0  # the open sea, beyond land
     terrain = make_terrain(depth)
     contaminated = disc(terrain.shape, (10, 10), 3)
-    with caplog.at_level(logging.INFO, logger="geocage.cut"):
+    with caplog.at_level(logging.INFO, logger="geocage.cage.cut"):
         cage = solve_cage(terrain, contaminated)
     assert cage.closed_basin
     assert cage.lines.is_empty and cage.wall_area_m2 == 0.0 and cage.length_m == 0.0

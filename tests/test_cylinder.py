@@ -1,4 +1,4 @@
-"""Tests of geocage.cylinder: the capturing cylinder for water shallower than a sphere is wide."""
+"""Tests of geocage.capture.cylinder: the capturing cylinder for water shallower than a sphere is wide."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from geocage import cylinder as cy
+from geocage.capture import cylinder as cy
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain, read_terrain
 

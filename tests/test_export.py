@@ -1,4 +1,4 @@
-"""Tests of the export stage (geocage.export, export_kml, export_qgc, export_gpx): GeoJSON, KML,
+"""Tests of the export stage (geocage.export.geojson, export_kml, export_qgc, export_gpx): GeoJSON, KML,
 QGroundControl plans and GPX.
 
 Each format is validated by an independent validator (geojson-pydantic, the
@@ -27,8 +27,11 @@ from lxml import etree
 from pyproj import Transformer
 from shapely.geometry import LineString, Polygon, shape
 
-from geocage import export, export_gpx, export_kml, export_qgc
 from geocage.errors import InputError
+from geocage.export import geojson as export
+from geocage.export import gpx as export_gpx
+from geocage.export import kml as export_kml
+from geocage.export import qgc as export_qgc
 from geocage.model import Station
 
 SCHEMAS = Path(__file__).resolve().parents[2] / "shared" / "schemas"

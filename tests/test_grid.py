@@ -1,4 +1,4 @@
-"""Tests for geocage.grid: wall-area capacities, Cauchy–Crofton weights, land and sinks."""
+"""Tests for geocage.cage.grid: wall-area capacities, Cauchy–Crofton weights, land and sinks."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from scipy import ndimage
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
+from geocage.cage import build_grid_graph, family_lengths_m, sink_mask, to_networkx
 from geocage.errors import InputError
-from geocage.grid import build_grid_graph, family_lengths_m, sink_mask, to_networkx
 from geocage.terrain import make_terrain
 
 

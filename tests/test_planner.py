@@ -10,7 +10,7 @@ import pytest
 
 from geocage.config import load_config
 from geocage.errors import InfeasibleError, InputError
-from geocage.planner import plan_scenario, prepare_scenario
+from geocage.plan import plan_scenario, prepare_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -107,7 +107,7 @@ def test_capture_is_attempted_at_the_later_sighting(firth):
 def test_empty_phase_has_no_stations_and_its_own_extra():
     from shapely.geometry import MultiLineString
 
-    from geocage.planner import CagePhase
+    from geocage.plan import CagePhase
 
     a = CagePhase.empty("containing", 120.0, MultiLineString(), reachable=True, close_s=30.0)
     b = CagePhase.empty("capturing", 60.0, None, reachable=False, margin_s=-math.inf, extra={"reason": "x"})

@@ -1,4 +1,4 @@
-"""Tests for geocage.reach: the entity's arrival field and vehicle transit routes."""
+"""Tests for geocage.reach.fields: the entity's arrival field and vehicle transit routes."""
 
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import LineString, shape
 from shapely.ops import unary_union
 
-from geocage import reach
-from geocage._reach_kernels import _GRAPHS, GRID_FACTOR_16, segment_clear, water_graph
 from geocage.errors import InfeasibleError, InputError
+from geocage.reach import fields as reach
+from geocage.reach.kernels import _GRAPHS, GRID_FACTOR_16, segment_clear, water_graph
 from geocage.terrain import make_terrain
 from tests.conftest import region_terrain
 

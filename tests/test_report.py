@@ -1,4 +1,4 @@
-"""Tests of geocage.report (without a browser) and of export.write_plan_files.
+"""Tests of geocage.report.page (without a browser) and of export.write_plan_files.
 
 The report must be one offline file: no script or style sheet from a URL, the
 vendored Leaflet inlined, the bathymetry overlay placed exactly (checked cell
@@ -24,8 +24,11 @@ from matplotlib.figure import Figure
 from matplotlib.image import imread
 from pyproj import CRS, Transformer
 
-from geocage import export, export_gpx, export_qgc, report
 from geocage.errors import CRSError, InputError
+from geocage.export import geojson as export
+from geocage.export import gpx as export_gpx
+from geocage.export import qgc as export_qgc
+from geocage.report import page as report
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 REGIONS = [

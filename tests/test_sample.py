@@ -8,8 +8,7 @@ import rasterio
 from pyproj import Transformer
 
 from geocage.errors import InputError
-from geocage.sample import SAMPLE_RASTER, read_gshhg_land, sample_topobathy, write_sample
-from geocage.terrain import read_terrain
+from geocage.terrain import SAMPLE_RASTER, read_gshhg_land, read_terrain, sample_topobathy, write_sample
 
 
 def test_topobathy_is_north_up_with_real_salish_sea_values():

@@ -1,4 +1,4 @@
-"""Tests of geocage.simulate: seeded runs on synthetic bays and the four real regions.
+"""Tests of geocage.simulate.simulation: seeded runs on synthetic bays and the four real regions.
 
 Every run is checked for the invariants the simulation promises (the entity
 stays in water and within its top speed, vehicles within fleet speed, no
@@ -21,7 +21,6 @@ from pyproj import Transformer
 from rasterio.transform import from_origin
 from shapely.geometry import Point
 
-from geocage import _simulate_kernels as sk
 from geocage.config import load_config
 from geocage.errors import InputError
 from geocage.simulate import (
@@ -33,6 +32,7 @@ from geocage.simulate import (
     thin_steps,
     write_simulation,
 )
+from geocage.simulate import kernels as sk
 from geocage.terrain import make_terrain
 
 ROOT = Path(__file__).resolve().parents[1]

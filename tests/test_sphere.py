@@ -1,4 +1,4 @@
-"""Tests of geocage.sphere_points and geocage.sphere: Thomson minima, hole-free radius,
+"""Tests of geocage.capture.sphere_points and geocage.capture.sphere: Thomson minima, hole-free radius,
 enclosure, shrink, terrain fit.
 
 Geometric claims are checked independently of the code under test: the
@@ -17,8 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import SphericalVoronoi
 
-from geocage import sphere as sp
-from geocage import sphere_points as spp
+from geocage.capture import sphere as sp
+from geocage.capture import sphere_points as spp
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain
 
@@ -89,7 +89,7 @@ def test_thomson_from_scratch_reaches_known_minimum(n: int) -> None:
 
 
 def test_shipped_table_holds_stationary_minima() -> None:
-    from geocage._sphere_kernels import coulomb_energy_grad
+    from geocage.capture.sphere_kernels import coulomb_energy_grad
 
     for n in range(2, 101):
         u = np.asarray(spp.solve_thomson(n))
@@ -111,7 +111,7 @@ def test_thomson_is_deterministic_for_a_seed() -> None:
 
 
 def test_icosadeltahedral_seed_finds_122() -> None:
-    from geocage._sphere_kernels import geodesic_points, polish_thomson
+    from geocage.capture.sphere_kernels import geodesic_points, polish_thomson
 
     seed = geodesic_points(2, 2)
     assert len(seed) == 122

@@ -1,4 +1,4 @@
-"""Tests of geocage.verify: independent re-check of written plans.
+"""Tests of geocage.verify.check: independent re-check of written plans.
 
 Every fixture folder is built here by writing plan.geojson, summary.json and
 a GeoTIFF by hand (nothing from the placement code), so the checks prove the
@@ -647,8 +647,8 @@ def real_plan(name: str, base: Path) -> Path:
 
     region_paths(name)
     if name not in _REAL_PLANS:
-        planner = pytest.importorskip("geocage.planner")
-        export = pytest.importorskip("geocage.export")
+        planner = pytest.importorskip("geocage.plan.planner")
+        export = pytest.importorskip("geocage.export.geojson")
         from geocage.config import load_config
 
         cfg = load_config(ROOT / "pipelines" / f"{name}.toml")

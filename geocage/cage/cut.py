@@ -1,0 +1,463 @@
+"""Containing cage: the minimum cut of the wall-area grid graph, traced as lines.
+
+Özkahraman & Ögren, "Finding Non-Shrinkable Cages" (Algorithm 2): a vertical
+wall from the surface to the seabed around the contaminated set, of least
+area, resting on islands and coasts for free. On the grid graph of
+:mod:`geocage.cage.grid` the sources are the contaminated cells and the sinks are
+the non-land cells of the map frame and every unknown cell; the minimum s–t
+cut is the cage. Its source side is ``Cage.inside``.
+
+Max-flow back end
+-----------------
+Measured on the same graphs (bench/bench_cut.py, CPU seconds, 2 shared
+cores; synthetic seabed with islands, contaminated disc in the middle, frame
+as sink). The OR-tools column is the whole :func:`min_cut` with it (the
+first call in a process; 2000 x 2000 with the 16-neighbourhood: the whole
+streamed ``solve_cage`` with ``backend="ortools"``):
+
+============  =====  =========  ========  =========  =========
+grid          nbhd   edges      OR-tools  PyMaxflow  scipy
+============  =====  =========  ========  =========  =========
+500 x 500     16     1.9 M      0.65 s    2.9 s      -
+1000 x 1000   16     7.7 M      3.7 s     19 s       ~80 s
+1000 x 1000   4      1.9 M      1.1 s     1.8 s      ~200 s
+2000 x 2000   4      7.8 M      7.2 s     6.6 s      -
+2000 x 2000   16     31 M       23 s      102 s      -
+Kattegat      16     2.2 M      0.9 s     2.8–5.7 s  8–14 s
+============  =====  =========  ========  =========  =========
+
+OR-tools' push-relabel ``SimpleMaxFlow`` is the fastest exact solver here:
+4–5× faster than PyMaxflow's Boykov–Kolmogorov with the 16-neighbourhood
+(BK's worst case: one source blob in the middle, sinks on a distant frame,
+long augmenting paths), about as fast with the 4-neighbourhood, and 10–80×
+faster than ``scipy.sparse.csgraph.maximum_flow`` (Dinic), once it gets its
+arcs sorted by tail and its vertices numbered in breadth-first order from
+the sinks (:mod:`geocage.cage.maxflow`; 1.5–2× faster than in row-major
+order). But it needs about 130 bytes per edge (two arcs per undirected edge,
+each with a reverse arc, plus its input copy): 4.1 GB peak at 2000 x 2000
+with the 16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"``
+takes OR-tools while its estimate stays under 3 GB, else PyMaxflow (a
+2000 x 2000 default cage: 3.1 GB peak, 102 s), else scipy. A hand-written
+kernel was not needed.
+
+OR-tools and scipy need integer capacities: they are scaled so the source
+capacity is 2**50 (2**28 for scipy's int32) and rounded; the returned cut then
+costs at most ``(|K*| + |K_opt|) / (2 s)`` more than the true minimum, which
+:func:`min_cut` states as ``rounding_bound_m2`` (3.6e-4 m², 1e-9 of the wall,
+with OR-tools on Kattegat; a loose 0.6 % worst case with scipy).
+``cut_value_m2`` is always the float sum of the capacities of the returned cut
+edges. When several cuts tie, OR-tools and scipy return the smallest source
+side, PyMaxflow may return a larger one of the same value.
+
+Problem reduction (exact): land carries no edges and is left out of the
+problem (:func:`min_cut` drops every cell without an edge); cells of water
+bodies that hold no source are dropped; sources and sinks are merged into two
+terminals; the edges are streamed into the solver one family at a time and
+never held twice. No radius bound is used: a wall on land costs nothing, so
+the optimal cage may rest on an island far away, and no cheap exact bound on
+where the wall can be was found (a restricted solve plus a certificate costs a
+second full max flow).
+
+Tried and measured at 500 x 500 (16-neighbourhood), not kept: merging a vertex
+into T (or S) when its capacity there is at least the sum of its others fires
+on about 100 of 240 000 vertices (corners and bays); one arc of capacity 2c
+per edge, with the linear rest as terminal arcs, halves the arcs but gives
+every vertex a terminal arc and OR-tools takes 2.5× longer; a restricted
+solve near the sources certified by a flow outside, or dropping the far
+edges of some families and checking that the cut crosses none, costs as much
+as the whole solve; handing OR-tools the residual of a good flow saves
+nothing (push-relabel time does not shrink with the flow left); PyMaxflow
+stays at 2.6 s with any vertex numbering.
+
+Cage lines
+----------
+The cut is a set of graph edges; users need a line. The inside indicator is
+smoothed with a Gaussian of one cell and contoured at 0.5 between cell
+centres (contourpy, matplotlib's contouring). Before contouring, every
+non-land cell is clamped to its side of the cut (≥ 0.55 inside, ≤ 0.45
+outside), so the line separates exactly the cell centres the cut separates;
+land cells join the side of their nearest water (a tie sits just above 0.5),
+so the line crosses land where the cut does; and where a side is only one
+cell thick the blur is faded out (it would pull the line onto the cell
+centre), so a one-cell feature keeps a wall of about its size. The parts over
+land (the cell squares of ``terrain.land``) and outside the frame are dropped;
+what is left ends on land. ``length_m`` and ``wall_area_m2`` are measured on
+these output lines (``∫ depth ds`` with the bilinear seabed of
+:meth:`Terrain.depth_at`), not on the graph: a disc of radius 15 cells on a
+flat seabed gives a wall 1.9 % over 2πrD with the default 16-neighbourhood
+(cut value 1.0 %), 0.9 % with 8 (cut 0.7 %), and 0.9 % with 4 whose cut value
+is 27 % over (4/π, the L1 length).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from affine import Affine
+from pyproj import CRS
+from scipy import ndimage
+from shapely.geometry import MultiLineString, MultiPolygon, Polygon
+
+from geocage.cage.grid import UNKNOWN_CLEARANCE_CELLS, GridGraph, family_lengths_m, iter_grid_edges, sink_mask
+from geocage.cage.lines import _filled_region, measure_wall, trace_cage
+from geocage.cage.maxflow import (
+    BACKENDS,
+    Reduced,
+    Reducer,
+    available_backend,
+    crossing_edges,
+    inner_edge_count,
+    mark_blocks,
+    reduce_problem,
+    solve_reduced,
+)
+from geocage.errors import InfeasibleError, InputError
+from geocage.terrain.read import Terrain
+
+__all__ = ["Cage", "GraphCut", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_NEIGHBOURHOOD = 16
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class GraphCut:
+    """A minimum s–t cut of a grid graph.
+
+    Attributes
+    ----------
+    inside : ndarray of bool, grid shape
+        Source side: the sources and every cell the cut encloses with them.
+    cut_edges : ndarray of int
+        Indices into the graph's edge arrays of the edges the cut crosses.
+    cut_value_m2 : float
+        Sum of the capacities of ``cut_edges`` (m²).
+    flow_m2 : float
+        The max-flow value the back end found (m²); equals ``cut_value_m2``
+        up to ``rounding_bound_m2`` and float error.
+    rounding_bound_m2 : float
+        How much more than the true minimum cut the returned cut can cost
+        because of the back end's integer rounding (0 for float back ends).
+    backend : str
+    """
+
+    inside: np.ndarray
+    cut_edges: np.ndarray
+    cut_value_m2: float
+    flow_m2: float
+    rounding_bound_m2: float
+    backend: str
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Cage:
+    """The containing cage: a vertical wall around the contaminated set.
+
+    Attributes
+    ----------
+    inside : ndarray of bool, grid shape
+        Cells on the entity side of the cut.
+    lines : shapely MultiLineString
+        Surface trace of the wall through water, work CRS (m). Empty for a
+        closed basin.
+    region : shapely Polygon or MultiPolygon
+        The smoothed inside region whose boundary, less land, is ``lines``.
+        It holds the centre of every inside cell and of no other water cell
+        (the line runs between cell centres, so it may clip a corner of a
+        contaminated cell at the edge of the set).
+    wall_area_m2 : float
+        ``∫ depth ds`` along ``lines`` (surface to seabed).
+    length_m : float
+        Length of ``lines``.
+    cut_value_m2 : float
+        Value of the minimum cut on the grid graph.
+    neighbourhood : int
+        4, 8 or 16.
+    crs : pyproj.CRS
+        Work CRS of ``lines`` and ``region``.
+    transform : affine.Affine
+        Grid of ``inside`` (the terrain's).
+    closed_basin : bool
+        True if no escape is reachable through water: the shore is the cage.
+    backend : str
+        Max-flow back end used ("" for a closed basin).
+    """
+
+    inside: np.ndarray
+    lines: MultiLineString
+    region: Polygon | MultiPolygon
+    wall_area_m2: float
+    length_m: float
+    cut_value_m2: float
+    neighbourhood: int
+    crs: CRS
+    transform: Affine
+    closed_basin: bool = False
+    backend: str = ""
+
+    def __post_init__(self) -> None:
+        if self.wall_area_m2 < 0 or self.length_m < 0 or self.cut_value_m2 < 0:
+            msg = "cage: wall area, length and cut value must be >= 0"
+            raise InputError(msg)
+        if self.inside.dtype != bool or self.inside.ndim != 2:
+            msg = "cage: inside must be a 2-D bool mask"
+            raise InputError(msg)
+
+
+def min_cut(
+    graph: GridGraph, source: np.ndarray, *, inner: np.ndarray | None = None, backend: str = "auto"
+) -> GraphCut:
+    """Minimum cut between ``source`` cells and the graph's sinks.
+
+    Parameters
+    ----------
+    graph : GridGraph
+    source : ndarray of bool, grid shape
+        Source cells; must not overlap ``graph.sink``.
+    inner : ndarray of bool, grid shape, optional
+        Cells kept as inner vertices; every other non-source cell joins the
+        sink. Default: every cell with an edge that is neither source nor
+        sink (a cell without edges is on no path, so leaving it out of the
+        problem changes no cut; it is outside).
+    backend : {"auto", "ortools", "pymaxflow", "scipy"}
+
+    Returns
+    -------
+    GraphCut
+
+    Raises
+    ------
+    InputError
+        Unknown back end, or sources on sinks.
+    """
+    _check_backend(backend)
+    src = np.asarray(source, dtype=bool).ravel()
+    if np.any(src & graph.sink.ravel()):
+        msg = "min cut: source cells overlap the sinks"
+        raise InputError(msg)
+    keep = _touched(graph) if inner is None else np.asarray(inner, bool).ravel()
+    keep = keep & ~graph.sink.ravel()
+    problem = reduce_problem(graph.tail, graph.head, graph.capacity_m2, src, keep)
+    inside, flow_m2, scale, name = _solve(problem, src, backend)
+    cut_edges = crossing_edges(inside, graph.tail, graph.head)
+    value = float(graph.capacity_m2[cut_edges].sum())
+    return GraphCut(
+        inside=inside.reshape(graph.shape),
+        cut_edges=cut_edges,
+        cut_value_m2=value,
+        flow_m2=flow_m2,
+        rounding_bound_m2=_rounding_bound(value, cut_edges.size, problem, scale),
+        backend=name,
+    )
+
+
+def _touched(graph: GridGraph) -> np.ndarray:
+    """Flat mask of the cells that have an edge: the others (land) are left out of the problem."""
+    touched = np.zeros(graph.node_count, dtype=bool)
+    mark_blocks(touched, graph.tail)
+    mark_blocks(touched, graph.head)
+    return touched
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        msg = f"max-flow backend {backend!r} is not known; use one of {', '.join(BACKENDS)}"
+        raise InputError(msg)
+
+
+def _solve(problem: Reduced, source: np.ndarray, backend: str) -> tuple[np.ndarray, float, float, str]:
+    """Flat inside mask, flow (m², with the S–T constant), scale and back end of a reduced problem."""
+    name = available_backend(backend, inner_edge_count(problem))
+    side, flow_m2, scale = solve_reduced(problem, name)
+    inside = source.copy()
+    inside[problem.cells[side]] = True
+    return inside, flow_m2 + problem.direct_m2, scale, name
+
+
+def _rounding_bound(value: float, cut_count: int, problem: Reduced, scale: float) -> float:
+    """(|K*| + |K_opt|) / (2 s), with |K_opt| <= min(all edges, c_opt / c_min) and c_opt <= value."""
+    if not np.isfinite(scale) or cut_count == 0:
+        return 0.0
+    k_opt = min(float(problem.edge_count), value / problem.min_capacity_m2)
+    return (cut_count + k_opt) / (2.0 * scale)
+
+
+def _cut_terrain(
+    terrain: Terrain, source: np.ndarray, inner: np.ndarray, neighbourhood: int, backend: str
+) -> tuple[np.ndarray, float, float, str]:
+    """Min cut streamed from the terrain, never holding the whole graph (large grids).
+
+    Returns the inside mask, the cut value (m²), the rounding bound (m²) and the back end.
+    """
+    src = source.ravel()
+    reducer = Reducer(src, inner.ravel() & ~src)
+    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
+        reducer.add(tail, head, capacity)
+    problem = reducer.problem
+    del reducer
+    inside, _, scale, name = _solve(problem, src, backend)
+    value, count = 0.0, 0
+    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
+        crossing = crossing_edges(inside, tail, head)
+        value += float(capacity[crossing].sum())
+        count += crossing.size
+    bound = _rounding_bound(value, count, problem, scale)
+    return inside.reshape(terrain.shape), value, bound, name
+
+
+def solve_cage(
+    terrain: Terrain,
+    contaminated: np.ndarray,
+    *,
+    neighbourhood: int = DEFAULT_NEIGHBOURHOOD,
+    backend: str = "auto",
+    outside: np.ndarray | None = None,
+) -> Cage:
+    """Find the containing cage of least wall area around a contaminated set.
+
+    Parameters
+    ----------
+    terrain : Terrain
+    contaminated : ndarray of bool, shape ``terrain.shape``
+        Water cells where the entity may be when the cage closes.
+    neighbourhood : {4, 8, 16}
+        16 (default) and 8 use Cauchy–Crofton weights (Euclidean wall
+        length); 4 is the paper's graph (L1 lengths, up to 41 % long).
+    backend : {"auto", "ortools", "pymaxflow", "scipy"}
+        Max-flow solver; see the module notes.
+    outside : ndarray of bool, optional
+        More water cells that must stay outside the cage, besides the
+        frame and unknown water: the planner passes the cells no vehicle
+        can reach in time, so the wall stands where the fleet can man it.
+
+    Returns
+    -------
+    Cage
+        With ``closed_basin=True``, empty lines and zero wall if the
+        contaminated water reaches no escape (map frame or unknown water).
+
+    Raises
+    ------
+    InputError
+        Empty mask, wrong shape, contaminated cells on land, unknown
+        neighbourhood or back end.
+    InfeasibleError
+        The contaminated set already touches the map frame or unknown water.
+
+    Notes
+    -----
+    Algorithm 2 of Özkahraman & Ögren on the graph of
+    :func:`geocage.cage.grid.build_grid_graph`, streamed family by family.
+    """
+    family_lengths_m(neighbourhood, terrain.cell_size_m)  # validates the neighbourhood
+    _check_backend(backend)
+    source = _check_contaminated(terrain, contaminated)
+    sinks = sink_mask(terrain)
+    if outside is not None:
+        if np.any(source & outside):
+            msg = f"{int((source & outside).sum())} contaminated cells are in the given outside cells"
+            raise InfeasibleError(msg)
+        sinks = sinks | (np.asarray(outside, bool) & ~terrain.land)
+    _check_feasible(terrain, source, sinks)
+    labels, _ = ndimage.label(~terrain.land)
+    basins = np.isin(labels, np.unique(labels[source]))
+    del labels
+    if not np.any(basins & sinks):
+        return _closed_basin(terrain, basins, neighbourhood)
+    inside, value, bound, name = _cut_terrain(terrain, source, basins & ~sinks, neighbourhood, backend)
+    region, lines = trace_cage(terrain, inside)
+    area_m2, length_m = measure_wall(terrain, lines)
+    logger.info(
+        "cage (%d-neighbourhood, %s): %d cells inside, cut %.4g m2 (rounding <= %.2g m2), "
+        "wall %.4g m2 over %.1f m of line",
+        neighbourhood,
+        name,
+        int(inside.sum()),
+        value,
+        bound,
+        area_m2,
+        length_m,
+    )
+    return Cage(
+        inside=inside,
+        lines=lines,
+        region=region,
+        wall_area_m2=area_m2,
+        length_m=length_m,
+        cut_value_m2=value,
+        neighbourhood=neighbourhood,
+        crs=terrain.crs,
+        transform=terrain.transform,
+        backend=name,
+    )
+
+
+def _check_contaminated(terrain: Terrain, contaminated: np.ndarray) -> np.ndarray:
+    mask = np.asarray(contaminated)
+    if mask.shape != terrain.shape:
+        msg = (
+            f"contaminated mask has shape {mask.shape}, the terrain {terrain.shape}; pass a mask of the grid"
+        )
+        raise InputError(msg)
+    mask = mask.astype(bool)
+    if not mask.any():
+        msg = "contaminated mask is empty; it must hold at least the sighting's cell"
+        raise InputError(msg)
+    on_land = int(np.count_nonzero(mask & terrain.land))
+    if on_land:
+        msg = f"contaminated mask has {on_land} land cells in {terrain.source}; pass mask & terrain.water"
+        raise InputError(msg)
+    return mask
+
+
+def _check_feasible(terrain: Terrain, source: np.ndarray, sinks: np.ndarray) -> None:
+    """Raise if the contaminated set already touches an escape."""
+    touching = source & sinks
+    if not touching.any():
+        return
+    edges = [
+        name
+        for name, edge in (
+            ("north", source[0, :]),
+            ("south", source[-1, :]),
+            ("west", source[:, 0]),
+            ("east", source[:, -1]),
+        )
+        if edge.any()
+    ]
+    where = [f"{' and '.join(edges)} edge{'s' if len(edges) > 1 else ''} of the map"] if edges else []
+    if np.any(source & terrain.unknown):
+        where.append("unknown water (cells with no data)")
+    elif np.any(touching & ~terrain.unknown) and not edges:
+        clearance_m = UNKNOWN_CLEARANCE_CELLS * terrain.cell_size_m
+        where.append(
+            f"band of {clearance_m:.0f} m along unknown water (cells with no data) where no wall can stand"
+        )
+    msg = (
+        f"the contaminated set already reaches the {' and '.join(where)}: 0 m away "
+        f"({int(touching.sum())} cells) in {terrain.source}, so no wall can contain it; "
+        "use a larger raster around the sighting or deploy earlier"
+    )
+    raise InfeasibleError(msg)
+
+
+def _closed_basin(terrain: Terrain, basins: np.ndarray, neighbourhood: int) -> Cage:
+    logger.info(
+        "cage: the contaminated water (%d cells) reaches no escape; the shore is the cage, no wall",
+        int(basins.sum()),
+    )
+    return Cage(
+        inside=basins,
+        lines=MultiLineString(),
+        region=_filled_region(terrain, basins.astype(float)),
+        wall_area_m2=0.0,
+        length_m=0.0,
+        cut_value_m2=0.0,
+        neighbourhood=neighbourhood,
+        crs=terrain.crs,
+        transform=terrain.transform,
+        closed_basin=True,
+    )

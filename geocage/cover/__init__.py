@@ -1,0 +1,19 @@
+"""Set cover of the cage wall: sensor stations that leave no hole in the wall."""
+
+from __future__ import annotations
+
+from geocage.cover.wall import (
+    SHAPES,
+    WallCover,
+    WallProfile,
+    cover_wall,
+    sample_wall,
+)
+
+__all__ = [
+    "SHAPES",
+    "WallCover",
+    "WallProfile",
+    "cover_wall",
+    "sample_wall",
+]

@@ -1,0 +1,33 @@
+"""The cage-and-capture decision at each sighting (Algorithm 1), re-planning and the summary."""
+
+from __future__ import annotations
+
+from geocage.plan.planner import (
+    CagePhase,
+    PlanResult,
+    Scenario,
+    plan_scenario,
+    prepare_scenario,
+    search_containing_cage,
+)
+from geocage.plan.replan import (
+    cage_of,
+    explain_no_cage,
+    plan_capture_in_run,
+    plan_containing_in_run,
+    replan_window,
+)
+
+__all__ = [
+    "CagePhase",
+    "PlanResult",
+    "Scenario",
+    "cage_of",
+    "explain_no_cage",
+    "plan_capture_in_run",
+    "plan_containing_in_run",
+    "plan_scenario",
+    "prepare_scenario",
+    "replan_window",
+    "search_containing_cage",
+]

@@ -1,0 +1,146 @@
+"""Vehicle routes for :mod:`geocage.reach.fields` (private): the route table and how one route is built.
+
+:class:`TransitRoutes` holds every vehicle's route to every target; the
+steps here turn Dijkstra on the water graph of :mod:`geocage.reach.kernels`
+into such a route: cell paths in memory-bounded batches
+(:func:`_grid_paths`), string pulling through open water
+(:func:`_horizontal_route`) and a depth profile kept off the seabed
+(:func:`_depth_profiles`, :func:`seabed_clearance_m`). They are separate
+from :mod:`geocage.reach.fields`, which keeps the public entry points and the
+checks of their inputs (:func:`geocage.reach.fields.transit_routes` says how a
+route is built) and re-exports :class:`TransitRoutes` and
+:func:`seabed_clearance_m`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csgraph
+
+from geocage.errors import InfeasibleError, InputError
+from geocage.reach import kernels as kernels
+from geocage.terrain.read import Terrain
+
+__all__ = ["TransitRoutes", "seabed_clearance_m"]
+
+_SOURCE_BYTES = 400e6  # memory for one batch of Dijkstra sources (distances + predecessors)
+
+
+def seabed_clearance_m(seabed_depth_m: np.ndarray) -> np.ndarray:
+    """Clearance a transit keeps above the seabed: 1 m, or 10 % of the depth if shallower than 10 m."""
+    return np.minimum(1.0, 0.1 * np.asarray(seabed_depth_m, dtype=float))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TransitRoutes:
+    """Routes of every vehicle to every target through known water.
+
+    Attributes
+    ----------
+    eta_s : ndarray of float64, shape (n_vehicles, n_targets)
+        Travel time at ``speed_m_s`` along the route; ``inf`` if unreachable.
+    length_m : ndarray of float64, shape (n_vehicles, n_targets)
+        3-D length of the route (horizontal and depth change together).
+    speed_m_s : float
+        The vehicles' speed.
+    paths : tuple of tuples of ndarray or None
+        ``paths[i][j]`` is the (n, 3) route of vehicle i to target j; use
+        :meth:`path_xyz_m`.
+    """
+
+    eta_s: np.ndarray
+    length_m: np.ndarray
+    speed_m_s: float
+    paths: tuple[tuple[np.ndarray | None, ...], ...]
+
+    def __post_init__(self) -> None:
+        if self.eta_s.shape != self.length_m.shape or self.eta_s.ndim != 2:
+            msg = f"eta_s {self.eta_s.shape} and length_m {self.length_m.shape} must be equal 2-D shapes"
+            raise InputError(msg)
+        if len(self.paths) != self.eta_s.shape[0]:
+            msg = f"{len(self.paths)} path rows for {self.eta_s.shape[0]} vehicles"
+            raise InputError(msg)
+
+    def path_xyz_m(self, vehicle: int, target: int) -> np.ndarray:
+        """The (n, 3) vertices (x_m, y_m, depth_m) from vehicle's start to target.
+
+        Raises
+        ------
+        InfeasibleError
+            The vehicle cannot reach that target.
+        """
+        path = self.paths[vehicle][target]
+        if path is None:
+            msg = f"vehicle {vehicle} cannot reach target {target} through known water"
+            raise InfeasibleError(msg)
+        return path.copy()
+
+
+def _grid_paths(
+    graph, n_cols: int, start_cells: list[tuple[int, int]], target_cells: list[tuple[int, int]]
+) -> list[list[np.ndarray | None]]:
+    """Cell-index paths ``[i][j]`` start -> target (None if unreachable).
+
+    Dijkstra runs from whichever side has fewer distinct cells, in batches
+    that keep the distance and predecessor arrays within a few hundred MB.
+    """
+    s_idx = np.array([r * n_cols + c for r, c in start_cells], dtype=np.int64)
+    t_idx = np.array([r * n_cols + c for r, c in target_cells], dtype=np.int64)
+    from_targets = np.unique(t_idx).size < np.unique(s_idx).size
+    src, dst = (t_idx, s_idx) if from_targets else (s_idx, t_idx)
+    uniq = np.unique(src)
+    batch = max(1, int(_SOURCE_BYTES // (12 * graph.shape[0])))
+    found: dict[int, list[np.ndarray | None]] = {}
+    for k in range(0, uniq.size, batch):
+        chunk = uniq[k : k + batch]
+        dist, pred = csgraph.dijkstra(graph, directed=True, indices=chunk, return_predecessors=True)
+        for row, source in enumerate(chunk):
+            back = pred[row].tolist()  # list indexing is much faster than numpy scalars here
+            found[int(source)] = [
+                kernels.walk_predecessors(back, int(d)) if np.isfinite(dist[row, d]) else None for d in dst
+            ]
+    out: list[list[np.ndarray | None]] = []
+    for i in range(len(s_idx)):
+        if from_targets:
+            out.append([found[int(t_idx[j])][i] for j in range(len(t_idx))])
+        else:
+            out.append([None if p is None else p[::-1] for p in found[int(s_idx[i])]])
+    return out
+
+
+def _horizontal_route(terrain: Terrain, start_rc: np.ndarray, cells: np.ndarray, target_rc: np.ndarray):
+    """(n, 2) x, y of the string-pulled grid path start -> cell centres -> target."""
+    n_cols = terrain.shape[1]
+    centres = np.column_stack([cells // n_cols + 0.5, cells % n_cols + 0.5])
+    rc = kernels.simplify_path(terrain.water, np.vstack([start_rc, centres, target_rc]))
+    x, y = terrain.transform @ (rc[:, 1], rc[:, 0])
+    return np.column_stack([x, y])
+
+
+def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.ndarray) -> list[np.ndarray]:
+    """Add depths to horizontal routes: linear from start to target depth, off the seabed.
+
+    Every route is sampled at most one cell apart to find shoals between its
+    vertices; the seabed of all samples is looked up in one call.
+    """
+    dense = [kernels.densify(xy, terrain.cell_size_m) for _, _, xy in pairs]
+    if not dense:
+        return []
+    every = np.vstack([d for d, _ in dense])
+    seabed_all = np.nan_to_num(terrain.depth_at(every[:, 0], every[:, 1]), nan=0.0)
+    ceiling_all = np.maximum(seabed_all - seabed_clearance_m(seabed_all), 0.0)
+    bounds = np.cumsum([0] + [len(d) for d, _ in dense])
+    out = []
+    for (i, j, _), (pts, vertex), lo, hi in zip(pairs, dense, bounds[:-1], bounds[1:], strict=True):
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        frac = s / s[-1] if s[-1] > 0 else np.zeros_like(s)
+        z = starts[i, 2] + (targets[j, 2] - starts[i, 2]) * frac
+        ceiling = ceiling_all[lo:hi]
+        clipped = z > ceiling
+        clipped[[0, -1]] = False  # the start and the target keep their own depths
+        z = np.where(clipped, ceiling, z)
+        keep = vertex | clipped | np.r_[clipped[1:], False] | np.r_[False, clipped[:-1]]
+        out.append(np.column_stack([pts[keep], z[keep]]))
+    return out

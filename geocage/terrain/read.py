@@ -1,0 +1,399 @@
+"""Terrain: bathymetry and coastline in, one metric grid out.
+
+Every later stage works on a :class:`Terrain`: a north-up grid in a projected
+metric CRS with square cells, carrying depth (positive down), the water mask
+and the cells whose content is unknown (nodata outside a survey mask). The
+sign convention of the source raster is resolved here, once, and nowhere else.
+
+Grid conventions (the same as rasterio's): ``depth_m[row, col]``, row 0 is the
+northern edge, ``transform @ (col, row)`` is the north-west corner of a cell
+and ``transform @ (col + 0.5, row + 0.5)`` its centre.
+
+The private steps of :func:`read_terrain` (value sign, cell classification,
+coastline, reprojection) are in :mod:`geocage.terrain.convert`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from affine import Affine
+from pyproj import CRS
+
+from geocage.errors import CRSError, InputError
+from geocage.terrain.convert import (
+    _LAND,
+    _UNKNOWN,
+    _WATER,
+    _check_choice,
+    _classify,
+    _decide_values,
+    _source_crs_and_window,
+    _to_work_grid,
+)
+
+__all__ = ["Terrain", "crop_terrain", "make_terrain", "read_terrain", "sha256_file", "work_crs_for"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Terrain:
+    """A metric, north-up bathymetry grid with land and unknown-water masks.
+
+    Attributes
+    ----------
+    depth_m : ndarray of float64, shape (rows, cols)
+        Water depth in metres, positive down. 0.0 on land, NaN where unknown.
+    water : ndarray of bool
+        True where the cell is known water (``depth_m > 0`` or a water cell of
+        depth 0 in the source, which keeps a tiny positive depth).
+    land : ndarray of bool
+        True on land (nodata inside the coastline, elevation >= 0, or inside a
+        coastline polygon).
+    unknown : ndarray of bool
+        True where the source has no data and the cell is not land, for
+        example outside a survey mask. The entity may escape through such a
+        cell and no wall may rest on it.
+    transform : affine.Affine
+        Grid to work-CRS coordinates; square cells, north up.
+    crs : pyproj.CRS
+        The projected metric work CRS.
+    cell_size_m : float
+        Side of a cell in metres.
+    source : str
+        Where the terrain came from (file names), for messages and summaries.
+    """
+
+    depth_m: np.ndarray
+    water: np.ndarray
+    land: np.ndarray
+    unknown: np.ndarray
+    transform: Affine
+    crs: CRS
+    cell_size_m: float
+    source: str = "terrain"
+    checksums: dict[str, str] = field(default_factory=dict)
+    _seabed_m: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        shape = self.depth_m.shape
+        if self.depth_m.ndim != 2:
+            msg = f"{self.source}: depth grid must be 2-D, got shape {shape}"
+            raise InputError(msg)
+        for name in ("water", "land", "unknown"):
+            arr = getattr(self, name)
+            if arr.shape != shape or arr.dtype != bool:
+                msg = f"{self.source}: mask {name!r} must be bool of shape {shape}"
+                raise InputError(msg)
+        if np.any(self.water & self.land) or np.any(self.water & self.unknown):
+            msg = f"{self.source}: water, land and unknown masks overlap"
+            raise InputError(msg)
+        if not self.crs.is_projected:
+            msg = f"{self.source}: work CRS {self.crs.to_string()} is not projected"
+            raise CRSError(msg)
+        if self.cell_size_m <= 0:
+            msg = f"{self.source}: cell size {self.cell_size_m} m must be positive"
+            raise InputError(msg)
+        seabed = np.where(self.unknown, np.nan, np.where(self.land, 0.0, self.depth_m))
+        seabed.flags.writeable = False
+        object.__setattr__(self, "_seabed_m", seabed)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid shape (rows, cols)."""
+        return self.depth_m.shape  # type: ignore[return-value]
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(left, bottom, right, top) in the work CRS, metres."""
+        rows, cols = self.shape
+        left, top = self.transform @ (0, 0)
+        right, bottom = self.transform @ (cols, rows)
+        return (min(left, right), min(bottom, top), max(left, right), max(bottom, top))
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return (x_m, y_m) arrays of every cell centre, each of grid shape."""
+        rows, cols = self.shape
+        c, r = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
+        x, y = self.transform @ (c, r)
+        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+
+    def rowcol(self, x_m: float, y_m: float) -> tuple[int, int]:
+        """Return the (row, col) of the cell containing point (x_m, y_m).
+
+        The result may lie outside the grid; check with :meth:`contains`.
+        """
+        col, row = ~self.transform @ (x_m, y_m)
+        return int(np.floor(row)), int(np.floor(col))
+
+    def contains(self, row: int, col: int) -> bool:
+        """True if (row, col) is inside the grid."""
+        rows, cols = self.shape
+        return 0 <= row < rows and 0 <= col < cols
+
+    def depth_at(self, x_m: np.ndarray | float, y_m: np.ndarray | float) -> np.ndarray:
+        """Bilinear depth (m, positive down) at points in the work CRS.
+
+        Land counts as depth 0 and unknown as NaN; outside the grid is NaN.
+        Bilinear interpolation between cell centres gives a continuous seabed
+        for wall areas and station depths.
+        """
+        x = np.atleast_1d(np.asarray(x_m, dtype=float))
+        y = np.atleast_1d(np.asarray(y_m, dtype=float))
+        col, row = ~self.transform @ (x, y)
+        fc = np.asarray(col, dtype=float) - 0.5
+        fr = np.asarray(row, dtype=float) - 0.5
+        rows, cols = self.shape
+        grid = self._seabed_m
+        c0 = np.clip(np.floor(fc).astype(int), 0, cols - 1)
+        r0 = np.clip(np.floor(fr).astype(int), 0, rows - 1)
+        c1 = np.clip(c0 + 1, 0, cols - 1)
+        r1 = np.clip(r0 + 1, 0, rows - 1)
+        tc = np.clip(fc - c0, 0.0, 1.0)
+        tr = np.clip(fr - r0, 0.0, 1.0)
+        top = _lerp(grid[r0, c0], grid[r0, c1], tc)
+        bottom = _lerp(grid[r1, c0], grid[r1, c1], tc)
+        out = _lerp(top, bottom, tr)
+        outside = (fc < -0.5) | (fr < -0.5) | (fc > cols - 0.5) | (fr > rows - 0.5)
+        out[outside] = np.nan
+        return out
+
+
+def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Linear interpolation that ignores an end with zero weight (so NaN there does not leak)."""
+    with np.errstate(invalid="ignore"):
+        mixed = a * (1.0 - t) + b * t
+    return np.where(t <= 0.0, a, np.where(t >= 1.0, b, mixed))
+
+
+def make_terrain(
+    depth_m: np.ndarray,
+    *,
+    cell_size_m: float = 1.0,
+    origin_xy_m: tuple[float, float] = (500_000.0, 6_000_000.0),
+    crs: CRS | str | int = 32632,
+    unknown: np.ndarray | None = None,
+    source: str = "synthetic",
+) -> Terrain:
+    """Build a :class:`Terrain` from a depth array (tests, samples, synthetic grids).
+
+    Parameters
+    ----------
+    depth_m : array_like, shape (rows, cols)
+        Depth in metres, positive down; cells <= 0 are land, NaN is unknown
+        (unless ``unknown`` is given).
+    cell_size_m : float
+        Cell side in metres.
+    origin_xy_m : (x, y)
+        Work-CRS coordinates of the north-west corner of the grid.
+    crs : pyproj.CRS, str or int
+        A projected metric CRS (default EPSG:32632).
+    unknown : ndarray of bool, optional
+        Cells with no data that are not land.
+    source : str
+        Name used in messages.
+    """
+    depth = np.asarray(depth_m, dtype=float).copy()
+    unk = np.isnan(depth) if unknown is None else np.asarray(unknown, bool) | np.isnan(depth)
+    land = ~unk & (depth <= 0)
+    water = ~unk & ~land
+    depth[land] = 0.0
+    depth[unk] = np.nan
+    x0, y0 = origin_xy_m
+    transform = Affine(cell_size_m, 0.0, x0, 0.0, -cell_size_m, y0)
+    return Terrain(
+        depth_m=depth,
+        water=water,
+        land=land,
+        unknown=unk,
+        transform=transform,
+        crs=CRS.from_user_input(crs),
+        cell_size_m=float(cell_size_m),
+        source=source,
+    )
+
+
+# --------------------------------------------------------------------------
+# Reading real terrain
+# --------------------------------------------------------------------------
+
+VALUES_CHOICES = ("auto", "elevation", "depth")
+NODATA_CHOICES = ("auto", "land", "unknown", "coastline")
+
+
+def sha256_file(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file (and of its shapefile sidecars' main file only)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def work_crs_for(lon_deg: float, lat_deg: float) -> CRS:
+    """The UTM zone of a point, or UPS beyond 84N / 80S (WGS 84)."""
+    if lat_deg > 84.0:
+        return CRS.from_epsg(32661)
+    if lat_deg < -80.0:
+        return CRS.from_epsg(32761)
+    zone = int(np.floor((lon_deg + 180.0) / 6.0)) % 60 + 1
+    return CRS.from_epsg((32600 if lat_deg >= 0 else 32700) + zone)
+
+
+def read_terrain(
+    bathymetry: str | os.PathLike[str],
+    coastline: str | os.PathLike[str] | None = None,
+    *,
+    values: str = "auto",
+    nodata: str = "auto",
+    work_crs: CRS | str | int | None = None,
+    window_lonlat: tuple[float, float, float, float] | None = None,
+) -> Terrain:
+    """Read a bathymetry raster (and optional coastline) into a metric :class:`Terrain`.
+
+    Parameters
+    ----------
+    bathymetry : path
+        Any raster GDAL reads (GeoTIFF, BAG, netCDF, ...), band 1.
+    coastline : path, optional
+        Land polygons or closed coastline lines in any CRS and any format
+        GDAL/OGR reads (shapefile, GeoPackage, GeoJSON). Burned in as land.
+    values : {"auto", "elevation", "depth"}
+        What the raster stores. "elevation": metres positive up (negative
+        below sea level). "depth": metres positive down. "auto" decides from
+        the band description / metadata, else from the value range (any
+        negative value means elevation), and logs the decision.
+    nodata : {"auto", "land", "unknown", "coastline"}
+        What a nodata cell means. "land": always land. "unknown": water of
+        unknown depth (the entity may escape through it, no wall rests on it).
+        "coastline": land where the coastline covers or touches the cell,
+        else unknown (a survey mask, as in the Firth of Lorn); nodata
+        pockets that do not reach the map frame are land (rocks missing
+        from the coastline: no escape leads through them). "auto": with a
+        coastline, "land" if it covers at least 95 % of the nodata cells
+        (small mismatches along the shore are land), else "coastline";
+        without one, "land".
+    work_crs : CRS, optional
+        Projected metric CRS to compute in. Default: the raster's own CRS if
+        projected in metres, else the UTM zone of the raster's centre (UPS
+        beyond 84N / 80S).
+    window_lonlat : (west, south, east, north), optional
+        Read only this part of the raster (degrees, WGS 84).
+
+    Returns
+    -------
+    Terrain
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, no water, a coastline that does not
+        overlap the raster, a bad option value.
+    CRSError
+        The raster has no CRS, or ``work_crs`` is not projected in metres.
+    """
+    import rasterio
+    from rasterio.errors import RasterioError
+
+    path = Path(bathymetry)
+    _check_choice("terrain.values", values, VALUES_CHOICES)
+    _check_choice("terrain.nodata", nodata, NODATA_CHOICES)
+    if not path.is_file():
+        msg = f"bathymetry file {path} does not exist; check terrain.bathymetry"
+        raise InputError(msg)
+    try:
+        with rasterio.open(path) as ds:
+            src_crs, window = _source_crs_and_window(ds, path, window_lonlat)
+            band = ds.read(1, window=window, masked=True).astype("float64")
+            src_transform = ds.window_transform(window) if window is not None else ds.transform
+            hints = " ".join(
+                filter(None, [*(ds.descriptions or ()), *ds.tags().values(), *ds.tags(1).values()])
+            )
+            units = " ".join(u for u in (ds.units or ()) if u)
+    except RasterioError as exc:
+        msg = f"cannot read bathymetry {path}: {exc}; give a raster GDAL can open (GeoTIFF, BAG, netCDF)"
+        raise InputError(msg) from exc
+    raw = band.filled(np.nan)
+    raw[~np.isfinite(raw)] = np.nan
+    kind = _decide_values(values, raw, f"{hints} {units}", path)
+    depth = -raw if kind == "elevation" else raw
+    codes = _classify(depth, src_transform, src_crs, coastline, nodata, path)
+    target = _work_crs(work_crs, src_crs, src_transform, depth.shape, path)
+    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target)
+    water = codes == _WATER
+    if not water.any():
+        msg = f"{path} has no water cells (depth > 0); check terrain.values ({kind}) and the coastline"
+        raise InputError(msg)
+    land = codes == _LAND
+    unknown = codes == _UNKNOWN
+    depth = np.where(water, depth, np.where(land, 0.0, np.nan))
+    checksums = {"bathymetry": sha256_file(path)}
+    if coastline is not None:
+        checksums["coastline"] = sha256_file(coastline)
+    source = path.name if coastline is None else f"{path.name} + {Path(coastline).name}"
+    logger.info(
+        "terrain %s: %d x %d cells of %.1f m in %s; %d water, %d land, %d unknown",
+        source,
+        depth.shape[1],
+        depth.shape[0],
+        cell,
+        target.to_string(),
+        int(water.sum()),
+        int(land.sum()),
+        int(unknown.sum()),
+    )
+    return Terrain(
+        depth_m=depth,
+        water=water,
+        land=land,
+        unknown=unknown,
+        transform=transform,
+        crs=target,
+        cell_size_m=cell,
+        source=source,
+        checksums=checksums,
+    )
+
+
+def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:
+    if work_crs is not None:
+        target = CRS.from_user_input(work_crs)
+        if not target.is_projected or target.axis_info[0].unit_name not in ("metre", "meter"):
+            msg = f"work CRS {target.to_string()} must be projected in metres; use a UTM zone"
+            raise CRSError(msg)
+        return target
+    if src_crs.is_projected and src_crs.axis_info[0].unit_name in ("metre", "meter"):
+        return src_crs
+    if not src_crs.is_geographic:
+        msg = f"{path} CRS {src_crs.to_string()} is neither geographic nor metric; reproject it"
+        raise CRSError(msg)
+    from pyproj import Transformer
+
+    rows, cols = shape
+    x, y = transform @ (cols / 2, rows / 2)
+    lon, lat = Transformer.from_crs(src_crs, 4326, always_xy=True).transform(x, y)
+    return work_crs_for(lon, lat)
+
+
+def crop_terrain(terrain: Terrain, rows: tuple[int, int], cols: tuple[int, int]) -> Terrain:
+    """The window ``rows[0]:rows[1], cols[0]:cols[1]`` of a terrain (clipped to the grid)."""
+    r0, r1 = max(0, rows[0]), min(terrain.shape[0], rows[1])
+    c0, c1 = max(0, cols[0]), min(terrain.shape[1], cols[1])
+    win = (slice(r0, r1), slice(c0, c1))
+    return Terrain(
+        depth_m=terrain.depth_m[win],
+        water=terrain.water[win],
+        land=terrain.land[win],
+        unknown=terrain.unknown[win],
+        transform=terrain.transform @ Affine.translation(c0, r0),
+        crs=terrain.crs,
+        cell_size_m=terrain.cell_size_m,
+        source=f"{terrain.source} [rows {r0}:{r1}, cols {c0}:{c1}]",
+        checksums=terrain.checksums,
+    )
