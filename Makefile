@@ -51,6 +51,7 @@ demo: $(OUT)/sample/plan.geojson $(OUT)/sample-sim/timeline.json
 lint: $(STAMP)
 	$(BIN)/ruff check geocage tests bench
 	$(BIN)/ruff format --check geocage tests bench
+	$(BIN)/lint-imports --no-cache
 
 test: lint
 	$(BIN)/python -m pytest -q

@@ -1,6 +1,6 @@
 """``python -m geocage`` runs the command-line interface."""
 
-from geocage.cli import main
+from geocage.cli.main import main
 
 if __name__ == "__main__":
     main()

@@ -11,6 +11,7 @@ string).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -148,6 +149,7 @@ class ScenarioConfig:
     capture: CaptureConfig = field(default_factory=CaptureConfig)
     simulate: SimulationConfig = field(default_factory=SimulationConfig)
     name: str = ""
+    overrides: tuple[str, ...] = ()  # the --set strings applied on top of the file, in order
 
 
 _SECTIONS: dict[str, set[str]] = {
@@ -275,7 +277,7 @@ def load_config(path: str | Path, *, overrides: list[str] | tuple[str, ...] = ()
         msg = f"{source}: not valid TOML ({exc}); fix the syntax"
         raise InputError(msg) from exc
     raw = apply_overrides(raw, overrides, source)
-    return _parse(raw, source)
+    return dataclasses.replace(_parse(raw, source), overrides=tuple(overrides))
 
 
 def apply_overrides(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pyproj import CRS
@@ -19,7 +19,11 @@ from shapely.geometry.base import BaseGeometry
 
 from geocage.errors import InputError
 
-__all__ = ["CageType", "Plan", "Sighting", "Sphere", "Station", "Transit"]
+if TYPE_CHECKING:  # pragma: no cover
+    from geocage.config import ScenarioConfig
+    from geocage.terrain.read import Terrain
+
+__all__ = ["CagePhase", "CageType", "Plan", "Scenario", "Sighting", "Sphere", "Station", "Transit"]
 
 CageType = str  # "containing" | "capturing"
 CAGE_TYPES = ("containing", "capturing")
@@ -164,3 +168,67 @@ class Plan:
         if not self.crs.is_projected:
             msg = f"plan CRS {self.crs.to_string()} must be projected (metres)"
             raise InputError(msg)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Scenario:
+    """A config resolved onto its terrain: every position in the work CRS."""
+
+    config: ScenarioConfig
+    terrain: Terrain
+    sightings: tuple[Sighting, ...]
+    starts_xyz_m: np.ndarray
+    deploy_s: float  # deployment time, seconds after the first sighting
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CagePhase:
+    """One evaluated cage: geometry, stations, assignment and timing (s after sighting 0)."""
+
+    cage_type: str
+    design_s: float
+    cage_lines: Any
+    wall_area_m2: float
+    cage_length_m: float
+    stations_xyz_m: np.ndarray
+    vehicle_xyz_m: np.ndarray
+    station_vehicle: np.ndarray
+    etas_s: np.ndarray
+    transits: tuple[Transit, ...]
+    close_s: float
+    wall_arrival_s: float
+    margin_s: float
+    reachable: bool
+    contaminated: Any
+    auv_lower_bound: float = float("nan")
+    sphere: Sphere | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    capture_xyz_m: np.ndarray | None = None  # a capturing cage: each station's end of the shrink
+
+    @classmethod
+    def empty(
+        cls,
+        cage_type: str,
+        design_s: float,
+        cage_lines: Any,
+        *,
+        reachable: bool,
+        close_s: float = math.inf,
+        margin_s: float = math.inf,
+        cage_length_m: float = 0.0,
+        contaminated: Any = None,
+        auv_lower_bound: float = float("nan"),
+        sphere: Sphere | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> CagePhase:
+        """A phase without stations: nothing to man (a closed basin) or a cage that cannot be placed.
+
+        No stations, vehicles, transits or wall area; the entity never reaches
+        the (absent) wall (``wall_arrival_s`` inf).
+        """
+        none = np.zeros((0, 3))
+        return cls(
+            cage_type, design_s, cage_lines, 0.0, cage_length_m, none, none, np.zeros(0, int),
+            np.zeros(0), (), close_s, math.inf, margin_s, reachable, contaminated, auv_lower_bound,
+            sphere, {} if extra is None else extra,
+        )  # fmt: skip

@@ -28,6 +28,7 @@ from pyproj import Transformer
 from shapely.geometry import LineString, Polygon, shape
 
 from geocage.errors import InputError
+from geocage.export import DEGREE_DECIMALS
 from geocage.export import geojson as export
 from geocage.export import gpx as export_gpx
 from geocage.export import kml as export_kml
@@ -148,7 +149,7 @@ def test_geojson_bbox_is_tight_and_3d_and_positions_are_lonlat(plan, tmp_path):
     assert min(lat) > 55.9 and max(lat) < 56.1 and min(lon) > 10.8 and max(lon) < 11.0
     assert max(z) == 0.0 and min(z) < -10
     for value in lon + lat:
-        assert round(value, export.DEGREE_DECIMALS) == value
+        assert round(value, DEGREE_DECIMALS) == value
 
 
 def test_geojson_station_positions_round_trip_and_carry_depth(plan, tmp_path):

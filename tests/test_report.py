@@ -1,4 +1,4 @@
-"""Tests of geocage.report.page (without a browser) and of export.write_plan_files.
+"""Tests of geocage.report.page (without a browser) and of report.outputs.write_plan_files.
 
 The report must be one offline file: no script or style sheet from a URL, the
 vendored Leaflet inlined, the bathymetry overlay placed exactly (checked cell
@@ -25,9 +25,8 @@ from matplotlib.image import imread
 from pyproj import CRS, Transformer
 
 from geocage.errors import CRSError, InputError
-from geocage.export import geojson as export
-from geocage.export import gpx as export_gpx
 from geocage.export import qgc as export_qgc
+from geocage.report import outputs
 from geocage.report import page as report
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -216,12 +215,12 @@ def test_depth_profile_follows_the_seabed_and_marks_every_station(containing, te
 
 
 def _names(plan) -> set[str]:
-    return {*export.PLAN_FILE_NAMES, *(export_qgc.qgc_plan_name(s.auv_id) for s in plan.stations)}
+    return {*outputs.PLAN_FILE_NAMES, *(export_qgc.qgc_plan_name(s.auv_id) for s in plan.stations)}
 
 
 def test_write_plan_files_writes_the_set(containing, terrain, tmp_path):
     out = tmp_path / "plan"
-    paths = export.write_plan_files(containing, terrain, out)
+    paths = outputs.write_plan_files(containing, terrain, out)
     assert {p.name for p in paths} == _names(containing) == {p.name for p in out.iterdir()}
     assert json.loads((out / "summary.json").read_text()) == containing.summary
     assert (out / "summary.json").read_text().startswith('{\n  "cage_type"')  # indent 2
@@ -230,19 +229,19 @@ def test_write_plan_files_writes_the_set(containing, terrain, tmp_path):
 
 def test_write_plan_files_refuses_to_overwrite(containing, terrain, tmp_path):
     out = tmp_path / "plan"
-    export.write_plan_files(containing, terrain, out)
+    outputs.write_plan_files(containing, terrain, out)
     before = (out / "plan.geojson").stat().st_mtime_ns
     with pytest.raises(
         InputError, match=r"plan\.geojson exists \(and 10 more plan files\); pass --overwrite"
     ):
-        export.write_plan_files(containing, terrain, out)
+        outputs.write_plan_files(containing, terrain, out)
     with pytest.raises(InputError, match=r"plan files\); pass --overwrite"):
-        export.check_outputs_free(out)
-    export.check_outputs_free(out, overwrite=True)
+        outputs.check_outputs_free(out)
+    outputs.check_outputs_free(out, overwrite=True)
     assert (out / "plan.geojson").stat().st_mtime_ns == before
     (tmp_path / "afile").write_text("x")
     with pytest.raises(InputError, match="is a file; give --out a folder"):
-        export.check_outputs_free(tmp_path / "afile")
+        outputs.check_outputs_free(tmp_path / "afile")
 
 
 def test_overwrite_replaces_and_drops_stale_missions(containing, terrain, tmp_path):
@@ -251,8 +250,8 @@ def test_overwrite_replaces_and_drops_stale_missions(containing, terrain, tmp_pa
     (out / "mission-auv9.plan").write_text("{}")  # a vehicle of an earlier, larger plan
     (out / "notes.txt").write_text("mine")
     with pytest.raises(InputError, match=r"mission-auv9\.plan exists"):
-        export.write_plan_files(containing, terrain, out)
-    export.write_plan_files(containing, terrain, out, overwrite=True)
+        outputs.write_plan_files(containing, terrain, out)
+    outputs.write_plan_files(containing, terrain, out, overwrite=True)
     assert {p.name for p in out.iterdir()} == _names(containing) | {"notes.txt"}
 
 
@@ -260,9 +259,9 @@ def test_a_failure_while_writing_leaves_nothing(containing, terrain, tmp_path, m
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(export_gpx, "write_gpx", broken)
+    monkeypatch.setattr(outputs, "write_gpx", broken)
     with pytest.raises(OSError, match="disk full"):
-        export.write_plan_files(containing, terrain, tmp_path / "new")
+        outputs.write_plan_files(containing, terrain, tmp_path / "new")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -271,7 +270,7 @@ def test_a_failure_while_moving_restores_the_old_files(containing, terrain, tmp_
     out.mkdir()
     (out / "plan.geojson").write_text("old")
     (out / "report.html").write_text("old report")
-    real_replace, moves = export.os.replace, []
+    real_replace, moves = outputs.os.replace, []
 
     def flaky(src, dst):
         if Path(dst).parent == out and Path(src).parent.name != ".previous":
@@ -280,9 +279,9 @@ def test_a_failure_while_moving_restores_the_old_files(containing, terrain, tmp_
                 raise OSError("device gone")
         return real_replace(src, dst)
 
-    monkeypatch.setattr(export.os, "replace", flaky)
+    monkeypatch.setattr(outputs.os, "replace", flaky)
     with pytest.raises(OSError, match="device gone"):
-        export.write_plan_files(containing, terrain, out, overwrite=True)
+        outputs.write_plan_files(containing, terrain, out, overwrite=True)
     assert {p.name: p.read_text() for p in out.iterdir()} == {
         "plan.geojson": "old",
         "report.html": "old report",
@@ -293,6 +292,6 @@ def test_a_failure_while_moving_restores_the_old_files(containing, terrain, tmp_
 def test_summary_non_finite_numbers_become_null(containing, terrain, tmp_path):
     summary = {**containing.summary, "containment_margin_s": -math.inf, "auv_count": np.int64(6)}
     plan = dataclasses.replace(containing, summary=summary)
-    export.write_plan_files(plan, terrain, tmp_path / "p")
+    outputs.write_plan_files(plan, terrain, tmp_path / "p")
     written = json.loads((tmp_path / "p" / "summary.json").read_text())
     assert written["containment_margin_s"] is None and written["auv_count"] == 6

@@ -648,7 +648,7 @@ def real_plan(name: str, base: Path) -> Path:
     region_paths(name)
     if name not in _REAL_PLANS:
         planner = pytest.importorskip("geocage.plan.planner")
-        export = pytest.importorskip("geocage.export.geojson")
+        outputs = pytest.importorskip("geocage.report.outputs")
         from geocage.config import load_config
 
         cfg = load_config(ROOT / "pipelines" / f"{name}.toml")
@@ -657,7 +657,7 @@ def real_plan(name: str, base: Path) -> Path:
         except GeocageError as exc:
             pytest.skip(f"the planner cannot plan {name}: {exc}")
         out = base / name
-        export.write_plan_files(result.plan, result.terrain, out, figures=result.figures)
+        outputs.write_plan_files(result.plan, result.terrain, out, figures=result.figures)
         _REAL_PLANS[name] = out
     return _REAL_PLANS[name]
 

@@ -42,8 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from shapely.geometry import LineString
 
-from geocage.cover import kernels as ck
-from geocage.cover.problem import build_problem
+from geocage.cover import Pts, build_problem, clearance
 from geocage.cover.wall import sample_wall
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain.read import Terrain
@@ -184,7 +183,7 @@ def _station_depths(terrain: Terrain, centre_xy, unit: np.ndarray, r_out: float,
     clear = np.all(np.isfinite(seabed), axis=1) & ~land.reshape(len(unit), -1).any(axis=1)
     shallowest = np.where(clear, np.nanmin(seabed, axis=1), np.nan)
     with np.errstate(invalid="ignore"):
-        held = shallowest >= np.maximum(2 * ck.clearance(np.nan_to_num(shallowest), r_s), _MIN_WATER_M)
+        held = shallowest >= np.maximum(2 * clearance(np.nan_to_num(shallowest), r_s), _MIN_WATER_M)
     return np.where(held, 0.5 * shallowest, np.nan)
 
 
@@ -208,7 +207,7 @@ def _proven(
     chord = 2.0 * radius * math.sin(math.pi / len(unit))
     idx = np.arange(len(unit)) if keep is None else np.asarray(keep)
     xy = np.asarray(centre_xy)[None, :] + radius * unit[idx, :2]
-    st = ck.Pts(np.zeros(idx.size, int), np.minimum(idx * chord, line.length), xy, depths[idx])
+    st = Pts(np.zeros(idx.size, int), np.minimum(idx * chord, line.length), xy, depths[idx])
     holes = prob.certify(st)
     if len(holes) == 0:
         return None

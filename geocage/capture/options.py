@@ -30,12 +30,12 @@ from geocage.capture.sphere import (
 from geocage.errors import InfeasibleError, InputError
 from geocage.fleet.assign import Assignment, assign_vehicles
 from geocage.model import Sighting
+from geocage.reach import segment_clear
 from geocage.reach.fields import TransitRoutes, transit_routes
-from geocage.reach.kernels import segment_clear
 from geocage.terrain.read import crop_terrain
 
 if TYPE_CHECKING:
-    from geocage.plan.planner import Scenario
+    from geocage.model import Scenario
     from geocage.terrain.read import Terrain
 
 logger = logging.getLogger(__name__)

@@ -57,11 +57,11 @@ from geocage.capture.options import (
 )
 from geocage.capture.sphere import place_sphere
 from geocage.errors import InfeasibleError, InputError
-from geocage.model import Sighting, Sphere
+from geocage.model import CagePhase, Sighting, Sphere
 from geocage.reach.fields import assigned_transits, contaminated_polygon, entity_arrival_s
 
 if TYPE_CHECKING:
-    from geocage.plan.planner import CagePhase, Scenario
+    from geocage.model import Scenario
     from geocage.terrain.read import Terrain
 
 __all__ = [
@@ -279,8 +279,6 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
 
 def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
     """The planner's capturing phase: the chosen cage, else the best timed one, else the first tried."""
-    from geocage.plan.planner import CagePhase
-
     cfg, s, t_s = scn.config, found.sighting, found.sighting_s
     option = found.best if found.best is not None else found.options[0]
     sphere = option.sphere

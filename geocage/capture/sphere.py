@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from geocage.capture import sphere_kernels as _k
+import geocage.capture.sphere_kernels as _k
 from geocage.capture.sphere_points import (
     RULES,
     _check_count,

@@ -67,7 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
-from geocage.capture import sphere_kernels as _k
+import geocage.capture.sphere_kernels as _k
 from geocage.errors import InfeasibleError, InputError
 
 __all__ = [

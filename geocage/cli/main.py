@@ -151,8 +151,8 @@ _set_option = click.option(
 def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...]) -> None:
     """Plan the cage for one scenario CONFIG and write the plan files."""
     from geocage.config import load_config
-    from geocage.export.geojson import check_outputs_free, write_plan_files
     from geocage.plan.planner import plan_scenario
+    from geocage.report.outputs import check_outputs_free, write_plan_files
 
     cfg = load_config(config, overrides=list(overrides))
     check_outputs_free(out_dir, overwrite=overwrite)

@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+from geocage.cover.kernels import (
+    Pts,
+    clearance,
+)
+from geocage.cover.problem import (
+    build_problem,
+)
 from geocage.cover.wall import (
     SHAPES,
     WallCover,
@@ -12,8 +19,11 @@ from geocage.cover.wall import (
 
 __all__ = [
     "SHAPES",
+    "Pts",
     "WallCover",
     "WallProfile",
+    "build_problem",
+    "clearance",
     "cover_wall",
     "sample_wall",
 ]

@@ -34,9 +34,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import sparse
 
-from geocage.cover import kernels as ck
-from geocage.cover import loads as cl
-from geocage.cover import milp as cm
+import geocage.cover.kernels as ck
+import geocage.cover.loads as cl
+import geocage.cover.milp as cm
 
 if TYPE_CHECKING:  # pragma: no cover
     from geocage.cover.problem import Problem

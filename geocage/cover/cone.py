@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from geocage.cover import kernels as ck
+import geocage.cover.kernels as ck
 from geocage.errors import InputError
 
 if TYPE_CHECKING:
-    from geocage.cover.wall import WallProfile
+    from geocage.cover.profile import WallProfile
 
 __all__ = ["ConeSpec", "cone_model", "fit_band", "flat_cone", "wall_offsets"]
 

@@ -15,12 +15,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from geocage.cover import kernels as ck
+import geocage.cover.kernels as ck
 from geocage.cover.cone import ConeSpec
 from geocage.terrain.read import Terrain
 
 if TYPE_CHECKING:  # pragma: no cover
-    from geocage.cover.wall import WallProfile
+    from geocage.cover.profile import WallProfile
 
 R_OPT = 1.0 - 1e-4  # stations are placed for a radius this much smaller, then proven at the full one
 

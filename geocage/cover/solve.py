@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from geocage.cover import kernels as ck
-from geocage.cover import milp as cm
+import geocage.cover.kernels as ck
+import geocage.cover.milp as cm
 from geocage.cover.bound import lower_bound
 from geocage.cover.columns import dp_columns
 from geocage.cover.cone import ConeSpec, flat_cone, wall_offsets
@@ -26,7 +26,7 @@ from geocage.cover.stagger import dp_stagger
 from geocage.errors import InputError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from geocage.cover.wall import WallProfile
+    from geocage.cover.profile import WallProfile
     from geocage.terrain.read import Terrain
 
 logger = logging.getLogger("geocage.cover.wall")

@@ -63,9 +63,10 @@ from pyproj import CRS
 from shapely.geometry import LinearRing, LineString, MultiLineString
 from shapely.geometry.base import BaseGeometry
 
-from geocage.cover import kernels as ck
+import geocage.cover.kernels as ck
 from geocage.cover.cone import cone_model, fit_band
 from geocage.cover.problem import build_problem
+from geocage.cover.profile import WallProfile
 from geocage.cover.solve import bound_count, place, sweep_bands
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain.read import Terrain
@@ -77,48 +78,6 @@ logger = logging.getLogger(__name__)
 SHAPES = ("sphere", "cone")
 METHODS = ("auto", "milp", "dp", "greedy")
 _SAFETY = 4.0  # the placement stops at this many time limits even if the work limits are not reached
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class WallProfile:
-    """The wall under one part of the cage line, sampled along its arc length.
-
-    Attributes
-    ----------
-    part_index : int
-        Index of the part (LineString) in the cage lines.
-    closed : bool
-        True for a ring (arc length wraps at ``length_m``).
-    s_m : ndarray, shape (k,)
-        Arc length of each node, metres, from 0 to the part's length.
-    xy_m : ndarray, shape (k, 2)
-        Node positions in the work CRS.
-    depth_m : ndarray, shape (k,)
-        Seabed depth D(s) at the nodes (positive down; 0 on land).
-    depth_mid_m : ndarray, shape (k - 1,)
-        Seabed depth half-way between consecutive nodes. Nodes sit at every
-        change of the bilinear seabed's formula and at every interior maximum,
-        so between nodes D(s) is the quadratic through the three values and
-        monotone.
-    """
-
-    part_index: int
-    closed: bool
-    s_m: np.ndarray
-    xy_m: np.ndarray
-    depth_m: np.ndarray
-    depth_mid_m: np.ndarray
-
-    @property
-    def length_m(self) -> float:
-        """Arc length of the part."""
-        return float(self.s_m[-1])
-
-    @property
-    def area_m2(self) -> float:
-        """Wall area (Simpson's rule, exact for the quadratic pieces)."""
-        ds = np.diff(self.s_m)
-        return float(np.sum(ds * (self.depth_m[:-1] + 4 * self.depth_mid_m + self.depth_m[1:]) / 6))
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from geocage.export.geojson import (
+from geocage.export.common import (
     DEGREE_DECIMALS,
-    PLAN_FILE_NAMES,
-    check_outputs_free,
+    json_ready,
     lonlat_geometry,
-    plan_feature_collection,
     write_atomic,
+)
+from geocage.export.geojson import (
+    plan_feature_collection,
     write_geojson,
-    write_plan_files,
 )
 from geocage.export.gpx import (
     gpx_tree,
@@ -31,10 +31,9 @@ from geocage.export.qgc import (
 
 __all__ = [
     "DEGREE_DECIMALS",
-    "PLAN_FILE_NAMES",
-    "check_outputs_free",
     "gpx_tree",
     "hold_headings",
+    "json_ready",
     "lonlat_geometry",
     "plan_feature_collection",
     "qgc_plan",
@@ -45,7 +44,6 @@ __all__ = [
     "write_geojson",
     "write_gpx",
     "write_kml",
-    "write_plan_files",
     "write_qgc_plan",
     "write_qgc_plans",
 ]

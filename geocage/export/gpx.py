@@ -21,7 +21,7 @@ import numpy as np
 from lxml import etree
 
 from geocage.errors import InputError
-from geocage.export.geojson import (
+from geocage.export.common import (
     _auv_ids,
     _depth,
     _fleet_ids,

@@ -24,7 +24,8 @@ from fastkml.kml import KML
 from fastkml.styles import IconStyle, LineStyle, PolyStyle, Style, StyleUrl
 from shapely.geometry import shape
 
-from geocage.export.geojson import plan_feature_collection, write_atomic
+from geocage.export.common import write_atomic
+from geocage.export.geojson import plan_feature_collection
 from geocage.model import Plan
 
 __all__ = ["write_kml"]

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from geocage.errors import InputError
-from geocage.export.geojson import (
+from geocage.export.common import (
     DEGREE_DECIMALS,
     _depth,
     _fleet_ids,

@@ -17,6 +17,9 @@ from geocage.plan.replan import (
     plan_containing_in_run,
     replan_window,
 )
+from geocage.plan.summary import (
+    scenario_inputs,
+)
 
 __all__ = [
     "CagePhase",
@@ -29,5 +32,6 @@ __all__ = [
     "plan_scenario",
     "prepare_scenario",
     "replan_window",
+    "scenario_inputs",
     "search_containing_cage",
 ]

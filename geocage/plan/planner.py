@@ -43,7 +43,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -55,7 +55,7 @@ from geocage.config import ScenarioConfig
 from geocage.cover.wall import WallCover, cover_wall
 from geocage.errors import InfeasibleError, InputError
 from geocage.fleet.assign import Assignment, assign_vehicles
-from geocage.model import Plan, Sighting, Sphere, Transit
+from geocage.model import CagePhase, Plan, Scenario, Sighting
 from geocage.plan.summary import assemble_plan
 from geocage.plan.summary import phase_plan as phase_plan
 from geocage.reach.fields import (
@@ -83,70 +83,6 @@ _SCAN_FACTOR = 1.6
 _SCAN_STEPS = 16
 _STEPS_PAST_FIRST = 2
 _BISECT_STEPS = 4
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class Scenario:
-    """A config resolved onto its terrain: every position in the work CRS."""
-
-    config: ScenarioConfig
-    terrain: Terrain
-    sightings: tuple[Sighting, ...]
-    starts_xyz_m: np.ndarray
-    deploy_s: float  # deployment time, seconds after the first sighting
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class CagePhase:
-    """One evaluated cage: geometry, stations, assignment and timing (s after sighting 0)."""
-
-    cage_type: str
-    design_s: float
-    cage_lines: Any
-    wall_area_m2: float
-    cage_length_m: float
-    stations_xyz_m: np.ndarray
-    vehicle_xyz_m: np.ndarray
-    station_vehicle: np.ndarray
-    etas_s: np.ndarray
-    transits: tuple[Transit, ...]
-    close_s: float
-    wall_arrival_s: float
-    margin_s: float
-    reachable: bool
-    contaminated: Any
-    auv_lower_bound: float = float("nan")
-    sphere: Sphere | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
-    capture_xyz_m: np.ndarray | None = None  # a capturing cage: each station's end of the shrink
-
-    @classmethod
-    def empty(
-        cls,
-        cage_type: str,
-        design_s: float,
-        cage_lines: Any,
-        *,
-        reachable: bool,
-        close_s: float = math.inf,
-        margin_s: float = math.inf,
-        cage_length_m: float = 0.0,
-        contaminated: Any = None,
-        auv_lower_bound: float = float("nan"),
-        sphere: Sphere | None = None,
-        extra: dict[str, Any] | None = None,
-    ) -> CagePhase:
-        """A phase without stations: nothing to man (a closed basin) or a cage that cannot be placed.
-
-        No stations, vehicles, transits or wall area; the entity never reaches
-        the (absent) wall (``wall_arrival_s`` inf).
-        """
-        none = np.zeros((0, 3))
-        return cls(
-            cage_type, design_s, cage_lines, 0.0, cage_length_m, none, none, np.zeros(0, int),
-            np.zeros(0), (), close_s, math.inf, margin_s, reachable, contaminated, auv_lower_bound,
-            sphere, {} if extra is None else extra,
-        )  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -25,9 +25,9 @@ from geocage.model import Plan, Station
 from geocage.terrain.read import sha256_file
 
 if TYPE_CHECKING:
-    from geocage.plan.planner import CagePhase, Scenario
+    from geocage.model import CagePhase, Scenario
 
-__all__ = ["assemble_plan", "phase_plan"]
+__all__ = ["assemble_plan", "phase_plan", "scenario_inputs"]
 
 
 def _stations(phase: CagePhase, sensor_range_m: float) -> list[Station]:
@@ -121,17 +121,31 @@ def _cage_figures(scn: Scenario, phase: CagePhase) -> dict[str, Any]:
     }
 
 
-def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why: str) -> dict[str, Any]:
-    cfg = scn.config
-    t = cfg.terrain
-    containing = phases[0]
-    inputs = {
-        "config": {"path": str(cfg.path.resolve()), "sha256": sha256_file(cfg.path)},
+def scenario_inputs(scn: Scenario) -> dict[str, Any]:
+    """The inputs a plan was made from, as summary.json names them: paths, sha256 and ``--set`` overrides.
+
+    ``geocage verify`` reads the same files back from these names and checks the checksums, so a
+    plan made from an edited config or raster is caught.
+    """
+    cfg, t = scn.config, scn.config.terrain
+    return {
+        "config": {
+            "path": str(cfg.path.resolve()),
+            "sha256": sha256_file(cfg.path),
+            "overrides": list(cfg.overrides),
+        },
         "bathymetry": {"path": str(t.bathymetry), "sha256": scn.terrain.checksums.get("bathymetry")},
         "coastline": None
         if t.coastline is None
         else {"path": str(t.coastline), "sha256": scn.terrain.checksums.get("coastline")},
     }
+
+
+def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why: str) -> dict[str, Any]:
+    cfg = scn.config
+    t = cfg.terrain
+    containing = phases[0]
+    inputs = scenario_inputs(scn)
     out: dict[str, Any] = {
         "scenario": cfg.name,
         "cage_type": final.cage_type,

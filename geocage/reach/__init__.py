@@ -13,15 +13,21 @@ from geocage.reach.fields import (
     fleet_arrival_s,
     transit_routes,
 )
+from geocage.reach.kernels import (
+    centre_graph,
+    segment_clear,
+)
 
 __all__ = [
     "ENTITY_METHODS",
     "GRID_FACTOR_16",
     "TransitRoutes",
     "assigned_transits",
+    "centre_graph",
     "contaminated_mask",
     "contaminated_polygon",
     "entity_arrival_s",
     "fleet_arrival_s",
+    "segment_clear",
     "transit_routes",
 ]

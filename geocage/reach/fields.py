@@ -27,9 +27,9 @@ import rasterio.features
 from scipy.sparse import csgraph
 from shapely.geometry import MultiPolygon, Polygon, shape
 
+import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Transit
-from geocage.reach import kernels as kernels
 from geocage.reach.routes import TransitRoutes, _depth_profiles, _grid_paths, _horizontal_route
 from geocage.reach.routes import seabed_clearance_m as seabed_clearance_m
 from geocage.terrain.read import Terrain

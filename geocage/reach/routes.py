@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csgraph
 
+import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
-from geocage.reach import kernels as kernels
 from geocage.terrain.read import Terrain
 
 __all__ = ["TransitRoutes", "seabed_clearance_m"]

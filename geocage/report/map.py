@@ -33,7 +33,7 @@ from matplotlib.image import imsave
 from pyproj import Transformer
 from rasterio.warp import Resampling, calculate_default_transform, reproject, transform_bounds
 
-from geocage.export import geojson as export
+from geocage.export import lonlat_geometry
 from geocage.model import Plan
 from geocage.terrain.read import Terrain
 
@@ -145,7 +145,7 @@ def _land_geojson(terrain: Terrain) -> dict[str, Any]:
     features = []
     for polygon in polygons:
         simple = polygon.simplify(terrain.cell_size_m / 2, preserve_topology=True)
-        lonlat = export.lonlat_geometry(simple, terrain.crs)
+        lonlat = lonlat_geometry(simple, terrain.crs)
         features.append({"type": "Feature", "properties": {}, "geometry": shapely.geometry.mapping(lonlat)})
     return {"type": "FeatureCollection", "features": features}
 
@@ -277,7 +277,7 @@ def _add_points(m: folium.Map, plan: Plan, fc: dict[str, Any]) -> None:
     # drawn in this order, so stations (the markers users click) are on top
     if plan.sphere is not None:
         s = plan.sphere
-        lon, lat = export.lonlat_geometry(shapely.Point(s.centre_x_m, s.centre_y_m), plan.crs).coords[0]
+        lon, lat = lonlat_geometry(shapely.Point(s.centre_x_m, s.centre_y_m), plan.crs).coords[0]
         group = folium.FeatureGroup(name="Capture sphere").add_to(m)
         folium.Circle(
             [lat, lon],

@@ -41,7 +41,7 @@ from matplotlib.figure import Figure as MplFigure
 from matplotlib.patches import Ellipse
 
 from geocage.errors import CRSError
-from geocage.export import geojson as export
+from geocage.export import plan_feature_collection, write_atomic
 from geocage.model import Plan
 from geocage.report.map import CMAP_LOW as CMAP_LOW
 from geocage.report.map import COLOURS, build_map, hms
@@ -333,7 +333,7 @@ def report_html(
         )
         raise CRSError(msg)
     title = f"geocage {plan.cage_type} plan — {terrain.source}"
-    fc = export.plan_feature_collection(plan)
+    fc = plan_feature_collection(plan)
     root, m = build_map(plan, terrain, fc, title)
     _Page(_page_html(plan, terrain, title, figures), _PAGE_CSS).add_to(m)
     _inline_assets(root)
@@ -350,6 +350,6 @@ def write_report(
 ) -> Path:
     """Write ``report.html`` (see :func:`report_html`); returns the path."""
     text = report_html(plan, terrain, figures=figures)
-    out = export.write_atomic(path, text)
+    out = write_atomic(path, text)
     logger.info("wrote %s: %.1f MB", out, len(text.encode("utf-8")) / 1e6)
     return out

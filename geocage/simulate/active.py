@@ -20,7 +20,7 @@ import numpy as np
 import shapely
 
 from geocage.cage.cut import Cage
-from geocage.plan.planner import CagePhase
+from geocage.model import CagePhase
 from geocage.terrain.read import Terrain
 
 __all__ = ["Active"]

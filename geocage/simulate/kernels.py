@@ -29,7 +29,7 @@ import shapely
 from scipy.sparse import csgraph
 from shapely.geometry import LineString, Point
 
-from geocage.reach.kernels import centre_graph, segment_clear
+from geocage.reach import centre_graph, segment_clear
 from geocage.terrain.read import Terrain
 
 __all__ = [

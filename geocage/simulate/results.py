@@ -27,13 +27,15 @@ from pyproj import Transformer
 from shapely.geometry import MultiLineString
 
 from geocage.errors import InputError
+from geocage.export import json_ready
 from geocage.model import Plan, Sighting, Station
+from geocage.plan import scenario_inputs
 from geocage.terrain.read import Terrain
 
 if TYPE_CHECKING:
-    from geocage.plan.planner import CagePhase
-    from geocage.simulate.run import Active, Run
-    from geocage.simulate.simulation import SimulationSetup
+    from geocage.model import CagePhase
+    from geocage.simulate.active import Active
+    from geocage.simulate.setup import SimulationSetup
 
 __all__ = [
     "EVENTS",
@@ -43,10 +45,8 @@ __all__ = [
     "advice",
     "check_output_free",
     "iso_time",
-    "json_value",
     "lonlat_steps",
     "phase_plan",
-    "run_summary",
     "thin_steps",
     "to_lonlat",
     "write_simulation",
@@ -152,10 +152,10 @@ def phase_plan(
         "sensor_range_m": cfg.sensor.range_m,
         "work_crs": setup.scenario.terrain.crs.to_string(),
         "inputs": _inputs(setup),
-        **({"capture": {k: json_value(v) for k, v in ph.extra.items()}} if a.kind == "capturing" else {}),
+        **({"capture": {k: json_ready(v) for k, v in ph.extra.items()}} if a.kind == "capturing" else {}),
     }
     if search is not None:
-        summary["search"], summary["search_stop"] = json_value(search[0]), search[1]
+        summary["search"], summary["search_stop"] = json_ready(search[0]), search[1]
     if not ph.reachable and a.kind == "containing":
         summary["advice"] = advice(setup, ph)
     return Plan(
@@ -176,14 +176,8 @@ def phase_plan(
 
 
 def _inputs(setup: SimulationSetup) -> dict[str, Any]:
-    t, terrain = setup.config.terrain, setup.scenario.terrain
-    return {
-        "config": str(setup.config.path),
-        "bathymetry": {"path": str(t.bathymetry), "sha256": terrain.checksums.get("bathymetry")},
-        "coastline": None
-        if t.coastline is None
-        else {"path": str(t.coastline), "sha256": terrain.checksums.get("coastline")},
-    }
+    """The run's inputs, named as a plan's summary.json names them."""
+    return scenario_inputs(setup.scenario)
 
 
 def advice(setup: SimulationSetup, phase: CagePhase) -> str:
@@ -200,46 +194,6 @@ def advice(setup: SimulationSetup, phase: CagePhase) -> str:
         f"{travel_m / window:.2f} m/s (now {cfg.fleet.speed_m_s}), an earlier deployment or "
         "vehicles starting closer would close it"
     )
-
-
-def run_summary(run: Run, times: np.ndarray) -> dict[str, Any]:
-    cfg, first = run.cfg, run.s.first
-    counts: dict[str, int] = {}
-    for ev in run.events:
-        key = ev["event"] if ev["event"] != "sighting" else f"sighting_{ev.get('source')}"
-        counts[key] = counts.get(key, 0) + 1
-
-    def first_t(name: str) -> float | None:
-        return next((ev["t_s"] for ev in run.events if ev["event"] == name), None)
-
-    return {
-        "scenario": cfg.name,
-        "outcome": run.outcome,
-        "message": run.message,
-        "seed": run.seed,
-        "entity_model": cfg.simulate.entity_model,
-        "duration_s": cfg.simulate.duration_s,
-        "step_s": cfg.simulate.step_s,
-        "simulated_s": float(times[-1]),
-        "steps": int(times.size),
-        "detection_probability": cfg.simulate.detection_probability,
-        "entity_speed_m_s": cfg.entity.speed_m_s,
-        "fleet_speed_m_s": cfg.fleet.speed_m_s,
-        "sensor_range_m": cfg.sensor.range_m,
-        "auvs_available": len(cfg.fleet.starts),
-        "first_cage_reachable": None if first is None else bool(first.reachable),
-        "first_cage_close_s": None if first is None else _finite(first.close_s),
-        "first_cage_margin_s": None if first is None else _finite(first.margin_s),
-        "cage_closed_s": first_t("cage_closed"),
-        "capture_planned_s": first_t("capture_planned"),
-        "captured_s": first_t("captured"),
-        "phase_count": len(run.phases),
-        "event_counts": counts,
-        "guarantee_violations": counts.get("guarantee_violated", 0),
-        "start_time": iso_time(run.t0, 0.0),
-        "work_crs": run.s.scenario.terrain.crs.to_string(),
-        "inputs": _inputs(run.s),
-    }
 
 
 def to_lonlat(terrain: Terrain) -> Transformer:
@@ -274,25 +228,6 @@ def iso_time(t0: datetime, seconds: float) -> str:
 
 def _finite(v: float) -> float | None:
     return float(v) if v is not None and math.isfinite(v) else None
-
-
-def json_value(v: Any) -> Any:
-    """JSON-ready copy: numpy to Python, non-finite floats to None."""
-    if isinstance(v, dict):
-        return {str(k): json_value(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [json_value(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return json_value(v.tolist())
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    if v is None or isinstance(v, str):
-        return v
-    return str(v)
 
 
 def thin_steps(steps: list[dict[str, Any]], events: list[dict[str, Any]], limit: int = MAX_WRITTEN_STEPS):
@@ -343,7 +278,7 @@ def write_simulation(
         ``out_dir`` exists and is not empty, and ``overwrite`` is off
         ("… exists; pass --overwrite"), or it is a file.
     """
-    from geocage.export.geojson import write_plan_files
+    from geocage.report.outputs import write_plan_files
 
     out = Path(out_dir)
     check_output_free(out, overwrite=overwrite)
@@ -360,10 +295,10 @@ def write_simulation(
             "outcome": result.outcome,
             "seed": result.seed,
             "message": result.message,
-            "events": json_value(result.events),
+            "events": json_ready(result.events),
             "steps": thin_steps(result.steps, result.events),
         }
-        for name, data in (("timeline.json", timeline), ("summary.json", json_value(result.summary))):
+        for name, data in (("timeline.json", timeline), ("summary.json", json_ready(result.summary))):
             (staging / name).write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
             written.append(out / name)
         _swap_into_place(staging, out)

@@ -22,25 +22,25 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import shapely
 
-from geocage.model import Plan, Sighting
-from geocage.plan.planner import CagePhase
+import geocage.simulate.kernels as sk
+from geocage.export import json_ready
+from geocage.model import CagePhase, Plan, Sighting
 from geocage.plan.replan import plan_capture_in_run, plan_containing_in_run
-from geocage.simulate import kernels as sk
 from geocage.simulate.active import Active, _set_region
 from geocage.simulate.results import (
     SimulationResult,
+    _finite,
+    _inputs,
     advice,
     iso_time,
-    json_value,
     lonlat_steps,
     phase_plan,
-    run_summary,
     to_lonlat,
 )
 from geocage.terrain.read import Terrain
 
 if TYPE_CHECKING:
-    from geocage.simulate.simulation import SimulationSetup
+    from geocage.simulate.setup import SimulationSetup
 
 __all__ = ["REPLAN_COOLDOWN_S", "Active", "Run"]
 
@@ -150,7 +150,7 @@ class Run:
         xyz = details.pop("xyz", None)
         if xyz is not None:
             ev.update(self._lonlat_point(xyz))
-        ev.update({k: json_value(v) for k, v in details.items()})
+        ev.update({k: json_ready(v) for k, v in details.items()})
         self.events.append(ev)
 
     def _lonlat_point(self, xyz: np.ndarray) -> dict[str, float]:
@@ -485,3 +485,43 @@ class Run:
             entity_xyz_m=ent,
             vehicles_xyz_m=veh,
         )
+
+
+def run_summary(run: Run, times: np.ndarray) -> dict[str, Any]:
+    cfg, first = run.cfg, run.s.first
+    counts: dict[str, int] = {}
+    for ev in run.events:
+        key = ev["event"] if ev["event"] != "sighting" else f"sighting_{ev.get('source')}"
+        counts[key] = counts.get(key, 0) + 1
+
+    def first_t(name: str) -> float | None:
+        return next((ev["t_s"] for ev in run.events if ev["event"] == name), None)
+
+    return {
+        "scenario": cfg.name,
+        "outcome": run.outcome,
+        "message": run.message,
+        "seed": run.seed,
+        "entity_model": cfg.simulate.entity_model,
+        "duration_s": cfg.simulate.duration_s,
+        "step_s": cfg.simulate.step_s,
+        "simulated_s": float(times[-1]),
+        "steps": int(times.size),
+        "detection_probability": cfg.simulate.detection_probability,
+        "entity_speed_m_s": cfg.entity.speed_m_s,
+        "fleet_speed_m_s": cfg.fleet.speed_m_s,
+        "sensor_range_m": cfg.sensor.range_m,
+        "auvs_available": len(cfg.fleet.starts),
+        "first_cage_reachable": None if first is None else bool(first.reachable),
+        "first_cage_close_s": None if first is None else _finite(first.close_s),
+        "first_cage_margin_s": None if first is None else _finite(first.margin_s),
+        "cage_closed_s": first_t("cage_closed"),
+        "capture_planned_s": first_t("capture_planned"),
+        "captured_s": first_t("captured"),
+        "phase_count": len(run.phases),
+        "event_counts": counts,
+        "guarantee_violations": counts.get("guarantee_violated", 0),
+        "start_time": iso_time(run.t0, 0.0),
+        "work_crs": run.s.scenario.terrain.crs.to_string(),
+        "inputs": _inputs(run.s),
+    }

@@ -74,17 +74,14 @@ result type, the phase plans and the written files in
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from geocage.cage.cut import Cage
+import geocage.simulate.kernels as sk
 from geocage.config import ScenarioConfig
-from geocage.plan.planner import CagePhase, Scenario, prepare_scenario, search_containing_cage
+from geocage.plan.planner import prepare_scenario, search_containing_cage
 from geocage.plan.replan import cage_of, explain_no_cage
 from geocage.reach.fields import entity_arrival_s
-from geocage.simulate import kernels as sk
 from geocage.simulate.results import (
     EVENTS,
     MAX_WRITTEN_STEPS,
@@ -95,6 +92,7 @@ from geocage.simulate.results import (
     write_simulation,
 )
 from geocage.simulate.run import REPLAN_COOLDOWN_S, Run
+from geocage.simulate.setup import SimulationSetup
 
 __all__ = [
     "EVENTS",
@@ -112,41 +110,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class SimulationSetup:
-    """What every seed of a scenario shares: the terrain, the first plan and the time grid.
-
-    Attributes
-    ----------
-    scenario : geocage.plan.planner.Scenario
-    first : CagePhase or None
-        The smallest reachable containing cage at the first sighting (or the
-        best unreachable one, ``reachable`` False; None if none exists).
-    first_cage : geocage.cage.cut.Cage or None
-        Its min cut (inside region), for the guarantee checks.
-    trace, why :
-        The planner's search trace and stop reason.
-    arrival_s : ndarray
-        Entity arrival lower bound from the first sighting (s).
-    times_s : ndarray
-        Step times, seconds after the first sighting (the scheduled sightings included).
-    scheduled : tuple of (float, int)
-        (time s, config index) of every later sighting within the duration.
-    """
-
-    config: ScenarioConfig
-    scenario: Scenario
-    first: CagePhase | None
-    first_cage: Cage | None
-    trace: list[dict[str, Any]]
-    why: str
-    arrival_s: np.ndarray
-    water: sk.WaterMap
-    times_s: np.ndarray
-    scheduled: tuple[tuple[float, int], ...]
-    fields: dict[Any, np.ndarray] = field(default_factory=dict)
 
 
 def prepare_simulation(cfg: ScenarioConfig) -> SimulationSetup:

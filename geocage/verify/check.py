@@ -44,9 +44,9 @@ from pyproj import Transformer
 from scipy import ndimage
 from shapely.geometry.base import BaseGeometry
 
+import geocage.verify.voxels as vk
 from geocage.errors import InputError
 from geocage.terrain.read import Terrain
-from geocage.verify import voxels as vk
 from geocage.verify.read import PlanGeometry, Sensor, parse_plan, read_json, read_plan_terrain
 
 __all__ = ["AREA_TOLERANCE_M", "DEFAULT_MAX_VOXELS", "VOXELS_PER_RANGE", "VerifyResult", "verify_plan"]
