@@ -23,11 +23,27 @@ def test_kattegat_projected_grid_kept_and_islands_are_land():
     assert t.crs.to_epsg() == 32632
     assert t.shape == (1000, 600) and t.cell_size_m == 400.0
     assert 0.45 < t.water.mean() < 0.49  # 287,598 valid cells less the few inside GSHHG land
-    assert not t.unknown.any()  # nodata means land here
+    # under nodata = "auto" the nodata the coastline calls water (Vendsyssel, missing from
+    # land.shp, and the Limfjord) is unknown water, and its area is reported
+    bathy, coast = region_paths("kattegat")
+    with rasterio.open(bathy) as ds:
+        nodata = ds.read(1) == ds.nodata
+    assert np.all(nodata[t.unknown])
+    assert t.unknown.sum() * 0.16 == pytest.approx(t.conflicts["nodata_water_km2"])
+    assert 800 < t.conflicts["nodata_water_km2"] < 1000
     assert t.land[_cell_at(t, 10.60, 55.86)]  # Samsø, interior
     assert t.land[_cell_at(t, 11.55, 56.71)]  # Anholt
     assert t.land[_cell_at(t, 11.63, 55.45)]  # Zealand
     assert np.all(t.depth_m[t.water] > 0) and np.all(t.depth_m[t.land] == 0)
+
+
+def test_kattegat_nodata_land_keeps_land_and_warns(caplog):
+    bathy, coast = region_paths("kattegat")
+    with caplog.at_level("WARNING", logger="geocage.terrain.read"):
+        t = read_terrain(bathy, coast, nodata="land")
+    assert not t.unknown.any()  # nodata means land here
+    assert 800 < t.conflicts["nodata_water_km2"] < 1000
+    assert any("lie outside the coastline's land" in r.getMessage() for r in caplog.records)
 
 
 def test_kattegat_depth_is_minus_elevation():

@@ -23,7 +23,6 @@ from geocage.errors import CRSError, InputError
 
 logger = logging.getLogger("geocage.terrain.read")
 
-_AUTO_LAND_FRACTION = 0.95
 _WATER, _LAND, _UNKNOWN, _OFFMAP = 1, 2, 3, 0
 
 
@@ -69,34 +68,105 @@ def _decide_values(values: str, raw: np.ndarray, hints: str, path: Path) -> str:
     return decided
 
 
-def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> np.ndarray:
-    """Codes per source cell: water, land or unknown (before reprojection)."""
+def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> tuple[np.ndarray, dict]:
+    """Codes per source cell (water, land or unknown, before reprojection) and the sources' conflicts.
+
+    With a coastline, nodata cells it does not touch are where raster and
+    coastline disagree: "auto" makes them unknown water (no wall rests on
+    them), "land" keeps them land with a warning, "coastline" makes them
+    unknown unless they form a pocket away from the frame. Valid water
+    cells whose centre the coastline covers are burned in as land and
+    reported as well. See :func:`_conflicts` for the figures.
+    """
+    from geocage.terrain.coast import burn_coastline
+
     nod = ~np.isfinite(depth)
     codes = np.full(depth.shape, _WATER, dtype=np.uint8)
     codes[np.isfinite(depth) & (depth <= 0)] = _LAND
     if coastline is None:
         codes[nod] = _UNKNOWN if nodata == "unknown" else _LAND
-        return codes
-    inside, touched = _burn_coastline(coastline, depth.shape, transform, crs, path)
+        return codes, {}
+    burnt = burn_coastline(coastline, depth, transform, crs, path)
+    if burnt is None:
+        inside = touched = np.zeros(depth.shape, dtype=bool)
+    else:
+        inside, touched = burnt
+    nodata_water = nod & ~touched
+    land_over_water = inside & np.isfinite(depth) & (depth > 0)
+    conflicts = _conflicts(nodata_water, land_over_water, transform, crs)
     codes[inside & ~nod] = _LAND
     mode = nodata
     if mode == "auto":
         covered = float(touched[nod].mean()) if nod.any() else 1.0
-        mode = "land" if covered >= _AUTO_LAND_FRACTION else "coastline"
         logger.info(
-            "nodata in %s: %.1f %% covered by the coastline -> %s; set terrain.nodata to override",
-            path.name,
-            100 * covered,
-            mode,
-        )
-    if mode == "land":
+            "nodata in %s: %.1f %% touched by the coastline (land); the other %.3f km2 are unknown water "
+            "(nodata the coastline calls water); set terrain.nodata to override",
+            path.name, 100 * covered, conflicts["nodata_water_km2"],
+        )  # fmt: skip
+        codes[nod] = np.where(touched[nod], _LAND, _UNKNOWN)
+    elif mode == "land":
         codes[nod] = _LAND
+        if nodata_water.any():
+            logger.warning(
+                "nodata in %s: %.3f km2 of nodata lie outside the coastline's land (e.g. lon %.5f, lat %.5f) "
+                "but are taken as land (terrain.nodata = \"land\"); a wall may rest there. To be safe set "
+                "terrain.nodata = \"auto\" (they become unknown water) or fix the raster or the coastline",
+                path.name, conflicts["nodata_water_km2"], *_first_place(conflicts["nodata_water_places"]),
+            )  # fmt: skip
     elif mode == "unknown":
         codes[nod] = _UNKNOWN
     else:
         codes[nod] = np.where(touched[nod], _LAND, _UNKNOWN)
         _enclosed_unknown_to_land(codes, path)
-    return codes
+    if land_over_water.any():
+        logger.info(
+            "coastline %s covers %.3f km2 of valid water cells of %s (e.g. lon %.5f, lat %.5f); they are land",
+            Path(coastline).name, conflicts["land_over_water_km2"], path.name,
+            *_first_place(conflicts["land_over_water_places"]),
+        )  # fmt: skip
+    return codes, conflicts
+
+
+def _first_place(places: list[dict]) -> tuple[float, float]:
+    return (places[0]["lon"], places[0]["lat"]) if places else (float("nan"), float("nan"))
+
+
+def _conflicts(nodata_water, land_over_water, transform, crs: CRS, places: int = 5) -> dict:
+    """Areas (km2) and the largest few places (lon, lat, km2) of the two kinds of conflict.
+
+    ``nodata_water``: raster nodata outside the coastline's land (not touched
+    by it). ``land_over_water``: valid water cells the coastline's land
+    covers (cell centre inside).
+    """
+    from pyproj import Transformer
+    from scipy import ndimage
+
+    rows, cols = nodata_water.shape
+    c, r = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
+    x, y = transform @ (c, r)
+    to_ll = Transformer.from_crs(crs, 4326, always_xy=True)
+    det = abs(transform.a * transform.e - transform.b * transform.d)
+    if crs.is_geographic:
+        _, lat = to_ll.transform(np.asarray(x), np.asarray(y))
+        area_km2 = det * (np.pi * 6371.0088 / 180.0) ** 2 * np.cos(np.radians(np.asarray(lat)))
+    else:
+        area_km2 = np.full(nodata_water.shape, det / 1e6)
+    out: dict = {}
+    for name, mask in (("nodata_water", nodata_water), ("land_over_water", land_over_water)):
+        out[f"{name}_km2"] = round(float(area_km2[mask].sum()), 4)
+        labels, count = ndimage.label(mask, structure=np.ones((3, 3), dtype=bool))
+        found = []
+        if count:
+            index = np.arange(1, count + 1)
+            sizes = ndimage.sum_labels(area_km2, labels, index)
+            for k in index[np.argsort(-sizes)][:places]:
+                rr, cc = np.nonzero(labels == k)
+                pick = len(rr) // 2
+                lon, lat = to_ll.transform(*(transform @ (cc[pick] + 0.5, rr[pick] + 0.5)))
+                found.append({"lon": round(float(lon), 5), "lat": round(float(lat), 5),
+                              "area_km2": round(float(sizes[k - 1]), 4)})  # fmt: skip
+        out[f"{name}_places"] = found
+    return out
 
 
 def _enclosed_unknown_to_land(codes: np.ndarray, path: Path) -> None:
@@ -123,84 +193,35 @@ def _enclosed_unknown_to_land(codes: np.ndarray, path: Path) -> None:
         )  # fmt: skip
 
 
-def _burn_coastline(coastline, shape, transform, crs, raster_path: Path):
-    """Rasterize land polygons (or closed coastline lines): (centre-inside, touched) masks."""
-    import geopandas as gpd
-    import shapely
-    from rasterio import features
-
-    cpath = Path(coastline)
-    if not cpath.exists():
-        msg = f"coastline file {cpath} does not exist; check terrain.coastline or remove it"
-        raise InputError(msg)
-    try:
-        frame = gpd.read_file(cpath)
-    except Exception as exc:  # pyogrio raises several unrelated types
-        msg = f"cannot read coastline {cpath}: {exc}; give polygons in a format OGR reads"
-        raise InputError(msg) from exc
-    if frame.crs is None:
-        msg = f"coastline {cpath} has no CRS; add a .prj or save it with one"
-        raise CRSError(msg)
-    geoms = frame.to_crs(crs).geometry
-    geoms = geoms[~geoms.is_empty & geoms.notna()]
-    polys = [g for g in geoms if g.geom_type in ("Polygon", "MultiPolygon")]
-    lines = [g for g in geoms if g.geom_type in ("LineString", "MultiLineString", "LinearRing")]
-    if lines:
-        polys.extend(shapely.get_parts(shapely.polygonize(lines)))
-    rows, cols = shape
-    left, top = transform @ (0, 0)
-    right, bottom = transform @ (cols, rows)
-    frame_box = shapely.box(min(left, right), min(top, bottom), max(left, right), max(top, bottom))
-    polys = [p for p in polys if p.intersects(frame_box)]
-    if not polys:
-        msg = (
-            f"coastline {cpath} does not overlap {raster_path.name}; give a coastline of the same "
-            "area (it is reprojected, any CRS works)"
-        )
-        raise InputError(msg)
-    inside = features.rasterize(polys, out_shape=shape, transform=transform).astype(bool)
-    touched = features.rasterize(polys, out_shape=shape, transform=transform, all_touched=True).astype(bool)
-    return inside, touched
 
 
-def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS):
-    """Reproject (nearest neighbour, square cells) unless already in the work CRS."""
-    if src_crs == target and abs(abs(transform.a) - abs(transform.e)) < 1e-6 * abs(transform.a):
+def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path):
+    """Depth and codes on the work grid: kept as is if already there, else the conservative conversion.
+
+    A north-up, square-celled raster in the work CRS is returned unchanged.
+    Anything else (lon/lat, another projection, oblong cells, a rotated or
+    sheared grid) goes through :func:`geocage.terrain.warp.conservative_reproject`:
+    water wherever source water touches a work cell, at the deepest depth.
+    """
+    from geocage.terrain import warp
+
+    north_up = warp.is_north_up(transform)
+    if src_crs == target and north_up and abs(abs(transform.a) - abs(transform.e)) < 1e-6 * abs(transform.a):
         return depth, codes, transform, float(abs(transform.a))
-    from rasterio.warp import Resampling, calculate_default_transform, reproject
-
-    rows, cols = depth.shape
-    left, top = transform @ (0, 0)
-    right, bottom = transform @ (cols, rows)
-    dst_transform, width, height = calculate_default_transform(
-        src_crs.to_wkt(), target.to_wkt(), cols, rows, left=left, bottom=bottom, right=right, top=top
-    )
-    cell = float(min(abs(dst_transform.a), abs(dst_transform.e)))
-    dst_transform, width, height = calculate_default_transform(
-        src_crs.to_wkt(),
-        target.to_wkt(),
-        cols,
-        rows,
-        left=left,
-        bottom=bottom,
-        right=right,
-        top=top,
-        resolution=(cell, cell),
-    )
-    out_depth = np.full((height, width), np.nan)
-    out_codes = np.full((height, width), _OFFMAP, dtype=np.uint8)
-    common = {
-        "src_transform": transform,
-        "src_crs": src_crs.to_wkt(),
-        "dst_transform": dst_transform,
-        "dst_crs": target.to_wkt(),
-        "resampling": Resampling.nearest,
-    }
-    reproject(
-        np.where(np.isfinite(depth), depth, -1e9), out_depth, src_nodata=-1e9, dst_nodata=np.nan, **common
-    )
-    reproject(codes, out_codes, src_nodata=_OFFMAP, dst_nodata=_OFFMAP, **common)
-    out_codes[out_codes == _OFFMAP] = _UNKNOWN  # beyond the source frame: off the map
-    out_codes[(out_codes == _WATER) & ~(out_depth > 0)] = _UNKNOWN
-    logger.info("reprojected %s -> %s at %.1f m cells", src_crs.to_string(), target.to_string(), cell)
-    return out_depth, out_codes, dst_transform, cell
+    if src_crs != target:
+        warp.check_extent(transform, depth.shape, src_crs, target, path)
+    dst, width, height, cell = warp.work_grid(transform, depth.shape, src_crs, target)
+    if not north_up:
+        angle = np.degrees(np.arctan2(transform.d, transform.a))
+        shear = np.degrees(np.arctan2(transform.b, -transform.e)) + angle
+        logger.warning(
+            "%s is a rotated or sheared grid (rotation %.1f deg, shear %.1f deg); warped to a north-up "
+            "grid of %.1f m cells in %s (water wherever source water touches a cell)",
+            path.name, angle, shear, cell, target.to_string(),
+        )  # fmt: skip
+    out_depth, out_codes = warp.conservative_reproject(depth, codes, transform, src_crs, target, dst, width, height)
+    logger.info(
+        "reprojected %s -> %s at %.1f m cells, erring towards water (a work cell is water where any source "
+        "water touches it, at the deepest depth)", src_crs.to_string(), target.to_string(), cell,
+    )  # fmt: skip
+    return out_depth, out_codes, dst, cell

@@ -36,6 +36,7 @@ from geocage.terrain.convert import (
     _source_crs_and_window,
     _to_work_grid,
 )
+from geocage.terrain.warp import lonlat_extent
 
 __all__ = ["Terrain", "crop_terrain", "make_terrain", "read_terrain", "sha256_file", "work_crs_for"]
 
@@ -68,6 +69,17 @@ class Terrain:
         Side of a cell in metres.
     source : str
         Where the terrain came from (file names), for messages and summaries.
+    checksums : dict
+        SHA-256 of the input files by role ("bathymetry", "coastline").
+    conflicts : dict
+        Where raster and coastline disagree, from :func:`read_terrain` with a
+        coastline (empty otherwise): ``nodata_water_km2`` (raster nodata
+        outside the coastline's land), ``land_over_water_km2`` (valid water
+        cells under the coastline's land, burned in as land) and
+        ``nodata_water_places`` / ``land_over_water_places``: up to five
+        ``{"lon", "lat", "area_km2"}`` of the largest patches.
+    lonlat_bounds : (west, south, east, north) or None
+        The source raster's frame in degrees (WGS 84), for messages.
     """
 
     depth_m: np.ndarray
@@ -79,6 +91,8 @@ class Terrain:
     cell_size_m: float
     source: str = "terrain"
     checksums: dict[str, str] = field(default_factory=dict)
+    conflicts: dict = field(default_factory=dict)
+    lonlat_bounds: tuple[float, float, float, float] | None = None
     _seabed_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -323,9 +337,10 @@ def read_terrain(
     raw[~np.isfinite(raw)] = np.nan
     kind = _decide_values(values, raw, f"{hints} {units}", path)
     depth = -raw if kind == "elevation" else raw
-    codes = _classify(depth, src_transform, src_crs, coastline, nodata, path)
+    codes, conflicts = _classify(depth, src_transform, src_crs, coastline, nodata, path)
     target = _work_crs(work_crs, src_crs, src_transform, depth.shape, path)
-    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target)
+    extent = lonlat_extent(src_transform, depth.shape, src_crs)
+    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target, path)
     water = codes == _WATER
     if not water.any():
         msg = f"{path} has no water cells (depth > 0); check terrain.values ({kind}) and the coastline"
@@ -358,6 +373,8 @@ def read_terrain(
         cell_size_m=cell,
         source=source,
         checksums=checksums,
+        conflicts=conflicts,
+        lonlat_bounds=extent,
     )
 
 
@@ -396,4 +413,6 @@ def crop_terrain(terrain: Terrain, rows: tuple[int, int], cols: tuple[int, int])
         cell_size_m=terrain.cell_size_m,
         source=f"{terrain.source} [rows {r0}:{r1}, cols {c0}:{c1}]",
         checksums=terrain.checksums,
+        conflicts=terrain.conflicts,
+        lonlat_bounds=terrain.lonlat_bounds,
     )

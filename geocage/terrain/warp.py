@@ -1,0 +1,195 @@
+"""The conversion to the metric work grid that only errs towards water.
+
+A source raster that is not already a north-up, square-celled grid in the
+work CRS (a lon/lat raster, a rotated or sheared GeoTIFF, a projected raster
+with oblong cells) is converted cell by cell, not by nearest neighbour:
+
+* every source cell's footprint is mapped into the work CRS (its corners and
+  edge midpoints; the bounding box is padded by the measured bend of its
+  edges, so it holds the true curved footprint);
+* a work cell is **water** where any source water cell touches it (closed
+  cells: touching at a side or corner counts), and its depth is the deepest
+  source depth that touches it, so a wall there is at least as tall as the
+  real one;
+* else **unknown** where any unknown source cell touches it, or no source
+  cell does (beyond the source frame: off the map);
+* else **land**: every source cell touching it is land.
+
+Why no water path of the source is closed (the property
+tests/test_terrain_warp.py checks): two source cells that share a side have
+intersecting footprints, hence intersecting boxes. The work cells a box
+touches form a rectangle of cells (4-connected), and two intersecting boxes
+share a work cell. So the work cells touched by a 4-connected chain of source
+water cells form one 4-connected set of work water cells, and the planner's
+grid graph (:mod:`geocage.cage.grid`) joins 4-neighbours of non-land cells
+with positive capacity in all its neighbourhoods (4, 8 and 16), so the chain
+stays a path there. The same holds for chains through unknown cells (escape
+routes), which map to water or unknown cells.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+from affine import Affine
+from pyproj import CRS, Transformer
+
+from geocage.errors import InputError
+
+logger = logging.getLogger("geocage.terrain.read")
+
+_WATER, _LAND, _UNKNOWN, _OFFMAP = 1, 2, 3, 0
+
+#: Widest longitude span (degrees) that one UTM work grid may hold: three zones.
+MAX_LON_SPAN_DEG = 18.0
+
+
+def is_north_up(transform: Affine) -> bool:
+    """True if the grid has no rotation or shear terms."""
+    return transform.b == 0.0 and transform.d == 0.0
+
+
+def lonlat_extent(transform: Affine, shape: tuple[int, int], crs: CRS) -> tuple[float, float, float, float]:
+    """(west, south, east, north) in degrees of a grid's frame (sampled along its edges)."""
+    rows, cols = shape
+    t = np.linspace(0.0, 1.0, 33)
+    c = np.concatenate([t * cols, np.full(33, cols), t[::-1] * cols, np.zeros(33)])
+    r = np.concatenate([np.zeros(33), t * rows, np.full(33, rows), t[::-1] * rows])
+    x, y = transform @ (c, r)
+    lon, lat = Transformer.from_crs(crs, 4326, always_xy=True).transform(np.asarray(x), np.asarray(y))
+    lon, lat = np.asarray(lon, dtype=float), np.asarray(lat, dtype=float)
+    return float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max())
+
+
+def check_extent(transform: Affine, shape, src_crs: CRS, target: CRS, path) -> None:
+    """Refuse a raster too wide in longitude for one UTM-like work grid (e.g. a whole-world grid).
+
+    Raises
+    ------
+    InputError
+        The frame spans more than :data:`MAX_LON_SPAN_DEG` of longitude and
+        would be reprojected into one zone.
+    """
+    west, south, east, north = lonlat_extent(transform, shape, src_crs)
+    span = east - west
+    if span > MAX_LON_SPAN_DEG:
+        msg = (
+            f"{path} spans {span:.0f} degrees of longitude ({west:.2f} to {east:.2f}, lat {south:.2f} to "
+            f"{north:.2f}), more than {MAX_LON_SPAN_DEG:.0f} (three UTM zones) for one work grid in "
+            f"{target.to_string()}; crop it to the area of the sightings (gdal_translate -projwin W N E S, "
+            "or read_terrain(window_lonlat=...))"
+        )
+        raise InputError(msg)
+
+
+def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS) -> tuple[Affine, int, int, float]:
+    """The north-up, square-celled work grid that covers a source grid.
+
+    North-up sources keep GDAL's default grid (``calculate_default_transform``
+    at the finer of its two resolutions), as before; rotated or sheared ones
+    get cells as long as the source cell's shorter side, so a 100 m grid
+    rotated by 20 degrees stays 100 m.
+    """
+    from rasterio.warp import calculate_default_transform
+
+    rows, cols = shape
+    if is_north_up(transform):
+        left, top = transform @ (0, 0)
+        right, bottom = transform @ (cols, rows)
+        kw = {"left": left, "bottom": bottom, "right": right, "top": top}
+        first, _, _ = calculate_default_transform(src_crs.to_wkt(), target.to_wkt(), cols, rows, **kw)
+        cell = float(min(abs(first.a), abs(first.e)))
+        dst, width, height = calculate_default_transform(
+            src_crs.to_wkt(), target.to_wkt(), cols, rows, resolution=(cell, cell), **kw
+        )
+        return dst, int(width), int(height), cell
+    xs, ys = _corners_in(transform, shape, src_crs, target, 1)
+    along_cols = np.hypot(np.diff(xs, axis=1), np.diff(ys, axis=1))
+    along_rows = np.hypot(np.diff(xs, axis=0), np.diff(ys, axis=0))
+    cell = float(min(np.median(along_cols), np.median(along_rows)))
+    x0, y1 = float(xs.min()), float(ys.max())
+    width = max(1, math.ceil((float(xs.max()) - x0) / cell - 1e-9))
+    height = max(1, math.ceil((y1 - float(ys.min())) / cell - 1e-9))
+    return Affine(cell, 0.0, x0, 0.0, -cell, y1), width, height, cell
+
+
+def _corners_in(transform: Affine, shape, src_crs: CRS, target: CRS, step: int):
+    """Work-CRS (x, y) of the source grid's lines at ``1/step`` cell spacing, shape (step*rows+1, step*cols+1)."""
+    rows, cols = shape
+    c, r = np.meshgrid(np.arange(step * cols + 1) / step, np.arange(step * rows + 1) / step)
+    x, y = transform @ (c, r)
+    if src_crs == target:
+        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    tx, ty = Transformer.from_crs(src_crs, target, always_xy=True).transform(np.asarray(x), np.asarray(y))
+    return np.asarray(tx, dtype=float), np.asarray(ty, dtype=float)
+
+
+def conservative_reproject(depth, codes, transform: Affine, src_crs: CRS, target: CRS, dst: Affine, width, height):
+    """Depth and codes on the work grid ``dst`` that only err towards water (see the module docstring).
+
+    Parameters
+    ----------
+    depth : ndarray of float
+        Source depth (positive down, NaN where no data).
+    codes : ndarray of uint8
+        Source codes: water, land or unknown.
+    transform, src_crs
+        The source grid (any affine, rotation and shear included).
+    target, dst, width, height
+        The work CRS and the north-up work grid.
+
+    Returns
+    -------
+    (out_depth, out_codes)
+        Work-grid depth (deepest touching water, NaN elsewhere) and codes.
+    """
+    xs, ys = _corners_in(transform, depth.shape, src_crs, target, 2)
+    inv = ~dst
+    fc, fr = inv * (xs, ys)
+    fc, fr = np.asarray(fc, dtype=float), np.asarray(fr, dtype=float)
+    # bend of the edges: how far each edge midpoint lies from its chord, in work cells
+    bend = max(
+        float(np.nanmax(np.hypot(fc[::2, 1::2] - (fc[::2, :-1:2] + fc[::2, 2::2]) / 2,
+                                 fr[::2, 1::2] - (fr[::2, :-1:2] + fr[::2, 2::2]) / 2))),
+        float(np.nanmax(np.hypot(fc[1::2, ::2] - (fc[:-1:2, ::2] + fc[2::2, ::2]) / 2,
+                                 fr[1::2, ::2] - (fr[:-1:2, ::2] + fr[2::2, ::2]) / 2))),
+    )  # fmt: skip
+    pad = 2.0 * bend + 1e-6
+    col_lo, col_hi = _cell_extremes(fc)
+    row_lo, row_hi = _cell_extremes(fr)
+    c0 = np.floor(col_lo - pad).astype(np.int64)
+    c1 = np.floor(col_hi + pad).astype(np.int64)
+    r0 = np.floor(row_lo - pad).astype(np.int64)
+    r1 = np.floor(row_hi + pad).astype(np.int64)
+    out_depth = np.full((height, width), -np.inf)
+    touched = np.zeros((4, height, width), dtype=bool)  # by any cell, water, unknown
+    flat_codes = codes.ravel()
+    flat_depth = np.where(np.isfinite(depth), depth, -np.inf).ravel()
+    c0, c1, r0, r1 = c0.ravel(), c1.ravel(), r0.ravel(), r1.ravel()
+    span_c = int((c1 - c0).max()) + 1
+    span_r = int((r1 - r0).max()) + 1
+    for dr in range(span_r):
+        for dc in range(span_c):
+            rr, cc = r0 + dr, c0 + dc
+            ok = (rr <= r1) & (cc <= c1) & (rr >= 0) & (cc >= 0) & (rr < height) & (cc < width)
+            rr, cc, k = rr[ok], cc[ok], flat_codes[ok]
+            touched[0, rr, cc] = True
+            wet = k == _WATER
+            touched[_WATER, rr[wet], cc[wet]] = True
+            np.maximum.at(out_depth, (rr[wet], cc[wet]), flat_depth[ok][wet])
+            unk = k == _UNKNOWN
+            touched[_UNKNOWN, rr[unk], cc[unk]] = True
+    out_codes = np.full((height, width), _LAND, dtype=np.uint8)
+    out_codes[touched[_UNKNOWN] | ~touched[0]] = _UNKNOWN
+    out_codes[touched[_WATER]] = _WATER
+    out_depth = np.where(out_codes == _WATER, out_depth, np.nan)
+    return out_depth, out_codes
+
+
+def _cell_extremes(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per source cell, min and max of a coordinate over its 3 x 3 corner/midpoint samples."""
+    parts = [f[i : f.shape[0] - 2 + i : 2, j : f.shape[1] - 2 + j : 2] for i in range(3) for j in range(3)]
+    stack = np.stack(parts)
+    return stack.min(axis=0), stack.max(axis=0)
