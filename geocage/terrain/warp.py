@@ -104,7 +104,7 @@ def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS) -> tuple[Affi
         dst, width, height = calculate_default_transform(
             src_crs.to_wkt(), target.to_wkt(), cols, rows, resolution=(cell, cell), **kw
         )
-        return dst, int(width), int(height), cell
+        return (*_cover_footprint(dst, int(width), int(height), transform, shape, src_crs, target), cell)
     xs, ys = _corners_in(transform, shape, src_crs, target, 1)
     along_cols = np.hypot(np.diff(xs, axis=1), np.diff(ys, axis=1))
     along_rows = np.hypot(np.diff(xs, axis=0), np.diff(ys, axis=0))
@@ -113,6 +113,21 @@ def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS) -> tuple[Affi
     width = max(1, math.ceil((float(xs.max()) - x0) / cell - 1e-9))
     height = max(1, math.ceil((y1 - float(ys.min())) / cell - 1e-9))
     return Affine(cell, 0.0, x0, 0.0, -cell, y1), width, height, cell
+
+
+def _cover_footprint(dst: Affine, width: int, height: int, transform, shape, src_crs, target):
+    """Grow GDAL's default grid by whole cells until it holds every source cell's footprint.
+
+    GDAL sizes its grid from the extent at its own resolution and can leave
+    the last source row or column outside; its water must not be dropped.
+    """
+    xs, ys = _corners_in(transform, shape, src_crs, target, 1)
+    fc, fr = ~dst @ (xs, ys)
+    c_lo = min(0, int(np.floor(np.min(fc) - 1e-6)))
+    r_lo = min(0, int(np.floor(np.min(fr) - 1e-6)))
+    c_hi = max(width, int(np.ceil(np.max(fc) + 1e-6)))
+    r_hi = max(height, int(np.ceil(np.max(fr) + 1e-6)))
+    return dst @ Affine.translation(c_lo, r_lo), c_hi - c_lo, r_hi - r_lo
 
 
 def _corners_in(transform: Affine, shape, src_crs: CRS, target: CRS, step: int):
@@ -147,7 +162,7 @@ def conservative_reproject(depth, codes, transform: Affine, src_crs: CRS, target
     """
     xs, ys = _corners_in(transform, depth.shape, src_crs, target, 2)
     inv = ~dst
-    fc, fr = inv * (xs, ys)
+    fc, fr = inv @ (xs, ys)
     fc, fr = np.asarray(fc, dtype=float), np.asarray(fr, dtype=float)
     # bend of the edges: how far each edge midpoint lies from its chord, in work cells
     bend = max(
