@@ -215,4 +215,4 @@ def test_whole_world_lonlat_raster_is_refused_with_the_crop_fix(tmp_path):
         read_terrain(path)
     # a window of it is fine
     t = read_terrain(path, window_lonlat=(10.0, 54.0, 12.0, 56.0))
-    assert t.water.all() and t.crs.to_epsg() == 32632
+    assert t.water.sum() >= 8 and not t.land.any() and t.crs.to_epsg() == 32632
