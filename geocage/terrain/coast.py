@@ -85,6 +85,10 @@ def burn_coastline(coastline, depth, transform, crs, raster_path: Path):
     box = frame_polygon(transform, depth.shape)
     closed = [g for g in lines if g.is_closed]
     open_lines = [g for g in lines if not g.is_closed]
+    if open_lines:  # pieces that join end to end (a ring cut at its start vertex) are one line
+        merged = shapely.line_merge(shapely.MultiLineString(open_lines), directed=True)
+        open_lines = [g for g in shapely.get_parts(merged) if not g.is_closed]
+        closed.extend(g for g in shapely.get_parts(merged) if g.is_closed)
     if closed:
         polys.extend(shapely.get_parts(shapely.polygonize(closed)))
     polys = [p for p in polys if p.intersects(box)]
