@@ -343,9 +343,12 @@ def _resolve(r: _Reader, table: dict, key: str, base: Path) -> Path:
     p = Path(text).expanduser()
     p = p if p.is_absolute() else (base / p)
     if not p.exists():
-        raise r.fail(
-            f"terrain.{key}", f"= {text!r}: {p} does not exist", "give a path relative to the config"
+        fix = (
+            "check the path"
+            if Path(text).expanduser().is_absolute()
+            else "give a path relative to the config"
         )
+        raise r.fail(f"terrain.{key}", f"= {text!r}: {p} does not exist", fix)
     return p.resolve()
 
 

@@ -25,7 +25,7 @@ def test_kattegat_projected_grid_kept_and_islands_are_land():
     assert 0.45 < t.water.mean() < 0.49  # 287,598 valid cells less the few inside GSHHG land
     # under nodata = "auto" the nodata the coastline calls water (Vendsyssel, missing from
     # land.shp, and the Limfjord) is unknown water, and its area is reported
-    bathy, coast = region_paths("kattegat")
+    bathy, _ = region_paths("kattegat")
     with rasterio.open(bathy) as ds:
         nodata = ds.read(1) == ds.nodata
     assert np.all(nodata[t.unknown])

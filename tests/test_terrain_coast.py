@@ -84,7 +84,10 @@ def test_open_sea_raster_inside_the_coastline_area_is_not_refused(tmp_path):
     # a 2 km square of open sea, with the coastline of the surrounding area given
     path = _write_raster(tmp_path / "sea.tif", np.full((20, 20), 30.0))
     coast = tmp_path / "coast.geojson"
-    islands = [shapely.box(490_000, 5_990_000, 495_000, 5_995_000), shapely.box(505_000, 6_005_000, 506_000, 6_006_000)]
+    islands = [
+        shapely.box(490_000, 5_990_000, 495_000, 5_995_000),
+        shapely.box(505_000, 6_005_000, 506_000, 6_006_000),
+    ]
     gpd.GeoDataFrame(geometry=islands, crs="EPSG:32632").to_file(coast)
     t = read_terrain(path, coast)
     assert t.water.all()
@@ -124,7 +127,9 @@ def test_nodata_land_keeps_the_conflict_as_land_with_a_warning(tmp_path, caplog)
 def test_coastline_over_valid_water_is_reported(tmp_path):
     path = _write_raster(tmp_path / "d.tif", np.full((20, 20), 10.0))
     coast = tmp_path / "coast.geojson"
-    gpd.GeoDataFrame(geometry=[shapely.box(500_000, 5_999_700, 500_300, 6_000_000)], crs="EPSG:32632").to_file(coast)
+    gpd.GeoDataFrame(
+        geometry=[shapely.box(500_000, 5_999_700, 500_300, 6_000_000)], crs="EPSG:32632"
+    ).to_file(coast)
     t = read_terrain(path, coast)
     assert t.land[0:3, 0:3].all() and t.land.sum() == 9
     assert t.conflicts["land_over_water_km2"] == pytest.approx(0.09)

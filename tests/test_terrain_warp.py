@@ -90,7 +90,9 @@ def test_one_cell_channels_that_nearest_neighbour_closes_stay_open(tmp_path):
 def _rasters(draw):
     rows = draw(st.integers(3, 9))
     cols = draw(st.integers(3, 9))
-    wet = np.array(draw(st.lists(st.booleans(), min_size=rows * cols, max_size=rows * cols))).reshape(rows, cols)
+    wet = np.array(draw(st.lists(st.booleans(), min_size=rows * cols, max_size=rows * cols))).reshape(
+        rows, cols
+    )
     depth = np.array(draw(st.lists(st.floats(0.5, 60.0), min_size=rows * cols, max_size=rows * cols)))
     elev = np.where(wet, -depth.reshape(rows, cols), 3.0)
     kind = draw(st.sampled_from(["lonlat", "rotated"]))
@@ -104,7 +106,9 @@ def _rasters(draw):
     else:
         angle = draw(st.floats(-60.0, 60.0))
         cell = draw(st.floats(20.0, 300.0))
-        transform = Affine.translation(500_000, 6_000_000) @ Affine.rotation(angle) @ Affine.scale(cell, -cell)
+        transform = (
+            Affine.translation(500_000, 6_000_000) @ Affine.rotation(angle) @ Affine.scale(cell, -cell)
+        )
         crs = "EPSG:32632"
     coast = None
     if draw(st.booleans()):

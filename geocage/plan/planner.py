@@ -66,7 +66,7 @@ from geocage.reach.fields import (
     fleet_arrival_s,
     transit_routes,
 )
-from geocage.terrain.read import Terrain, read_terrain
+from geocage.terrain.read import Terrain, outside_hint, read_terrain
 
 __all__ = [
     "CagePhase",
@@ -192,7 +192,7 @@ def _check_in_water(
     row, col = terrain.rowcol(x, y)
     name = cfg.terrain.bathymetry.name
     if not terrain.contains(row, col):
-        msg = f"{what} lies outside {name}; give a point inside the raster"
+        msg = f"{what} lies outside {name}{outside_hint(terrain, x, y)}; give a point inside the raster"
         raise InputError(msg)
     if not terrain.water[row, col]:
         where = "on land" if terrain.land[row, col] else "in unknown water (no data)"

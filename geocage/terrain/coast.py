@@ -28,7 +28,9 @@ def frame_polygon(transform, shape):
     import shapely
 
     rows, cols = shape
-    return shapely.Polygon([transform @ (0, 0), transform @ (cols, 0), transform @ (cols, rows), transform @ (0, rows)])
+    return shapely.Polygon(
+        [transform @ (0, 0), transform @ (cols, 0), transform @ (cols, rows), transform @ (0, rows)]
+    )
 
 
 def burn_coastline(coastline, depth, transform, crs, raster_path: Path):
@@ -99,7 +101,9 @@ def burn_coastline(coastline, depth, transform, crs, raster_path: Path):
         cell = float(np.hypot(transform.a, transform.d))
         if extent.buffer(10 * cell).intersects(box):
             logger.info(
-                "coastline %s has no land in the frame of %s; nothing to burn in", cpath.name, raster_path.name
+                "coastline %s has no land in the frame of %s; nothing to burn in",
+                cpath.name,
+                raster_path.name,
             )
             return None
         msg = (
@@ -108,7 +112,9 @@ def burn_coastline(coastline, depth, transform, crs, raster_path: Path):
         )
         raise InputError(msg)
     inside = features.rasterize(polys, out_shape=depth.shape, transform=transform).astype(bool)
-    touched = features.rasterize(polys, out_shape=depth.shape, transform=transform, all_touched=True).astype(bool)
+    touched = features.rasterize(polys, out_shape=depth.shape, transform=transform, all_touched=True).astype(
+        bool
+    )
     return inside, touched
 
 
@@ -161,16 +167,16 @@ def _close_open_lines(lines, box, depth, transform, cpath: Path) -> list:
         if side:
             land.append(face)
     logger.warning(
-        "coastline %s: %d open lines closed against the raster frame of %s into %d land faces "
+        "coastline %s: %d open lines closed against the raster frame into %d land faces "
         "(land on the right of each line, as in shapefile/GSHHG rings)%s; give land polygons to be sure",
-        cpath.name, len(reach), "the raster", len(land),
-        f"; {disagree} faces disagree with the raster's valid cells, check the line directions" if disagree else "",
+        cpath.name, len(reach), len(land),
+        f"; {disagree} faces disagree with the raster's valid cells, check them" if disagree else "",
     )  # fmt: skip
     return land
 
 
 def _side_of(face, lines) -> bool | None:
-    """True if the face lies on the right of the coastline lines bounding it, False on the left, None if unsure."""
+    """True if the face lies right of the coastline lines bounding it, False if left, None if unsure."""
     import shapely
 
     votes = 0

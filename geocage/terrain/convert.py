@@ -120,7 +120,7 @@ def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> tupl
         _enclosed_unknown_to_land(codes, path)
     if land_over_water.any():
         logger.info(
-            "coastline %s covers %.3f km2 of valid water cells of %s (e.g. lon %.5f, lat %.5f); they are land",
+            "coastline %s covers %.3f km2 of valid water cells of %s (e.g. lon %.5f, lat %.5f): land",
             Path(coastline).name, conflicts["land_over_water_km2"], path.name,
             *_first_place(conflicts["land_over_water_places"]),
         )  # fmt: skip
@@ -193,8 +193,6 @@ def _enclosed_unknown_to_land(codes: np.ndarray, path: Path) -> None:
         )  # fmt: skip
 
 
-
-
 def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path):
     """Depth and codes on the work grid: kept as is if already there, else the conservative conversion.
 
@@ -219,7 +217,9 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
             "grid of %.1f m cells in %s (water wherever source water touches a cell)",
             path.name, angle, shear, cell, target.to_string(),
         )  # fmt: skip
-    out_depth, out_codes = warp.conservative_reproject(depth, codes, transform, src_crs, target, dst, width, height)
+    out_depth, out_codes = warp.conservative_reproject(
+        depth, codes, transform, src_crs, target, dst, width, height
+    )
     logger.info(
         "reprojected %s -> %s at %.1f m cells, erring towards water (a work cell is water where any source "
         "water touches it, at the deepest depth)", src_crs.to_string(), target.to_string(), cell,

@@ -38,7 +38,15 @@ from geocage.terrain.convert import (
 )
 from geocage.terrain.warp import lonlat_extent
 
-__all__ = ["Terrain", "crop_terrain", "make_terrain", "read_terrain", "sha256_file", "work_crs_for"]
+__all__ = [
+    "Terrain",
+    "crop_terrain",
+    "make_terrain",
+    "outside_hint",
+    "read_terrain",
+    "sha256_file",
+    "work_crs_for",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -376,6 +384,25 @@ def read_terrain(
         conflicts=conflicts,
         lonlat_bounds=extent,
     )
+
+
+def outside_hint(terrain: Terrain, x_m: float, y_m: float) -> str:
+    """Words for a message about a point outside the raster: its lon/lat extent, and a swap if that fits.
+
+    Returns ``""`` when the terrain does not know its source extent (a
+    synthetic grid). A point whose lon and lat, swapped, fall inside the
+    extent gets "lon and lat look swapped".
+    """
+    if terrain.lonlat_bounds is None:
+        return ""
+    from pyproj import Transformer
+
+    west, south, east, north = terrain.lonlat_bounds
+    lon, lat = Transformer.from_crs(terrain.crs, 4326, always_xy=True).transform(x_m, y_m)
+    text = f" (its extent is lon {west:.5f} to {east:.5f}, lat {south:.5f} to {north:.5f})"
+    if west <= lat <= east and south <= lon <= north:
+        text += f"; lon and lat look swapped: try lon = {lat:.5f}, lat = {lon:.5f}"
+    return text
 
 
 def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:

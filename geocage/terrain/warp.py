@@ -131,7 +131,7 @@ def _cover_footprint(dst: Affine, width: int, height: int, transform, shape, src
 
 
 def _corners_in(transform: Affine, shape, src_crs: CRS, target: CRS, step: int):
-    """Work-CRS (x, y) of the source grid's lines at ``1/step`` cell spacing, shape (step*rows+1, step*cols+1)."""
+    """Work-CRS (x, y) of the source grid lines every ``1/step`` cell, shape (step*rows+1, step*cols+1)."""
     rows, cols = shape
     c, r = np.meshgrid(np.arange(step * cols + 1) / step, np.arange(step * rows + 1) / step)
     x, y = transform @ (c, r)
@@ -141,7 +141,9 @@ def _corners_in(transform: Affine, shape, src_crs: CRS, target: CRS, step: int):
     return np.asarray(tx, dtype=float), np.asarray(ty, dtype=float)
 
 
-def conservative_reproject(depth, codes, transform: Affine, src_crs: CRS, target: CRS, dst: Affine, width, height):
+def conservative_reproject(
+    depth, codes, transform: Affine, src_crs: CRS, target: CRS, dst: Affine, width, height
+):
     """Depth and codes on the work grid ``dst`` that only err towards water (see the module docstring).
 
     Parameters
