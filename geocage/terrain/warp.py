@@ -4,9 +4,9 @@ A source raster that is not already a north-up, square-celled grid in the
 work CRS (a lon/lat raster, a rotated or sheared GeoTIFF, a projected raster
 with oblong cells) is converted cell by cell, not by nearest neighbour:
 
-* every source cell's footprint is mapped into the work CRS (its corners and
-  edge midpoints; the bounding box is padded by the measured bend of its
-  edges, so it holds the true curved footprint);
+* every source cell's footprint is mapped into the work CRS (its corners;
+  the bounding box is padded by twice the measured bend of its edges, so
+  it holds the true curved footprint);
 * a work cell is **water** where any source water cell touches it (closed
   cells: touching at a side or corner counts), and its depth is the deepest
   source depth that touches it, so a wall there is at least as tall as the
@@ -162,18 +162,11 @@ def conservative_reproject(
     (out_depth, out_codes)
         Work-grid depth (deepest touching water, NaN elsewhere) and codes.
     """
-    xs, ys = _corners_in(transform, depth.shape, src_crs, target, 2)
+    xs, ys = _corners_in(transform, depth.shape, src_crs, target, 1)
     inv = ~dst
     fc, fr = inv @ (xs, ys)
     fc, fr = np.asarray(fc, dtype=float), np.asarray(fr, dtype=float)
-    # bend of the edges: how far each edge midpoint lies from its chord, in work cells
-    bend = max(
-        float(np.nanmax(np.hypot(fc[::2, 1::2] - (fc[::2, :-1:2] + fc[::2, 2::2]) / 2,
-                                 fr[::2, 1::2] - (fr[::2, :-1:2] + fr[::2, 2::2]) / 2))),
-        float(np.nanmax(np.hypot(fc[1::2, ::2] - (fc[:-1:2, ::2] + fc[2::2, ::2]) / 2,
-                                 fr[1::2, ::2] - (fr[:-1:2, ::2] + fr[2::2, ::2]) / 2))),
-    )  # fmt: skip
-    pad = 2.0 * bend + 1e-6
+    pad = 2.0 * _edge_bend(transform, depth.shape, src_crs, target, inv) + 1e-6
     col_lo, col_hi = _cell_extremes(fc)
     row_lo, row_hi = _cell_extremes(fr)
     c0 = np.floor(col_lo - pad).astype(np.int64)
@@ -206,7 +199,33 @@ def conservative_reproject(
 
 
 def _cell_extremes(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per source cell, min and max of a coordinate over its 3 x 3 corner/midpoint samples."""
-    parts = [f[i : f.shape[0] - 2 + i : 2, j : f.shape[1] - 2 + j : 2] for i in range(3) for j in range(3)]
-    stack = np.stack(parts)
+    """Per source cell, min and max of a coordinate over its four corners."""
+    stack = np.stack([f[:-1, :-1], f[:-1, 1:], f[1:, :-1], f[1:, 1:]])
     return stack.min(axis=0), stack.max(axis=0)
+
+
+def _edge_bend(transform: Affine, shape, src_crs: CRS, target: CRS, inv: Affine, samples: int = 40) -> float:
+    """Largest distance (work cells) of a source cell edge's midpoint from its chord, on a sample of cells.
+
+    Projected, a straight source edge bends; the box of a cell's corners
+    grown by twice this bend holds the whole curved cell. The bend changes
+    slowly across a grid (at most three UTM zones wide, see
+    :func:`check_extent`), so a ``samples`` x ``samples`` lattice of cells,
+    frame rows and columns included, measures it.
+    """
+    if src_crs == target:
+        return 0.0
+    rows, cols = shape
+    r = np.unique(np.linspace(0, rows - 1, samples).round().astype(int))
+    c = np.unique(np.linspace(0, cols - 1, samples).round().astype(int))
+    cc, rr = (a.ravel().astype(float) for a in np.meshgrid(c, r))
+    # for each sampled cell: the top edge (start, mid, end) and the left edge (start, mid, end)
+    pc = np.concatenate([cc, cc + 0.5, cc + 1.0, cc, cc, cc])
+    pr = np.concatenate([rr, rr, rr, rr, rr + 0.5, rr + 1.0])
+    x, y = transform @ (pc, pr)
+    tx, ty = Transformer.from_crs(src_crs, target, always_xy=True).transform(np.asarray(x), np.asarray(y))
+    fc, fr = inv @ (np.asarray(tx, dtype=float), np.asarray(ty, dtype=float))
+    fc, fr = np.asarray(fc).reshape(6, -1), np.asarray(fr).reshape(6, -1)
+    top = np.hypot(fc[1] - (fc[0] + fc[2]) / 2, fr[1] - (fr[0] + fr[2]) / 2)
+    left = np.hypot(fc[4] - (fc[3] + fc[5]) / 2, fr[4] - (fr[3] + fr[5]) / 2)
+    return float(np.nanmax(np.concatenate([top, left])))
