@@ -142,12 +142,11 @@ def _conflicts(nodata_water, land_over_water, transform, crs: CRS, places: int =
     from scipy import ndimage
 
     rows, cols = nodata_water.shape
-    c, r = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
-    x, y = transform @ (c, r)
     to_ll = Transformer.from_crs(crs, 4326, always_xy=True)
     det = abs(transform.a * transform.e - transform.b * transform.d)
     if crs.is_geographic:
-        _, lat = to_ll.transform(np.asarray(x), np.asarray(y))
+        c, r = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
+        _, lat = transform @ (c, r)  # rasterio grids put longitude on x and latitude on y
         area_km2 = det * (np.pi * 6371.0088 / 180.0) ** 2 * np.cos(np.radians(np.asarray(lat)))
     else:
         area_km2 = np.full(nodata_water.shape, det / 1e6)
@@ -208,7 +207,8 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
         return depth, codes, transform, float(abs(transform.a))
     if src_crs != target:
         warp.check_extent(transform, depth.shape, src_crs, target, path)
-    dst, width, height, cell = warp.work_grid(transform, depth.shape, src_crs, target)
+    corners = warp.corners_in(transform, depth.shape, src_crs, target)
+    dst, width, height, cell = warp.work_grid(transform, depth.shape, src_crs, target, corners)
     if not north_up:
         angle = np.degrees(np.arctan2(transform.d, transform.a))
         shear = np.degrees(np.arctan2(transform.b, -transform.e)) + angle
@@ -218,7 +218,7 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
             path.name, angle, shear, cell, target.to_string(),
         )  # fmt: skip
     out_depth, out_codes = warp.conservative_reproject(
-        depth, codes, transform, src_crs, target, dst, width, height
+        depth, codes, transform, src_crs, target, dst, width, height, corners
     )
     logger.info(
         "reprojected %s -> %s at %.1f m cells, erring towards water (a work cell is water where any source "

@@ -84,13 +84,14 @@ def check_extent(transform: Affine, shape, src_crs: CRS, target: CRS, path) -> N
         raise InputError(msg)
 
 
-def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS) -> tuple[Affine, int, int, float]:
+def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS, corners) -> tuple[Affine, int, int, float]:
     """The north-up, square-celled work grid that covers a source grid.
 
     North-up sources keep GDAL's default grid (``calculate_default_transform``
     at the finer of its two resolutions), as before; rotated or sheared ones
     get cells as long as the source cell's shorter side, so a 100 m grid
-    rotated by 20 degrees stays 100 m.
+    rotated by 20 degrees stays 100 m. ``corners`` is :func:`corners_in` of
+    the source grid.
     """
     from rasterio.warp import calculate_default_transform
 
@@ -104,8 +105,8 @@ def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS) -> tuple[Affi
         dst, width, height = calculate_default_transform(
             src_crs.to_wkt(), target.to_wkt(), cols, rows, resolution=(cell, cell), **kw
         )
-        return (*_cover_footprint(dst, int(width), int(height), transform, shape, src_crs, target), cell)
-    xs, ys = _corners_in(transform, shape, src_crs, target, 1)
+        return (*_cover_footprint(dst, int(width), int(height), corners), cell)
+    xs, ys = corners
     along_cols = np.hypot(np.diff(xs, axis=1), np.diff(ys, axis=1))
     along_rows = np.hypot(np.diff(xs, axis=0), np.diff(ys, axis=0))
     cell = float(min(np.median(along_cols), np.median(along_rows)))
@@ -115,14 +116,13 @@ def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS) -> tuple[Affi
     return Affine(cell, 0.0, x0, 0.0, -cell, y1), width, height, cell
 
 
-def _cover_footprint(dst: Affine, width: int, height: int, transform, shape, src_crs, target):
+def _cover_footprint(dst: Affine, width: int, height: int, corners):
     """Grow GDAL's default grid by whole cells until it holds every source cell's footprint.
 
     GDAL sizes its grid from the extent at its own resolution and can leave
     the last source row or column outside; its water must not be dropped.
     """
-    xs, ys = _corners_in(transform, shape, src_crs, target, 1)
-    fc, fr = ~dst @ (xs, ys)
+    fc, fr = ~dst @ corners
     c_lo = min(0, int(np.floor(np.min(fc) - 1e-6)))
     r_lo = min(0, int(np.floor(np.min(fr) - 1e-6)))
     c_hi = max(width, int(np.ceil(np.max(fc) + 1e-6)))
@@ -130,19 +130,19 @@ def _cover_footprint(dst: Affine, width: int, height: int, transform, shape, src
     return dst @ Affine.translation(c_lo, r_lo), c_hi - c_lo, r_hi - r_lo
 
 
-def _corners_in(transform: Affine, shape, src_crs: CRS, target: CRS, step: int):
-    """Work-CRS (x, y) of the source grid lines every ``1/step`` cell, shape (step*rows+1, step*cols+1)."""
+def corners_in(transform: Affine, shape, src_crs: CRS, target: CRS):
+    """Work-CRS (x, y) of the source grid's cell corners, each of shape (rows + 1, cols + 1)."""
     rows, cols = shape
-    c, r = np.meshgrid(np.arange(step * cols + 1) / step, np.arange(step * rows + 1) / step)
+    c, r = np.meshgrid(np.arange(cols + 1), np.arange(rows + 1))
     x, y = transform @ (c, r)
-    if src_crs == target:
-        return np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    tx, ty = Transformer.from_crs(src_crs, target, always_xy=True).transform(np.asarray(x), np.asarray(y))
-    return np.asarray(tx, dtype=float), np.asarray(ty, dtype=float)
+    if src_crs != target:
+        x, y = Transformer.from_crs(src_crs, target, always_xy=True).transform(np.asarray(x), np.asarray(y))
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    return xs, ys
 
 
 def conservative_reproject(
-    depth, codes, transform: Affine, src_crs: CRS, target: CRS, dst: Affine, width, height
+    depth, codes, transform: Affine, src_crs: CRS, target: CRS, dst: Affine, width, height, corners
 ):
     """Depth and codes on the work grid ``dst`` that only err towards water (see the module docstring).
 
@@ -156,13 +156,15 @@ def conservative_reproject(
         The source grid (any affine, rotation and shear included).
     target, dst, width, height
         The work CRS and the north-up work grid.
+    corners : (xs, ys)
+        :func:`corners_in` of the source grid.
 
     Returns
     -------
     (out_depth, out_codes)
         Work-grid depth (deepest touching water, NaN elsewhere) and codes.
     """
-    xs, ys = _corners_in(transform, depth.shape, src_crs, target, 1)
+    xs, ys = corners
     inv = ~dst
     fc, fr = inv @ (xs, ys)
     fc, fr = np.asarray(fc, dtype=float), np.asarray(fr, dtype=float)
