@@ -282,10 +282,20 @@ def read_terrain(
     Parameters
     ----------
     bathymetry : path
-        Any raster GDAL reads (GeoTIFF, BAG, netCDF, ...), band 1.
+        Any raster GDAL reads (GeoTIFF, BAG, netCDF, ...), band 1. A raster
+        that is not a north-up square grid in the work CRS (lon/lat, rotated
+        or sheared, oblong cells) is converted so that it only errs towards
+        water (:mod:`geocage.terrain.warp`): a work cell is water where any
+        source water touches it, at the deepest depth there, and land only
+        where all of it is source land. One spanning more than 18 degrees of
+        longitude is refused.
     coastline : path, optional
-        Land polygons or closed coastline lines in any CRS and any format
-        GDAL/OGR reads (shapefile, GeoPackage, GeoJSON). Burned in as land.
+        Land polygons or coastline lines in any CRS and any format GDAL/OGR
+        reads (shapefile, GeoPackage, GeoJSON). Burned in as land (cells
+        whose centre it covers). Open lines, as in extracts clipped at the
+        frame, are closed against the raster frame with land on their right
+        (:mod:`geocage.terrain.coast`). Where it and the raster disagree is
+        measured in :attr:`Terrain.conflicts`.
     values : {"auto", "elevation", "depth"}
         What the raster stores. "elevation": metres positive up (negative
         below sea level). "depth": metres positive down. "auto" decides from
@@ -298,9 +308,11 @@ def read_terrain(
         else unknown (a survey mask, as in the Firth of Lorn); nodata
         pockets that do not reach the map frame are land (rocks missing
         from the coastline: no escape leads through them). "auto": with a
-        coastline, "land" if it covers at least 95 % of the nodata cells
-        (small mismatches along the shore are land), else "coastline";
-        without one, "land".
+        coastline, land where the coastline covers or touches the cell and
+        unknown water where it does not (the coastline calls it water, so
+        no wall rests on it); without one, "land". Under "land" with a
+        coastline, nodata the coastline calls water stays land and is
+        logged as a warning with its area.
     work_crs : CRS, optional
         Projected metric CRS to compute in. Default: the raster's own CRS if
         projected in metres, else the UTM zone of the raster's centre (UPS
@@ -315,8 +327,9 @@ def read_terrain(
     Raises
     ------
     InputError
-        Missing or unreadable file, no water, a coastline that does not
-        overlap the raster, a bad option value.
+        Missing or unreadable file, no water, an empty coastline or one far
+        from the raster, a raster too wide for one work grid, a bad option
+        value.
     CRSError
         The raster has no CRS, or ``work_crs`` is not projected in metres.
     """
