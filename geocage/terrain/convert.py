@@ -85,7 +85,8 @@ def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> tupl
     codes[np.isfinite(depth) & (depth <= 0)] = _LAND
     if coastline is None:
         codes[nod] = _UNKNOWN if nodata == "unknown" else _LAND
-        return codes, {}
+        none = np.zeros(depth.shape, dtype=bool)
+        return codes, _conflicts(none, none, transform, crs)
     burnt = burn_coastline(coastline, depth, transform, crs, path)
     if burnt is None:
         inside = touched = np.zeros(depth.shape, dtype=bool)
@@ -97,12 +98,12 @@ def _classify(depth, transform, crs, coastline, nodata: str, path: Path) -> tupl
     codes[inside & ~nod] = _LAND
     mode = nodata
     if mode == "auto":
-        covered = float(touched[nod].mean()) if nod.any() else 1.0
-        logger.info(
-            "nodata in %s: %.1f %% touched by the coastline (land); the other %.3f km2 are unknown water "
-            "(nodata the coastline calls water); set terrain.nodata to override",
-            path.name, 100 * covered, conflicts["nodata_water_km2"],
-        )  # fmt: skip
+        if nod.any():
+            logger.info(
+                "nodata in %s: %.1f %% touched by the coastline (land); the other %.3f km2 are unknown "
+                "water (nodata the coastline calls water); set terrain.nodata to override",
+                path.name, 100 * float(touched[nod].mean()), conflicts["nodata_water_km2"],
+            )  # fmt: skip
         codes[nod] = np.where(touched[nod], _LAND, _UNKNOWN)
     elif mode == "land":
         codes[nod] = _LAND

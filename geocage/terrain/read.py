@@ -80,8 +80,8 @@ class Terrain:
     checksums : dict
         SHA-256 of the input files by role ("bathymetry", "coastline").
     conflicts : dict
-        Where raster and coastline disagree, from :func:`read_terrain` with a
-        coastline (empty otherwise): ``nodata_water_km2`` (raster nodata
+        Where raster and coastline disagree, from :func:`read_terrain` (zero
+        areas without a coastline; empty for :func:`make_terrain`): ``nodata_water_km2`` (raster nodata
         outside the coastline's land), ``land_over_water_km2`` (valid water
         cells under the coastline's land, burned in as land) and
         ``nodata_water_places`` / ``land_over_water_places``: up to five
