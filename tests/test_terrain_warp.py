@@ -201,7 +201,7 @@ def test_rotated_raster_is_warped_north_up_at_its_own_cell_size(tmp_path, caplog
         t = read_terrain(_write(tmp_path / "rot.tif", elev, transform, "EPSG:32632"))
     assert t.cell_size_m == pytest.approx(100.0)
     assert t.transform.b == 0 and t.transform.d == 0
-    assert any("rotated or sheared" in r.getMessage() for r in caplog.records)
+    assert any("rotated, sheared or flipped" in r.getMessage() for r in caplog.records)
     # the island's centre is land where it really is; a point between island and frame is water
     for (c, r), want in (((20, 20), "land"), ((8, 8), "water"), ((32, 30), "water")):
         x, y = transform @ (c, r)
@@ -220,3 +220,13 @@ def test_whole_world_lonlat_raster_is_refused_with_the_crop_fix(tmp_path):
     # a window of it is fine
     t = read_terrain(path, window_lonlat=(10.0, 54.0, 12.0, 56.0))
     assert t.water.sum() >= 8 and not t.land.any() and t.crs.to_epsg() == 32632
+
+
+def test_south_up_raster_is_flipped_to_north_up(tmp_path):
+    elev = np.full((20, 30), -10.0)
+    elev[0:4, 0:5] = 3.0  # row 0 is the southern edge: the island is in the south-west corner
+    transform = Affine(100.0, 0.0, 500_000.0, 0.0, 100.0, 5_998_000.0)
+    t = read_terrain(_write(tmp_path / "south_up.tif", elev, transform, "EPSG:32632"))
+    assert t.transform.e < 0 and t.shape == (20, 30) and t.cell_size_m == 100.0
+    assert t.land[16:20, 0:5].all() and t.land.sum() == 20
+    np.testing.assert_array_equal(t.depth_m[0:16], 10.0)

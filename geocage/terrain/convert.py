@@ -212,10 +212,10 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
     dst, width, height, cell = warp.work_grid(transform, depth.shape, src_crs, target, corners)
     if not north_up:
         angle = np.degrees(np.arctan2(transform.d, transform.a))
-        shear = np.degrees(np.arctan2(transform.b, -transform.e)) + angle
+        shear = np.degrees(np.arctan2(transform.b, -transform.e)) - angle
         logger.warning(
-            "%s is a rotated or sheared grid (rotation %.1f deg, shear %.1f deg); warped to a north-up "
-            "grid of %.1f m cells in %s (water wherever source water touches a cell)",
+            "%s is a rotated, sheared or flipped grid (rotation %.1f deg, shear %.1f deg); warped to a "
+            "north-up grid of %.1f m cells in %s (water wherever source water touches a cell)",
             path.name, angle, shear, cell, target.to_string(),
         )  # fmt: skip
     out_depth, out_codes = warp.conservative_reproject(

@@ -5,26 +5,31 @@ work CRS (a lon/lat raster, a rotated or sheared GeoTIFF, a projected raster
 with oblong cells) is converted cell by cell, not by nearest neighbour:
 
 * every source cell's footprint is mapped into the work CRS (its corners;
-  the bounding box is padded by twice the measured bend of its edges, so
-  it holds the true curved footprint);
-* a work cell is **water** where any source water cell touches it (closed
-  cells: touching at a side or corner counts), and its depth is the deepest
-  source depth that touches it, so a wall there is at least as tall as the
-  real one;
-* else **unknown** where any unknown source cell touches it, or no source
-  cell does (beyond the source frame: off the map);
-* else **land**: every source cell touching it is land.
+  the bounding box is grown by twice the measured bend of its edges, so it
+  holds the true, slightly curved footprint);
+* a work cell is **water** where any source water cell overlaps it (shares
+  area with it: a common side or corner alone does not count), and its
+  depth is the deepest source depth overlapping it, so a wall there is at
+  least as tall as the real one;
+* else **unknown** where an unknown source cell overlaps it or part of it
+  lies beyond the source frame (off the map);
+* else **land**: the whole cell is source land.
 
 Why no water path of the source is closed (the property
-tests/test_terrain_warp.py checks): two source cells that share a side have
-intersecting footprints, hence intersecting boxes. The work cells a box
-touches form a rectangle of cells (4-connected), and two intersecting boxes
-share a work cell. So the work cells touched by a 4-connected chain of source
-water cells form one 4-connected set of work water cells, and the planner's
-grid graph (:mod:`geocage.cage.grid`) joins 4-neighbours of non-land cells
-with positive capacity in all its neighbourhoods (4, 8 and 16), so the chain
-stays a path there. The same holds for chains through unknown cells (escape
-routes), which map to water or unknown cells.
+tests/test_terrain_warp.py checks with hypothesis): the interiors of two
+source cells that share a side, with the interior of that side, form one
+open connected set, so a curve joins their centres without leaving them.
+Such a curve can avoid the work grid's corner points, so it passes from one
+work cell to the next only across a common side: the work cells it visits
+are 4-connected, and each of them overlaps one of the two source cells. So
+the work cells overlapped by a 4-connected chain of source water cells are
+one 4-connected set of work water cells. The planner's grid graph
+(:mod:`geocage.cage.grid`) joins 4-neighbours of non-land cells with
+positive capacity in every neighbourhood (4, 8 and 16); a chain whose work
+cells met only at a corner would not be a path there, and this rule never
+relies on one. Chains through unknown cells (escape routes) likewise map to
+4-connected water or unknown cells. A source grid that already is the work
+grid maps each cell onto itself, unchanged.
 """
 
 from __future__ import annotations
@@ -42,13 +47,16 @@ logger = logging.getLogger("geocage.terrain.read")
 
 _WATER, _LAND, _UNKNOWN, _OFFMAP = 1, 2, 3, 0
 
+#: Overlaps thinner than this (in cells) are rounding, not area.
+_EPS = 1e-6
+
 #: Widest longitude span (degrees) that one UTM work grid may hold: three zones.
 MAX_LON_SPAN_DEG = 18.0
 
 
 def is_north_up(transform: Affine) -> bool:
-    """True if the grid has no rotation or shear terms."""
-    return transform.b == 0.0 and transform.d == 0.0
+    """True if the grid has no rotation or shear terms, columns run east and rows run south."""
+    return transform.b == 0.0 and transform.d == 0.0 and transform.a > 0.0 and transform.e < 0.0
 
 
 def lonlat_extent(transform: Affine, shape: tuple[int, int], crs: CRS) -> tuple[float, float, float, float]:
@@ -88,9 +96,9 @@ def work_grid(transform: Affine, shape, src_crs: CRS, target: CRS, corners) -> t
     """The north-up, square-celled work grid that covers a source grid.
 
     North-up sources keep GDAL's default grid (``calculate_default_transform``
-    at the finer of its two resolutions), as before; rotated or sheared ones
-    get cells as long as the source cell's shorter side, so a 100 m grid
-    rotated by 20 degrees stays 100 m. ``corners`` is :func:`corners_in` of
+    at the finer of its two resolutions), as before; rotated, sheared or
+    flipped (south-up) ones get cells as long as the source cell's shorter
+    side, so a 100 m grid rotated by 20 degrees stays 100 m. ``corners`` is :func:`corners_in` of
     the source grid.
     """
     from rasterio.warp import calculate_default_transform
@@ -168,13 +176,16 @@ def conservative_reproject(
     inv = ~dst
     fc, fr = inv @ (xs, ys)
     fc, fr = np.asarray(fc, dtype=float), np.asarray(fr, dtype=float)
-    pad = 2.0 * _edge_bend(transform, depth.shape, src_crs, target, inv) + 1e-6
+    bend = _edge_bend(transform, depth.shape, src_crs, target, inv)
+    # the work cells whose interior meets the (grown) box: overlaps thinner than
+    # _EPS cells are rounding, not area
+    pad = 2.0 * bend
     col_lo, col_hi = _cell_extremes(fc)
     row_lo, row_hi = _cell_extremes(fr)
-    c0 = np.floor(col_lo - pad).astype(np.int64)
-    c1 = np.floor(col_hi + pad).astype(np.int64)
-    r0 = np.floor(row_lo - pad).astype(np.int64)
-    r1 = np.floor(row_hi + pad).astype(np.int64)
+    c0 = np.floor(col_lo - pad + _EPS).astype(np.int64)
+    c1 = np.maximum(np.ceil(col_hi + pad - _EPS).astype(np.int64) - 1, c0)
+    r0 = np.floor(row_lo - pad + _EPS).astype(np.int64)
+    r1 = np.maximum(np.ceil(row_hi + pad - _EPS).astype(np.int64) - 1, r0)
     out_depth = np.full((height, width), -np.inf)
     touched = np.zeros((4, height, width), dtype=bool)  # by any cell, water, unknown
     flat_codes = codes.ravel()
@@ -194,10 +205,24 @@ def conservative_reproject(
             unk = k == _UNKNOWN
             touched[_UNKNOWN, rr[unk], cc[unk]] = True
     out_codes = np.full((height, width), _LAND, dtype=np.uint8)
-    out_codes[touched[_UNKNOWN] | ~touched[0]] = _UNKNOWN
+    beyond = ~_inside_frame(dst, width, height, transform, depth.shape, src_crs, target, 8.0 * bend)
+    out_codes[touched[_UNKNOWN] | ~touched[0] | beyond] = _UNKNOWN
     out_codes[touched[_WATER]] = _WATER
     out_depth = np.where(out_codes == _WATER, out_depth, np.nan)
     return out_depth, out_codes
+
+
+def _inside_frame(dst: Affine, width, height, transform: Affine, shape, src_crs, target, margin: float):
+    """Work cells wholly inside the source frame (their corners inside it by ``margin`` source cells)."""
+    c, r = np.meshgrid(np.arange(width + 1), np.arange(height + 1))
+    x, y = dst @ (c, r)
+    if src_crs != target:
+        x, y = Transformer.from_crs(target, src_crs, always_xy=True).transform(np.asarray(x), np.asarray(y))
+    sc, sr = ~transform @ (np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    rows, cols = shape
+    lo, tol = -_EPS + margin, _EPS - margin
+    ok = (sc >= lo) & (sc <= cols + tol) & (sr >= lo) & (sr <= rows + tol)
+    return ok[:-1, :-1] & ok[:-1, 1:] & ok[1:, :-1] & ok[1:, 1:]
 
 
 def _cell_extremes(f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
