@@ -199,7 +199,7 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
     A north-up, square-celled raster in the work CRS is returned unchanged.
     Anything else (lon/lat, another projection, oblong cells, a rotated or
     sheared grid) goes through :func:`geocage.terrain.warp.conservative_reproject`:
-    water wherever source water touches a work cell, at the deepest depth.
+    water wherever source water overlaps a work cell, at the deepest depth.
     """
     from geocage.terrain import warp
 
@@ -215,7 +215,7 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
         shear = np.degrees(np.arctan2(transform.b, -transform.e)) - angle
         logger.warning(
             "%s is a rotated, sheared or flipped grid (rotation %.1f deg, shear %.1f deg); warped to a "
-            "north-up grid of %.1f m cells in %s (water wherever source water touches a cell)",
+            "north-up grid of %.1f m cells in %s (water wherever source water overlaps a cell)",
             path.name, angle, shear, cell, target.to_string(),
         )  # fmt: skip
     out_depth, out_codes = warp.conservative_reproject(
@@ -223,6 +223,6 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
     )
     logger.info(
         "reprojected %s -> %s at %.1f m cells, erring towards water (a work cell is water where any source "
-        "water touches it, at the deepest depth)", src_crs.to_string(), target.to_string(), cell,
+        "water overlaps it, at the deepest depth)", src_crs.to_string(), target.to_string(), cell,
     )  # fmt: skip
     return out_depth, out_codes, dst, cell

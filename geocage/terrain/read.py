@@ -286,7 +286,7 @@ def read_terrain(
         that is not a north-up square grid in the work CRS (lon/lat, rotated
         or sheared, oblong cells) is converted so that it only errs towards
         water (:mod:`geocage.terrain.warp`): a work cell is water where any
-        source water touches it, at the deepest depth there, and land only
+        source water overlaps it, at the deepest depth there, and land only
         where all of it is source land. One spanning more than 18 degrees of
         longitude is refused.
     coastline : path, optional
