@@ -230,3 +230,14 @@ def test_south_up_raster_is_flipped_to_north_up(tmp_path):
     assert t.transform.e < 0 and t.shape == (20, 30) and t.cell_size_m == 100.0
     assert t.land[16:20, 0:5].all() and t.land.sum() == 20
     np.testing.assert_array_equal(t.depth_m[0:16], 10.0)
+
+
+def test_sample_one_metre_cell_of_issue_19_is_water(sample_survey):
+    # issue #19: the embedded sample's 1 m deep source cell at -124.16454, 49.29681 was land
+    bathy, coast = sample_survey
+    with rasterio.open(bathy) as ds:
+        r, c = ds.index(-124.16454, 49.29681)
+        assert ds.read(1)[r, c] == pytest.approx(-1.0)
+    t = read_terrain(bathy, coast)
+    wr, wc = _work_cell(t, "EPSG:4326", np.array([-124.16454]), np.array([49.29681]))
+    assert t.water[wr[0], wc[0]] and t.depth_m[wr[0], wc[0]] >= 1.0
