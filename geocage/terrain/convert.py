@@ -159,10 +159,13 @@ def _conflicts(nodata_water, land_over_water, transform, crs: CRS, places: int =
         if count:
             index = np.arange(1, count + 1)
             sizes = ndimage.sum_labels(area_km2, labels, index)
+            boxes = ndimage.find_objects(labels)
             for k in index[np.argsort(-sizes)][:places]:
-                rr, cc = np.nonzero(labels == k)
+                rs, cs = boxes[k - 1]
+                rr, cc = np.nonzero(labels[rs, cs] == k)
                 pick = len(rr) // 2
-                lon, lat = to_ll.transform(*(transform @ (cc[pick] + 0.5, rr[pick] + 0.5)))
+                col, row = cc[pick] + cs.start + 0.5, rr[pick] + rs.start + 0.5
+                lon, lat = to_ll.transform(*(transform @ (col, row)))
                 found.append({"lon": round(float(lon), 5), "lat": round(float(lat), 5),
                               "area_km2": round(float(sizes[k - 1]), 4)})  # fmt: skip
         out[f"{name}_places"] = found
