@@ -36,8 +36,17 @@ from geocage.terrain.convert import (
     _source_crs_and_window,
     _to_work_grid,
 )
+from geocage.terrain.warp import lonlat_extent
 
-__all__ = ["Terrain", "crop_terrain", "make_terrain", "read_terrain", "sha256_file", "work_crs_for"]
+__all__ = [
+    "Terrain",
+    "crop_terrain",
+    "make_terrain",
+    "outside_hint",
+    "read_terrain",
+    "sha256_file",
+    "work_crs_for",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -68,6 +77,17 @@ class Terrain:
         Side of a cell in metres.
     source : str
         Where the terrain came from (file names), for messages and summaries.
+    checksums : dict
+        SHA-256 of the input files by role ("bathymetry", "coastline").
+    conflicts : dict
+        Where raster and coastline disagree, from :func:`read_terrain` (zero
+        areas without a coastline; empty for :func:`make_terrain`): ``nodata_water_km2`` (raster nodata
+        outside the coastline's land), ``land_over_water_km2`` (valid water
+        cells under the coastline's land, burned in as land) and
+        ``nodata_water_places`` / ``land_over_water_places``: up to five
+        ``{"lon", "lat", "area_km2"}`` of the largest patches.
+    lonlat_bounds : (west, south, east, north) or None
+        The source raster's frame in degrees (WGS 84), for messages.
     """
 
     depth_m: np.ndarray
@@ -79,6 +99,8 @@ class Terrain:
     cell_size_m: float
     source: str = "terrain"
     checksums: dict[str, str] = field(default_factory=dict)
+    conflicts: dict = field(default_factory=dict)
+    lonlat_bounds: tuple[float, float, float, float] | None = None
     _seabed_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -260,10 +282,20 @@ def read_terrain(
     Parameters
     ----------
     bathymetry : path
-        Any raster GDAL reads (GeoTIFF, BAG, netCDF, ...), band 1.
+        Any raster GDAL reads (GeoTIFF, BAG, netCDF, ...), band 1. A raster
+        that is not a north-up square grid in the work CRS (lon/lat, rotated
+        or sheared, oblong cells) is converted so that it only errs towards
+        water (:mod:`geocage.terrain.warp`): a work cell is water where any
+        source water overlaps it, at the deepest depth there, and land only
+        where all of it is source land. One spanning more than 18 degrees of
+        longitude is refused.
     coastline : path, optional
-        Land polygons or closed coastline lines in any CRS and any format
-        GDAL/OGR reads (shapefile, GeoPackage, GeoJSON). Burned in as land.
+        Land polygons or coastline lines in any CRS and any format GDAL/OGR
+        reads (shapefile, GeoPackage, GeoJSON). Burned in as land (cells
+        whose centre it covers). Open lines, as in extracts clipped at the
+        frame, are closed against the raster frame with land on their right
+        (:mod:`geocage.terrain.coast`). Where it and the raster disagree is
+        measured in :attr:`Terrain.conflicts`.
     values : {"auto", "elevation", "depth"}
         What the raster stores. "elevation": metres positive up (negative
         below sea level). "depth": metres positive down. "auto" decides from
@@ -276,9 +308,11 @@ def read_terrain(
         else unknown (a survey mask, as in the Firth of Lorn); nodata
         pockets that do not reach the map frame are land (rocks missing
         from the coastline: no escape leads through them). "auto": with a
-        coastline, "land" if it covers at least 95 % of the nodata cells
-        (small mismatches along the shore are land), else "coastline";
-        without one, "land".
+        coastline, land where the coastline covers or touches the cell and
+        unknown water where it does not (the coastline calls it water, so
+        no wall rests on it); without one, "land". Under "land" with a
+        coastline, nodata the coastline calls water stays land and is
+        logged as a warning with its area.
     work_crs : CRS, optional
         Projected metric CRS to compute in. Default: the raster's own CRS if
         projected in metres, else the UTM zone of the raster's centre (UPS
@@ -293,8 +327,9 @@ def read_terrain(
     Raises
     ------
     InputError
-        Missing or unreadable file, no water, a coastline that does not
-        overlap the raster, a bad option value.
+        Missing or unreadable file, no water, an empty coastline or one far
+        from the raster, a raster too wide for one work grid, a bad option
+        value.
     CRSError
         The raster has no CRS, or ``work_crs`` is not projected in metres.
     """
@@ -323,9 +358,10 @@ def read_terrain(
     raw[~np.isfinite(raw)] = np.nan
     kind = _decide_values(values, raw, f"{hints} {units}", path)
     depth = -raw if kind == "elevation" else raw
-    codes = _classify(depth, src_transform, src_crs, coastline, nodata, path)
+    codes, conflicts = _classify(depth, src_transform, src_crs, coastline, nodata, path)
     target = _work_crs(work_crs, src_crs, src_transform, depth.shape, path)
-    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target)
+    extent = lonlat_extent(src_transform, depth.shape, src_crs)
+    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target, path)
     water = codes == _WATER
     if not water.any():
         msg = f"{path} has no water cells (depth > 0); check terrain.values ({kind}) and the coastline"
@@ -358,7 +394,28 @@ def read_terrain(
         cell_size_m=cell,
         source=source,
         checksums=checksums,
+        conflicts=conflicts,
+        lonlat_bounds=extent,
     )
+
+
+def outside_hint(terrain: Terrain, x_m: float, y_m: float) -> str:
+    """Words for a message about a point outside the raster: its lon/lat extent, and a swap if that fits.
+
+    Returns ``""`` when the terrain does not know its source extent (a
+    synthetic grid). A point whose lon and lat, swapped, fall inside the
+    extent gets "lon and lat look swapped".
+    """
+    if terrain.lonlat_bounds is None:
+        return ""
+    from pyproj import Transformer
+
+    west, south, east, north = terrain.lonlat_bounds
+    lon, lat = Transformer.from_crs(terrain.crs, 4326, always_xy=True).transform(x_m, y_m)
+    text = f" (its extent is lon {west:.5f} to {east:.5f}, lat {south:.5f} to {north:.5f})"
+    if west <= lat <= east and south <= lon <= north:
+        text += f"; lon and lat look swapped: try lon = {lat:.5f}, lat = {lon:.5f}"
+    return text
 
 
 def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:
@@ -396,4 +453,6 @@ def crop_terrain(terrain: Terrain, rows: tuple[int, int], cols: tuple[int, int])
         cell_size_m=terrain.cell_size_m,
         source=f"{terrain.source} [rows {r0}:{r1}, cols {c0}:{c1}]",
         checksums=terrain.checksums,
+        conflicts=terrain.conflicts,
+        lonlat_bounds=terrain.lonlat_bounds,
     )
