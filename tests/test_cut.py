@@ -442,3 +442,61 @@ def test_one_cell_features_keep_a_wall_of_about_their_size():
     hole = [g for g in cage.lines.geoms if g.length < 25 * cell_m]
     assert len(hole) == 1 and 2.8 * 5 * cell_m <= hole[0].length <= 4.0 * 5 * cell_m
     assert_encloses(terrain, cage, ring)
+
+
+def test_every_backend_cuts_at_the_flow_when_a_block_has_no_sink():
+    """Hypothesis found it: the reduction leaves a one-vertex block with no arc into T; OR-tools then
+    dropped T from its graph and returned an empty source side (cut 557.2 m2 against a flow of 489.6)."""
+    nan = np.nan
+    depth = np.array(
+        [
+            [15.84440563, 18.04977038, 48.89069929, 5.69657334, 36.08601145, 43.7679195, 0.0, 0.0],
+            [16.6431682, 39.51449429, 33.82348663, 9.17372335, nan, 40.22397845, 0.0, 0.0],
+            [
+                58.05266996,
+                41.04727637,
+                23.61916502,
+                11.39770367,
+                20.8884478,
+                30.76174522,
+                53.49432269,
+                46.57872376,
+            ],
+            [0.0, 55.46817041, 28.36041115, 41.68677876, 6.61099705, 6.45170479, 12.27406536, 53.09009049],
+            [0.0, 0.0, 38.7372889, 24.51123538, 31.09137601, 35.68792236, 51.7546555, 26.40353274],
+            [0.0, 0.0, 0.0, 29.98375208, 41.61258428, 20.4737174, 31.46514453, 0.0],
+            [6.2220754, 2.50852697, 42.17657869, 27.49455113, 53.884502, 0.0, 0.0, 0.0],
+            [35.60530826, 45.99982219, nan, 11.93096074, 0.0, 0.0, 0.0, 6.93544474],
+        ]
+    )
+    unknown = np.array(
+        [
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 1, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 1, 0, 0, 0, 0, 0],
+        ],
+        dtype=bool,
+    )
+    source = np.array(
+        [
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0, 0, 0, 0],
+            [0, 0, 1, 1, 1, 1, 1, 0],
+            [0, 0, 0, 0, 0, 1, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0, 0, 0, 0, 0, 0],
+        ],
+        dtype=bool,
+    )
+    graph = build_grid_graph(make_terrain(depth, cell_size_m=1.0, unknown=unknown), neighbourhood=4)
+    for backend in ("ortools", "pymaxflow", "scipy"):
+        cut = min_cut(graph, source, backend=backend)
+        assert cut.cut_value_m2 == pytest.approx(cut.flow_m2, abs=1e-6 + cut.rounding_bound_m2), backend
+        assert cut.flow_m2 == pytest.approx(489.632375145, abs=1e-6)

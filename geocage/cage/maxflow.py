@@ -265,6 +265,9 @@ def _solve_ortools(problem: Reduced) -> tuple[np.ndarray, float, float]:
     scale = total / float(problem.source_m2.sum())
     solver = max_flow.SimpleMaxFlow()
     rank = _add_ortools_arcs(solver, problem, scale, 2 * total)
+    # A block with no arc into T would leave T out of OR-tools' graph, and its source side comes back
+    # empty (every vertex on the sink side, a cut far above the flow): a zero arc T -> S keeps both.
+    solver.add_arc_with_capacity(m + 1, m, 0)
     status = solver.solve(m, m + 1)
     if status != solver.OPTIMAL:  # pragma: no cover - overflow is excluded by the scaling
         msg = f"OR-tools max flow ended with status {status}"
