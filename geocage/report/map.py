@@ -16,6 +16,7 @@ from :mod:`geocage.report.page`.
 from __future__ import annotations
 
 import base64
+import html
 import io
 import math
 from typing import Any
@@ -43,10 +44,14 @@ __all__ = [
     "DEPTH_CMAP",
     "LAND_RGBA",
     "MAX_OVERLAY_PIXELS",
+    "PHASE_COLOURS",
     "UNKNOWN_RGBA",
     "bathymetry_overlay",
     "build_map",
     "hms",
+    "phase_colours",
+    "phase_label",
+    "vehicle_starts",
 ]
 
 LAND_RGBA = (222, 203, 164, 255)
@@ -62,7 +67,14 @@ COLOURS = {
     "sighting": "#ffd700",
     "sphere": "#9400d3",
     "land": "#8b6d3f",
+    "start": "#ffffff",
 }
+# per phase (containing, then capturing, ...): cage, contaminated area, transits
+PHASE_COLOURS = (
+    {"cage": "#e8000b", "area": "#ff6f61", "transit": "#1a9e1a"},
+    {"cage": "#7b2cbf", "area": "#c77dff", "transit": "#ff8c00"},
+    {"cage": "#b35806", "area": "#fdb863", "transit": "#0077b6"},
+)
 
 
 # ---------------------------------------------------------------- bathymetry overlay
@@ -162,6 +174,11 @@ class _Legend(MacroElement):
           .geocage-legend .ticks {display: flex; justify-content: space-between; width: 180px;}
           .geocage-legend .sw {display: inline-block; width: 12px; height: 12px; margin-right: 4px;
                                vertical-align: -2px; border: 1px solid #777;}
+          .geocage-legend .ln {display: inline-block; width: 22px; height: 0; margin-right: 4px;
+                               vertical-align: 3px;}
+          .geocage-legend .dot {display: inline-block; width: 10px; height: 10px; margin-right: 4px;
+                                border-radius: 50%; border: 2px solid; vertical-align: -2px;}
+          .geocage-legend .head {font-weight: 600; margin-top: 4px;}
         </style>
         {% endmacro %}
         {% macro script(this, kwargs) %}
@@ -175,7 +192,7 @@ class _Legend(MacroElement):
         {% endmacro %}
     """)
 
-    def __init__(self, vmax_m: float) -> None:
+    def __init__(self, vmax_m: float, plan: Plan | None = None) -> None:
         super().__init__()
         self._name = "Legend"
         cmap = colormaps[DEPTH_CMAP]
@@ -191,7 +208,29 @@ class _Legend(MacroElement):
             + swatch.format(f"rgb{LAND_RGBA[:3]}", "land")
             + " &nbsp; "
             + swatch.format("rgba(150,150,150,0.55)", "unknown (no data)")
+            + ("" if plan is None else legend_layers_html(plan))
         )
+
+
+def legend_layers_html(plan: Plan) -> str:
+    """Legend rows for every plan layer: per phase its cage, area and transits, then the markers."""
+    line = '<div class="row"><span class="ln" style="border-top:{w}px {s} {c}"></span>{t}</div>'
+    area = '<div class="row"><span class="sw" style="background:{f};border-color:{c}"></span>{t}</div>'
+    dot = '<div class="row"><span class="dot" style="background:{f};border-color:{c}"></span>{t}</div>'
+    rows = []
+    for i, phase in enumerate(plan.phases):
+        c = phase_colours(i)
+        head = f"Phase {i + 1}: {phase.cage_type}" if len(plan.phases) > 1 else "Plan"
+        rows.append(f"<div class='head geocage-legend-phase'>{head}</div>")
+        rows.append(line.format(w=5, s="solid", c=c["cage"], t=f"{phase.cage_type} cage"))
+        rows.append(area.format(f=c["area"] + "55", c=c["area"], t="contaminated area"))
+        rows.append(line.format(w=3, s="dashed", c=c["transit"], t="transit"))
+    rows.append(dot.format(f=COLOURS["station"], c=_MARKERS["station"][1], t="station (sensor disc centre)"))
+    rows.append(dot.format(f=COLOURS["start"], c=_MARKERS["start"][1], t="vehicle start"))
+    rows.append(dot.format(f=COLOURS["sighting"], c=_MARKERS["sighting"][1], t="sighting"))
+    if any(p.sphere is not None for p in plan.phases):
+        rows.append(area.format(f=COLOURS["sphere"] + "33", c=COLOURS["sphere"], t="capture sphere"))
+    return "<div class='geocage-legend-layers'>" + "".join(rows) + "</div>"
 
 
 # ---------------------------------------------------------------- map layers
@@ -209,39 +248,78 @@ def hms(seconds: float | None) -> str:
     return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
-def _add_vectors(m: folium.Map, plan: Plan, fc: dict[str, Any]) -> None:
-    for f in _features(fc, "contaminated_area"):
-        if f["geometry"] is not None:
-            tip = f"Contaminated area at {f['properties']['at_time']}"
-            folium.GeoJson(
-                f,
-                name="Contaminated area",
-                tooltip=tip,
-                style_function=lambda _: {"color": COLOURS["area"], "weight": 2, "fillOpacity": 0.25},
-            ).add_to(m)
-    for f in _features(fc, "cage"):
-        p = f["properties"]
-        tip = (
-            f"{p['cage_type'].capitalize()} cage: length {p['length_m']:,.0f} m, "
-            f"wall area {p['wall_area_m2']:,.0f} m²"
-        )
-        folium.GeoJson(
-            f,
-            name="Cage",
-            tooltip=tip,
-            style_function=lambda _: {"color": COLOURS["cage"], "weight": 4, "opacity": 0.9},
-        ).add_to(m)
+def phase_colours(index: int) -> dict[str, str]:
+    """The colours of phase ``index`` (0-based): its cage, contaminated area and transits."""
+    return PHASE_COLOURS[index % len(PHASE_COLOURS)]
+
+
+def phase_label(plan: Plan, index: int) -> str:
+    """ "" for a one-phase plan, else " — phase K (containing)" to suffix a layer name."""
+    if len(plan.phases) == 1:
+        return ""
+    return f" — phase {index + 1} ({plan.phases[index].cage_type})"
+
+
+def _add_vectors(m: folium.Map, plan: Plan) -> None:
+    """Per phase: its contaminated area, its cage (a white casing under the colour, so the wall
+    shows on any background at any zoom) and its transits, each in the phase's colours."""
     transits = folium.FeatureGroup(name="Transits").add_to(m)
-    for f in _features(fc, "transit"):
-        p = f["properties"]
-        line = [(c[1], c[0]) for c in f["geometry"]["coordinates"]]
-        folium.PolyLine(
-            line,
-            color=COLOURS["transit"],
-            weight=2,
-            dash_array="6 4",
-            tooltip=f"AUV {p['auv_id']} transit: {p['length_m']:,.0f} m, ETA {hms(p['eta_s'])}",
-        ).add_to(transits)
+    for i, phase in enumerate(plan.phases):
+        colours, suffix = phase_colours(i), phase_label(plan, i)
+        area = phase.contaminated_area
+        if area is not None and not area.is_empty:
+            at = phase.contaminated_at_time.isoformat().replace("+00:00", "Z")
+            folium.GeoJson(
+                shapely.geometry.mapping(lonlat_geometry(area, plan.crs)),
+                name="Contaminated area" + suffix,
+                tooltip=f"Contaminated area{suffix} at {at}",
+                style_function=lambda _, c=colours["area"]: {
+                    "color": c, "weight": 2, "fillColor": c, "fillOpacity": 0.22,
+                },
+            ).add_to(m)  # fmt: skip
+        lines = phase.cage_lines
+        if lines is not None and not lines.is_empty:
+            tip = (
+                f"{phase.cage_type.capitalize()} cage{suffix}: length {phase.cage_length_m:,.0f} m, "
+                f"wall area {phase.wall_area_m2:,.0f} m²"
+            )
+            geometry = shapely.geometry.mapping(lonlat_geometry(lines, plan.crs))
+            group = folium.FeatureGroup(name="Cage" + suffix).add_to(m)
+            folium.GeoJson(
+                geometry,
+                style_function=lambda _: {"color": "#ffffff", "weight": 9, "opacity": 0.85},
+                interactive=False,
+            ).add_to(group)
+            folium.GeoJson(
+                geometry,
+                tooltip=tip,
+                style_function=lambda _, c=colours["cage"]: {
+                    "color": c, "weight": 5, "opacity": 1.0, "lineCap": "round",
+                },
+            ).add_to(group)  # fmt: skip
+        for t in sorted(phase.transits, key=lambda t: t.auv_id):
+            path = np.asarray(t.path_xyz_m, dtype=float)
+            if len(path) < 2:
+                continue
+            lonlat = lonlat_geometry(shapely.LineString(path[:, :2]), plan.crs)
+            folium.PolyLine(
+                [(lat, lon) for lon, lat in lonlat.coords],
+                color=colours["transit"],
+                weight=2.5,
+                dash_array="6 4",
+                tooltip=f"AUV {t.auv_id} transit{suffix}: {t.length_m:,.0f} m, ETA {hms(t.eta_s)}",
+            ).add_to(transits)
+
+
+def vehicle_starts(plan: Plan) -> dict[int, tuple[float, float, float]]:
+    """Where each assigned vehicle starts (x_m, y_m, depth_m): the first point of its first transit."""
+    starts: dict[int, tuple[float, float, float]] = {}
+    for phase in plan.phases:
+        for t in phase.transits:
+            path = np.asarray(t.path_xyz_m, dtype=float)
+            if t.auv_id not in starts and len(path):
+                starts[t.auv_id] = tuple(float(v) for v in path[0])
+    return starts
 
 
 def _station_popup(p: dict[str, Any]) -> str:
@@ -261,7 +339,11 @@ def _stations_by_position(fc: dict[str, Any]) -> dict[tuple[float, float], list[
     return groups
 
 
-_MARKERS = {"sighting": (6, "#7a5c00", 1.0), "station": (7, "#003b6f", 0.95)}  # radius px, edge, opacity
+_MARKERS = {
+    "sighting": (6, "#7a5c00", 1.0),
+    "station": (7, "#003b6f", 0.95),
+    "start": (5, "#000000", 1.0),
+}  # radius px, edge, opacity
 
 
 def _marker(group: folium.FeatureGroup, kind: str, lat: float, lon: float, **options: Any) -> None:
@@ -294,6 +376,13 @@ def _add_points(m: folium.Map, plan: Plan, fc: dict[str, Any]) -> None:
         lon, lat, _ = f["geometry"]["coordinates"]
         tooltip = f"Sighting {p['index']}: {p['time']}, depth {p['depth_m']:.1f} m"
         _marker(sightings, "sighting", lat, lon, tooltip=tooltip)
+    starts = folium.FeatureGroup(name="Vehicle starts").add_to(m)
+    for auv_id, (x, y, depth) in sorted(vehicle_starts(plan).items()):
+        lon, lat = lonlat_geometry(shapely.Point(x, y), plan.crs).coords[0]
+        tooltip = f"AUV {auv_id} start, depth {depth:.1f} m"
+        _marker(
+            starts, "start", lat, lon, tooltip=tooltip, class_name=f"geocage-start geocage-start-{auv_id}"
+        )
     stations = folium.FeatureGroup(name="Stations").add_to(m)
     for (lon, lat), group in _stations_by_position(fc).items():
         ids = [p["auv_id"] for p in group]
@@ -307,7 +396,7 @@ def _add_points(m: folium.Map, plan: Plan, fc: dict[str, Any]) -> None:
 
 def build_map(plan: Plan, terrain: Terrain, fc: dict[str, Any], title: str) -> tuple[Figure, folium.Map]:
     """The page Figure titled ``title`` and its map of ``plan`` (``fc``: its lon/lat features)."""
-    root = Figure(title=title)
+    root = Figure(title=html.escape(title))  # branca puts the title into <title> unescaped
     m = folium.Map(
         tiles=None, control_scale=True, height="75vh", width="100%", zoom_snap=0.25, zoom_delta=0.5
     )
@@ -326,7 +415,7 @@ def build_map(plan: Plan, terrain: Terrain, fc: dict[str, Any], title: str) -> t
             "fillOpacity": 1.0,
         },
     ).add_to(m)
-    _add_vectors(m, plan, fc)
+    _add_vectors(m, plan)
     _add_points(m, plan, fc)
     MeasureControl(
         position="topleft",
@@ -336,7 +425,7 @@ def build_map(plan: Plan, terrain: Terrain, fc: dict[str, Any], title: str) -> t
         secondary_area_unit="hectares",
     ).add_to(m)
     folium.LayerControl(collapsed=False).add_to(m)
-    _Legend(vmax_m).add_to(m)
+    _Legend(vmax_m, plan).add_to(m)
     west, south, _, east, north, _ = fc.get(
         "bbox", [bounds[0][1], bounds[0][0], 0, bounds[1][1], bounds[1][0], 0]
     )

@@ -26,33 +26,33 @@ import html
 import io
 import json
 import logging
-import math
 import re
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import shapely
 from branca.element import Element, Figure, MacroElement
 from folium.template import Template
 from matplotlib.figure import Figure as MplFigure
-from matplotlib.patches import Ellipse
 
 from geocage.errors import CRSError
 from geocage.export import plan_feature_collection, write_atomic
 from geocage.model import Plan
+from geocage.report.figures import depth_profile_figure, search_figure, timeline_figure, wall_phase
 from geocage.report.map import CMAP_LOW as CMAP_LOW
-from geocage.report.map import COLOURS, build_map, hms
+from geocage.report.map import COLOURS as COLOURS
 from geocage.report.map import DEPTH_CMAP as DEPTH_CMAP
 from geocage.report.map import LAND_RGBA as LAND_RGBA
 from geocage.report.map import MAX_OVERLAY_PIXELS as MAX_OVERLAY_PIXELS
 from geocage.report.map import UNKNOWN_RGBA as UNKNOWN_RGBA
 from geocage.report.map import bathymetry_overlay as bathymetry_overlay
+from geocage.report.map import build_map
+from geocage.report.tables import cannot_close as cannot_close
+from geocage.report.tables import header_html, tables_html
 from geocage.terrain.read import Terrain
 
-__all__ = ["depth_profile_figure", "report_html", "write_report"]
+__all__ = ["cannot_close", "depth_profile_figure", "report_figures", "report_html", "write_report"]
 
 logger = logging.getLogger(__name__)
 
@@ -157,80 +157,6 @@ class _Page(MacroElement):
 # ---------------------------------------------------------------- figures and tables
 
 
-def _profile_parts(plan: Plan) -> list[shapely.LineString]:
-    lines = plan.cage_lines
-    parts = list(lines.geoms) if hasattr(lines, "geoms") else [lines]
-    return [p for p in parts if not p.is_empty and p.length > 0]
-
-
-def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | None = None) -> MplFigure:
-    """The seabed along the cage wall with each station's sensor disc.
-
-    The cage lines are sampled every ``spacing_m`` (default half a cell) and
-    the depth is :meth:`Terrain.depth_at`. Parts of a MultiLineString are laid
-    end to end, separated by dotted lines (where the wall rests on land).
-    A station is drawn at its depth and distance along the part nearest to
-    it, with its sensor disc (radius ``sensor_range_m``, to scale) when it
-    lies within that range of the line.
-    """
-    spacing = spacing_m or terrain.cell_size_m / 2
-    plan = next((p for p in plan.phases if p.cage_type == "containing"), plan)  # the wall, if any
-    fig = MplFigure(figsize=(9.5, 3.4), layout="constrained")
-    ax = fig.add_subplot()
-    parts, offsets, offset = _profile_parts(plan), [], 0.0
-    deepest = max([s.depth_m for s in plan.stations], default=1.0)
-    for i, part in enumerate(parts):
-        d = np.linspace(0.0, part.length, max(2, math.ceil(part.length / spacing) + 1))
-        pts = shapely.line_interpolate_point(part, d)
-        depth = terrain.depth_at(shapely.get_x(pts), shapely.get_y(pts))
-        deepest = max(deepest, float(np.nanmax(depth)) if np.isfinite(depth).any() else 0.0)
-        ax.plot(offset + d, depth, color="#6b4f2a", lw=1.5, label="seabed" if i == 0 else None)
-        ax.fill_between(offset + d, depth, 1e6, color="#decba4", alpha=0.8, lw=0)
-        if i:
-            ax.axvline(offset, color="0.4", ls=":", lw=1)
-        offsets.append(offset)
-        offset += part.length
-    drawn = 0
-    for s in sorted(plan.stations, key=lambda s: s.auv_id):
-        point = shapely.Point(s.x_m, s.y_m)
-        distances = [part.distance(point) for part in parts]
-        if not distances or min(distances) > s.sensor_range_m:
-            continue
-        k = int(np.argmin(distances))
-        along = offsets[k] + parts[k].project(point)
-        ax.add_patch(
-            Ellipse(
-                (along, s.depth_m),
-                2 * s.sensor_range_m,
-                2 * s.sensor_range_m,
-                facecolor=(0.12, 0.62, 1.0, 0.10),
-                edgecolor=(0.0, 0.23, 0.44, 0.7),
-                lw=0.8,
-                label="sensor disc (to scale)" if not drawn else None,
-            )
-        )
-        ax.plot(
-            along,
-            s.depth_m,
-            "o",
-            color=COLOURS["station"],
-            mec="#003b6f",
-            label="station" if not drawn else None,
-        )
-        drawn += 1
-        ax.annotate(
-            f"AUV {s.auv_id}", (along, s.depth_m), xytext=(4, -10), textcoords="offset points", fontsize=8
-        )
-    ax.set_xlim(0, max(offset, 1.0))
-    ax.set_ylim(deepest * 1.1 + 1.0, 0.0)
-    ax.set_xlabel("distance along the cage (m)")
-    ax.set_ylabel("depth (m)")
-    ax.set_title(f"Seabed along the {plan.cage_type} cage, stations and sensor discs", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
-    return fig
-
-
 def _png_data_uri(figure: MplFigure | bytes) -> str:
     if isinstance(figure, bytes):
         raw = figure
@@ -241,71 +167,61 @@ def _png_data_uri(figure: MplFigure | bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(raw).decode("ascii")
 
 
-def _format_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return "–" if not math.isfinite(value) else f"{value:,.1f}"
-    if isinstance(value, int):
-        return f"{value:,d}"
-    if isinstance(value, (dict, list)):
-        return f"<code>{html.escape(json.dumps(value, default=str))}</code>"
-    return html.escape(str(value))
-
-
-def _tables_html(plan: Plan) -> str:
-    rows = "".join(
-        f"<tr><th><code>{html.escape(str(k))}</code></th><td>{_format_value(v)}</td></tr>"
-        for k, v in plan.summary.items()
-    )
-    transit = {t.auv_id: t for t in plan.transits}
-    vehicles = "".join(
-        f"<tr><td>{s.auv_id}</td><td>{s.depth_m:.1f}</td><td>{hms(s.eta_s)}</td>"
-        f"<td>{s.sensor_range_m:,.0f}</td>"
-        f"<td>{transit[s.auv_id].length_m:,.0f}</td></tr>"
-        if s.auv_id in transit
-        else f"<tr><td>{s.auv_id}</td><td>{s.depth_m:.1f}</td><td>{hms(s.eta_s)}</td>"
-        f"<td>{s.sensor_range_m:,.0f}</td><td>–</td></tr>"
-        for s in sorted(plan.stations, key=lambda s: s.auv_id)
-    )
-    return (
-        "<div class='geocage-tables'><table class='geocage-summary'><caption>Summary "
-        "(summary.json)</caption>" + rows + "</table>"
-        "<table class='geocage-vehicles'><caption>Vehicles</caption><tr><th>AUV</th><th>depth (m)</th>"
-        "<th>ETA (h:mm:ss)</th><th>sensor range (m)</th><th>transit (m)</th></tr>"
-        + vehicles
-        + "</table></div>"
-    )
-
-
 _PAGE_CSS = """<style>
-  body {font-family: system-ui, sans-serif; color: #222;}
+  body {font-family: system-ui, sans-serif; color: #222; margin: 0;}
+  .geocage-top {padding: 10px 20px 8px; display: flex; flex-wrap: wrap; gap: 6px 28px; align-items: center;}
+  .geocage-top h1 {font-size: 1.15rem; margin: 0; width: 100%;}
+  .geocage-decision {padding: 6px 12px; border-radius: 4px; border-left: 6px solid #2e7d32;
+                     background: #eef7ee; max-width: 60rem;}
+  .geocage-decision.geocage-red {border-left-color: #c62828; background: #fdecea; color: #8e0000;}
+  .geocage-headline {font-size: 1.15rem; font-weight: 700;}
+  .geocage-red .geocage-headline {color: #c62828;}
+  .geocage-warning {color: #8a5a00; background: #fff4d6; padding: 0 4px; border-radius: 3px;}
+  .geocage-keyfigures th {font-weight: 600;}
   .geocage-page {padding: 12px 20px 40px;}
-  .geocage-page h1 {font-size: 1.3rem; margin: 0.3rem 0 0.8rem;}
-  .geocage-tables {display: flex; flex-wrap: wrap; gap: 24px; align-items: flex-start;}
-  .geocage-page table {border-collapse: collapse; font-size: 0.9rem;}
-  .geocage-page caption {text-align: left; font-weight: 600; padding-bottom: 4px;}
-  .geocage-page th, .geocage-page td {border-bottom: 1px solid #ddd; padding: 3px 10px; text-align: left;}
+  .geocage-tables {display: flex; flex-wrap: wrap; gap: 24px; align-items: flex-start; margin-top: 14px;}
+  table.geocage-keyfigures, .geocage-page table {border-collapse: collapse; font-size: 0.9rem;}
+  .geocage-page caption, .geocage-page summary {text-align: left; font-weight: 600; padding-bottom: 4px;}
+  .geocage-keyfigures th, .geocage-keyfigures td,
+  .geocage-page th, .geocage-page td {border-bottom: 1px solid #ddd; padding: 3px 10px; text-align: left;
+                                       vertical-align: top;}
   .geocage-page td {font-variant-numeric: tabular-nums;}
+  .geocage-page table.geocage-nested {font-size: 0.8rem;}
+  .geocage-page table.geocage-nested th, .geocage-page table.geocage-nested td {padding: 1px 6px;}
+  .geocage-sha {font-size: 0.75rem; word-break: break-all;}
+  .geocage-chosen {background: #e3f2e3; font-weight: 600;}
+  .geocage-note {font-size: 0.8rem; color: #555; max-width: 38rem;}
+  .geocage-not-a-mission summary {color: #8e0000; cursor: pointer;}
   .geocage-page figure {margin: 18px 0 0;}
   .geocage-page figure img {max-width: 100%; border: 1px solid #ddd;}
   .geocage-page figcaption {font-size: 0.85rem; color: #555;}
 </style>"""
 
 
-def _page_html(
-    plan: Plan, terrain: Terrain, title: str, figures: Mapping[str, MplFigure | bytes] | None
-) -> str:
-    all_figures: dict[str, MplFigure | bytes] = {}
-    if _profile_parts(plan):
-        all_figures["Seabed along the cage wall"] = depth_profile_figure(plan, terrain)
-    all_figures.update(figures or {})
+def report_figures(plan: Plan, terrain: Terrain) -> dict[str, MplFigure]:
+    """The report's own figures by caption: seabed profile, design-time search, timeline."""
+    out: dict[str, MplFigure] = {}
+    if any(
+        p.length > 0 for p in getattr(wall_phase(plan).cage_lines, "geoms", [wall_phase(plan).cage_lines])
+    ):
+        out["Seabed along the cage wall"] = depth_profile_figure(plan, terrain)
+    search = search_figure(plan.summary)
+    if search is not None:
+        out["Design-time search"] = search
+    timeline = timeline_figure(plan, terrain)
+    if timeline is not None:
+        out["Timeline: vehicles against the entity"] = timeline
+    return out
+
+
+def _page_html(plan: Plan, terrain: Terrain, figures: Mapping[str, MplFigure | bytes] | None) -> str:
+    all_figures: dict[str, MplFigure | bytes] = {**report_figures(plan, terrain), **(figures or {})}
     blocks = "".join(
         f"<figure><img alt='{html.escape(name)}' src='{_png_data_uri(fig)}'>"
         f"<figcaption>{html.escape(name)}</figcaption></figure>"
         for name, fig in all_figures.items()
     )
-    return f"<div class='geocage-page'><h1>{html.escape(title)}</h1>{_tables_html(plan)}{blocks}</div>"
+    return f"<div class='geocage-page'>{tables_html(plan)}{blocks}</div>"
 
 
 def report_html(
@@ -335,7 +251,9 @@ def report_html(
     title = f"geocage {plan.cage_type} plan — {terrain.source}"
     fc = plan_feature_collection(plan)
     root, m = build_map(plan, terrain, fc, title)
-    _Page(_page_html(plan, terrain, title, figures), _PAGE_CSS).add_to(m)
+    _Page(_page_html(plan, terrain, figures), _PAGE_CSS).add_to(m)
+    top = f"<div class='geocage-top'><h1>{html.escape(title)}</h1>{header_html(plan)}</div>"
+    root.html.add_child(Element(top), name="geocage_header")  # before the map's div, added at render
     _inline_assets(root)
     text = root.render()
     remote = re.search(r"<script[^>]*\bsrc=|<link[^>]*\bhref=|\bsrc=['\"]?(https?:)?//", text)
