@@ -370,7 +370,7 @@ def solve_cage(
     inside, value, bound, name = _cut_terrain(terrain, source, basins & ~sinks, neighbourhood, backend)
     region, lines = trace_cage(terrain, inside)
     area_m2, length_m = measure_wall(terrain, lines)
-    logger.info(
+    logger.debug(
         "cage (%d-neighbourhood, %s): %d cells inside, cut %.4g m2 (rounding <= %.2g m2), "
         "wall %.4g m2 over %.1f m of line",
         neighbourhood,
@@ -445,7 +445,7 @@ def _check_feasible(terrain: Terrain, source: np.ndarray, sinks: np.ndarray) -> 
 
 
 def _closed_basin(terrain: Terrain, basins: np.ndarray, neighbourhood: int) -> Cage:
-    logger.info(
+    logger.debug(
         "cage: the contaminated water (%d cells) reaches no escape; the shore is the cage, no wall",
         int(basins.sum()),
     )

@@ -324,7 +324,7 @@ def place_cylinder(
                 )
                 centre = (x0, y0, float(np.mean(stations[:, 2])))
                 placed = PlacedCylinder(centre, radius, r_s, k, stations, dropped)
-                logger.info(
+                logger.debug(
                     "capture cylinder: %d of %d stations, R %.1f m, seabed to %.1f m, capture at R %.1f m",
                     k.size, auvs, radius, deepest, found.capture_radius_m,
                 )  # fmt: skip

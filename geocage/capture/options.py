@@ -181,7 +181,7 @@ class Context:
         try:
             placed = place_sphere(sph, self.centre, self.scn.terrain)
         except caught as exc:
-            logger.info("capture sphere of %d at (%.0f, %.0f): %s", n, centre[0], centre[1], exc)
+            logger.debug("capture sphere of %d at (%.0f, %.0f): %s", n, centre[0], centre[1], exc)
             return CaptureOption(sph, centre, None, reason=str(exc))
         targets = np.asarray(placed.stations_xyd_m, dtype=float)
         cap_r = capture_radius_m(sph, placed) if policy.executable else float(sph.capture_radius_m)
@@ -198,7 +198,7 @@ class Context:
         try:
             cyl, placed = place_cylinder(self.scn.terrain, self.centre[:2], n, range_m)
         except (InfeasibleError, InputError) as exc:
-            logger.info("capture cylinder of %d: %s", n, exc)
+            logger.debug("capture cylinder of %d: %s", n, exc)
             return None
         centre = np.asarray(placed.centre_xyd_m, dtype=float)  # the axis, at the stations' mean depth
         ttc = max(cyl.radius_m - cyl.capture_radius_m, 0.0) / cfg.fleet.speed_m_s

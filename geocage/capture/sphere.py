@@ -224,7 +224,7 @@ def capture_sphere(
         enclosed_radius_m=enclosed_radius(radius, sensor_range_m, theta_deg),
         capture_radius_m=min(radius, float(sensor_range_m)),
     )
-    logger.info(
+    logger.debug(
         "capture sphere: %d AUVs, r_s %.1f m, %s points, %s rule -> R %.1f m (holds %.1f m, θ %.2f°)",
         n, sensor_range_m, points, rule, radius, sphere.enclosed_radius_m, theta_deg,
     )  # fmt: skip
@@ -430,7 +430,7 @@ def place_sphere(
         checked = 0
     kept = np.flatnonzero(wet)
     dropped = tuple((int(i), reasons[i]) for i in np.flatnonzero(~wet))
-    logger.info(
+    logger.debug(
         "capture sphere in terrain: R %.1f m, %d of %d stations in water, %d hull samples checked",
         radius, kept.size, len(wet), checked,
     )  # fmt: skip

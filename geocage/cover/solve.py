@@ -377,7 +377,7 @@ def place(prob: Problem, method: str, search_end: float) -> tuple[ck.Pts, str, n
     n_model = len(st)
     st, vehicles = cone_repair(prob, st)
     if len(st) > n_model:
-        logger.info("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
+        logger.debug("cover: %d stations added where the wall bends off the cones", len(st) - n_model)
     return st, used, vehicles
 
 

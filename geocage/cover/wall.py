@@ -429,7 +429,7 @@ def cover_wall(
     count = len(st)
     _check_fleet(count, bound, max_stations)
     gap = count / bound - 1.0 if bound > 0 else (math.nan if math.isnan(bound) else 0.0)
-    logger.info(
+    logger.debug(
         "cover: %d stations (%s) on %.0f m of wall, %.0f m2; lower bound %.1f, gap %.1f%%, %.1f s",
         count,
         used,

@@ -224,5 +224,5 @@ def write_geojson(plan: Plan, path: Path | str) -> Path:
     lines = ",\n".join(json.dumps(f, **dump) for f in fc["features"])
     text = json.dumps(head, **dump)[:-1] + ',"features":[\n' + lines + "\n]}\n"
     out = write_atomic(path, text)
-    logger.info("wrote %s: %d features", out, len(fc["features"]))
+    logger.debug("wrote %s: %d features", out, len(fc["features"]))
     return out

@@ -208,5 +208,5 @@ def write_gpx(
     tree = gpx_tree(plan, created=created, tolerance_m=tolerance_m)
     raw = etree.tostring(tree, xml_declaration=True, encoding="UTF-8", pretty_print=True)
     out = write_atomic(path, raw)
-    logger.info("wrote %s: %d routes", out, len(tree.getroot()) - 1)
+    logger.debug("wrote %s: %d routes", out, len(tree.getroot()) - 1)
     return out

@@ -115,5 +115,5 @@ def write_kml(plan: Plan, path: Path | str) -> Path:
     )
     text = KML(features=[doc]).to_string(prettyprint=True, precision=7)
     out = write_atomic(path, '<?xml version="1.0" encoding="UTF-8"?>\n' + text + "\n")
-    logger.info("wrote %s: %d placemarks", out, len(fc["features"]))
+    logger.debug("wrote %s: %d placemarks", out, len(fc["features"]))
     return out

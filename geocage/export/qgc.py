@@ -258,7 +258,7 @@ def write_qgc_plan(
         tolerance_m=tolerance_m,
     )
     out = write_atomic(path, json.dumps(doc, indent=4, allow_nan=False) + "\n")
-    logger.info("wrote %s: %d waypoints for vehicle %d", out, len(doc["mission"]["items"]), auv_id)
+    logger.debug("wrote %s: %d waypoints for vehicle %d", out, len(doc["mission"]["items"]), auv_id)
     return out
 
 

@@ -138,7 +138,7 @@ def assign_vehicles(eta_s: np.ndarray) -> Assignment:
     station_vehicle = _least_total(cost, bottleneck)
     total = float(cost[np.arange(n_stations), station_vehicle].sum())
     unused = np.setdiff1d(np.arange(n_vehicles), station_vehicle)
-    logger.info(
+    logger.debug(
         "assignment: %d stations, %d vehicles, bottleneck %.1f s, total %.1f s",
         n_stations,
         n_vehicles,

@@ -406,7 +406,7 @@ def transit_routes(
         table[i][j] = path
     rows = [tuple(r) for r in table]
     eta = length / speed
-    logger.info(
+    logger.debug(
         "transit: %d vehicles x %d targets at %.2f m/s, %d reachable pairs, longest %.0f s",
         n_v,
         n_t,

@@ -149,5 +149,5 @@ def write_plan_files(
     finally:
         if staging.exists():
             shutil.rmtree(staging)
-    logger.info("wrote %d plan files to %s", len(names), out_dir)
+    logger.info("export: %d plan files in %s", len(names), out_dir)
     return [out_dir / n for n in names]

@@ -269,5 +269,5 @@ def write_report(
     """Write ``report.html`` (see :func:`report_html`); returns the path."""
     text = report_html(plan, terrain, figures=figures)
     out = write_atomic(path, text)
-    logger.info("wrote %s: %.1f MB", out, len(text.encode("utf-8")) / 1e6)
+    logger.debug("wrote %s: %.1f MB", out, len(text.encode("utf-8")) / 1e6)
     return out
