@@ -31,16 +31,39 @@ logger = logging.getLogger("geocage")
 
 
 class _StderrHandler(logging.Handler):
-    """Writes to whatever ``sys.stderr`` is at the time of the record (click's test runner swaps it)."""
+    """Writes to whatever ``sys.stderr`` is at the time of the record (click's test runner swaps it).
+
+    While a progress bar is on the terminal the line goes through ``tqdm.write``,
+    which clears the bar, prints the line and redraws the bar below it (what
+    tqdm's ``logging_redirect_tqdm`` does for a StreamHandler), so log lines and
+    bars never run into each other.
+    """
 
     def emit(self, record: logging.LogRecord) -> None:
         try:
-            click.echo(self.format(record), err=True)
+            text = self.format(record)
+            if _bars_shown():
+                from tqdm import tqdm
+
+                tqdm.write(text, file=sys.stderr)
+            else:
+                click.echo(text, err=True)
         except Exception:  # logging must never raise; report like logging.Handler does
             self.handleError(record)
 
 
+def _bars_shown() -> bool:
+    tqdm = sys.modules.get("tqdm")
+    instances = getattr(getattr(tqdm, "tqdm", None), "_instances", None)
+    return bool(instances) and any(not getattr(bar, "disable", True) for bar in list(instances))
+
+
 def _configure_logging(verbosity: int) -> None:
+    """Log to stderr: warnings only (-q), one line per stage (default), everything (-v, with names).
+
+    Also sets the progress hook of :mod:`geocage.progress`: tqdm bars on stderr,
+    none with -q or when stderr is not a terminal (a pipe, a log file, CI).
+    """
     level = {-1: logging.WARNING, 0: logging.INFO, 1: logging.DEBUG}.get(max(-1, min(1, verbosity)))
     handler = _StderrHandler()
     handler.setFormatter(
@@ -50,6 +73,35 @@ def _configure_logging(verbosity: int) -> None:
     root.handlers[:] = [handler]
     root.setLevel(level)
     root.propagate = False
+    from geocage.progress import set_progress_hook
+
+    set_progress_hook(_tqdm_bar if verbosity >= 0 else None)
+
+
+@contextlib.contextmanager
+def _tqdm_bar(what: str, total: int | None, unit: str):
+    """The CLI's progress hook: a tqdm bar on stderr that vanishes when its loop ends."""
+    from tqdm import tqdm
+
+    shown = sys.stderr.isatty() and logging.getLogger("geocage").getEffectiveLevel() <= logging.INFO
+    with tqdm(
+        desc=what, total=total, unit=f" {unit}", disable=not shown, leave=False, file=sys.stderr,
+        dynamic_ncols=True,
+    ) as bar:  # fmt: skip
+
+        def update(n: int = 1, *, note: str | None = None) -> None:
+            bar.update(n)
+            if note:
+                bar.set_postfix_str(note, refresh=False)
+
+        yield update
+
+
+def _root_counts() -> tuple[int, int]:
+    """The -v and -q counts given before the subcommand (``geocage -v plan ...``)."""
+    ctx = click.get_current_context(silent=True)
+    params = ctx.find_root().params if ctx is not None else {}
+    return int(params.get("verbose") or 0), int(params.get("quiet") or 0)
 
 
 def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -59,6 +111,8 @@ def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
     @click.option("-q", "--quiet", count=True, help="Only warnings and errors.")
     @functools.wraps(func)
     def wrapper(*args: Any, verbose: int, quiet: int, **kwargs: Any) -> Any:
+        before_v, before_q = _root_counts()
+        verbose, quiet = verbose + before_v, quiet + before_q
         verbosity = verbose - quiet
         _configure_logging(verbosity)
         try:
@@ -84,7 +138,11 @@ def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="geocage")
-def cli() -> None:
+@click.option("-v", "--verbose", count=True, help="More log output, for every command (same as after it).")
+@click.option(
+    "-q", "--quiet", count=True, help="Only warnings and errors, no progress bars (same as after it)."
+)
+def cli(verbose: int, quiet: int) -> None:
     """Plan how a fleet of AUVs cages and captures an underwater entity.
 
     Real bathymetry and coastlines in; cage lines, stations and AUV routes out
@@ -94,19 +152,43 @@ def cli() -> None:
 
 @contextlib.contextmanager
 def _progress(what: str, *, unit: str):
-    """A tqdm bar on stderr for a library loop that reports through a callback (off with -q)."""
-    from tqdm import tqdm
+    """A bar for the design-time search, fed by the planner's ``on_evaluated`` callback."""
+    from geocage.progress import progress
 
-    quiet = logging.getLogger("geocage").getEffectiveLevel() > logging.INFO
-    with tqdm(desc=what, unit=f" {unit}", disable=quiet or not sys.stderr.isatty(), leave=False) as bar:
+    with progress(what, unit=unit) as update:
 
         def step(entry: dict[str, Any]) -> None:
-            bar.update(1)
-            bar.set_postfix_str(
-                f"T={entry.get('design_s', 0):.0f} s {'ok' if entry.get('feasible') else '-'}"
-            )
+            update(1, note=f"T={entry.get('design_s', 0):.0f} s {'ok' if entry.get('feasible') else '-'}")
 
         yield step
+
+
+def _log_plan_stages(summary: dict[str, Any]) -> None:
+    """The search, cover and assignment figures of the plan made, one INFO line each."""
+    trace = [e for e in summary.get("search") or [] if isinstance(e, dict)]
+    ok = sum(1 for e in trace if e.get("feasible"))
+    design = summary.get("design_time_s")
+    chosen = f"chosen {design:,.0f} s" if isinstance(design, int | float) else "none chosen"
+    logger.info("search: %d design times, %d close in time; %s", len(trace), ok, chosen)
+    gap = summary.get("cover_gap")
+    logger.info(
+        "cover: %s stations on %s m of wall (%s m²), at most %s above the lower bound",
+        summary.get("auv_count"),
+        _fmt(summary.get("cage_length_m")),
+        _fmt(summary.get("wall_area_m2")),
+        f"{100 * gap:.1f} %" if isinstance(gap, int | float) else "–",
+    )
+    logger.info(
+        "assignment: %s of %s AUVs, slowest arrives after %s s, margin %s s",
+        summary.get("auv_count"),
+        summary.get("auvs_available"),
+        _fmt(summary.get("bottleneck_eta_s")),
+        _fmt(summary.get("containment_margin_s")),
+    )
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:,.0f}" if isinstance(value, int | float) and math.isfinite(value) else "–"
 
 
 @cli.command()
@@ -158,6 +240,7 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
     check_outputs_free(out_dir, overwrite=overwrite)
     with _progress("cage search", unit="design time") as step:
         result = plan_scenario(cfg, on_evaluated=lambda entry: step(entry))
+    _log_plan_stages(result.plan.summary)
     paths = write_plan_files(
         result.plan, result.terrain, out_dir, overwrite=overwrite, figures=result.figures
     )
@@ -173,7 +256,7 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
         f"{what}: {summary.get('auv_count')} AUVs, reachable={summary.get('reachable')}, "
         f"margin {summary.get('containment_margin_s', math.nan):,.0f} s"
     )
-    click.echo(f"wrote {len(paths)} files to {out_dir}")
+    click.echo(f"open {out_dir / 'report.html'} ({len(paths)} files in {out_dir})")
     if not summary.get("reachable", False):
         click.echo("geocage: the fleet cannot close this cage in time (see summary.json)", err=True)
         sys.exit(1)
@@ -181,7 +264,13 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
 
 @cli.command()
 @click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for timeline.json and each phase's plan files under phase-K/.",
+)
 @click.option("--seed", default=0, show_default=True, type=int, help="Random seed of the entity's motion.")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @_set_option

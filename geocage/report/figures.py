@@ -28,8 +28,6 @@ from geocage.terrain.read import Terrain
 
 __all__ = ["depth_profile_figure", "label_rows", "search_figure", "timeline_figure", "wall_phase"]
 
-LABEL_ROWS = 6  # rows of station labels in the profile before labels share a row again
-
 
 def wall_phase(plan: Plan) -> Plan:
     """The containing phase of ``plan`` (the wall), or ``plan`` itself if it has none."""
@@ -42,23 +40,29 @@ def _profile_parts(plan: Plan) -> list[shapely.LineString]:
     return [p for p in parts if not p.is_empty and p.length > 0]
 
 
-def label_rows(positions: list[float], min_gap: float, rows: int = LABEL_ROWS) -> list[int]:
-    """A row for each label at ``positions`` so that labels in one row are ``min_gap`` apart.
+def label_rows(positions: list[float], min_gap: float) -> list[int]:
+    """A row for each label at ``positions`` so that labels in one row are at least ``min_gap`` apart.
 
-    Greedy in the order of position: each label takes the first row whose last
-    label is far enough to its left; when every row is taken, the row whose
-    last label is farthest away. Returned in the input order.
+    Greedy in the order of position: each label takes the first row whose
+    last label is far enough to its left, or opens a new row. Returned in the
+    input order; the number of rows is ``max(rows) + 1``.
     """
     order = sorted(range(len(positions)), key=lambda i: positions[i])
-    last = [-math.inf] * rows
+    last: list[float] = []
     out = [0] * len(positions)
     for i in order:
         x = positions[i]
-        row = next((r for r in range(rows) if x - last[r] >= min_gap), None)
+        row = next((r for r, end in enumerate(last) if x - end >= min_gap), None)
         if row is None:
-            row = int(np.argmin(last))
+            row = len(last)
+            last.append(x)
         out[i], last[row] = row, x
     return out
+
+
+_PROFILE_AXES_IN = (9.5, 2.6)  # width and water height of the profile axes, inches
+_LABEL_ROW_PT = 11.0  # height of one row of station labels
+_LABEL_WIDTH_PT = 34.0  # room for "AUV 123" at 7.5 pt, with a gap
 
 
 def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | None = None) -> MplFigure:
@@ -75,19 +79,14 @@ def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | Non
     """
     spacing = spacing_m or terrain.cell_size_m / 2
     plan = wall_phase(plan)
-    fig = MplFigure(figsize=(9.5, 3.9), layout="constrained")
-    ax = fig.add_subplot()
-    parts, offsets, offset = _profile_parts(plan), [], 0.0
+    parts, offsets, offset, curves = _profile_parts(plan), [], 0.0, []
     deepest = max([s.depth_m for s in plan.stations], default=1.0)
-    for i, part in enumerate(parts):
+    for part in parts:
         d = np.linspace(0.0, part.length, max(2, math.ceil(part.length / spacing) + 1))
         pts = shapely.line_interpolate_point(part, d)
         depth = terrain.depth_at(shapely.get_x(pts), shapely.get_y(pts))
         deepest = max(deepest, float(np.nanmax(depth)) if np.isfinite(depth).any() else 0.0)
-        ax.plot(offset + d, depth, color="#6b4f2a", lw=1.5, label="seabed" if i == 0 else None)
-        ax.fill_between(offset + d, depth, 1e6, color="#decba4", alpha=0.8, lw=0)
-        if i:
-            ax.axvline(offset, color="0.4", ls=":", lw=1)
+        curves.append((part, d, depth, offset))
         offsets.append(offset)
         offset += part.length
     placed = []
@@ -98,6 +97,20 @@ def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | Non
             continue
         k = int(np.argmin(distances))
         placed.append((s, offsets[k] + parts[k].project(point)))
+    width = max(offset, 1.0)
+    axes_width_pt = 72 * _PROFILE_AXES_IN[0] * 0.86
+    rows = label_rows([a for _, a in placed], min_gap=width * _LABEL_WIDTH_PT / axes_width_pt)
+    used = max(rows, default=-1) + 1
+    fig = MplFigure(
+        figsize=(_PROFILE_AXES_IN[0], _PROFILE_AXES_IN[1] + 1.2 + used * _LABEL_ROW_PT / 72),
+        layout="constrained",
+    )
+    ax = fig.add_subplot()
+    for _part, d, depth, start in curves:
+        ax.plot(start + d, depth, color="#6b4f2a", lw=1.5, label="seabed" if start == 0 else None)
+        ax.fill_between(start + d, depth, 1e6, color="#decba4", alpha=0.8, lw=0)
+        if start:
+            ax.axvline(start, color="0.4", ls=":", lw=1)
     for n, (s, along) in enumerate(placed):
         disc = Ellipse(
             (along, s.depth_m), 2 * s.sensor_range_m, 2 * s.sensor_range_m,
@@ -113,13 +126,10 @@ def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | Non
             mec="#003b6f",
             label="station" if n == 0 else None,
         )
-    width = max(offset, 1.0)
     top = deepest * 1.1 + 1.0
-    label_band = 0.06 * top  # each row of labels, in depth metres, above the surface
-    rows = label_rows([a for _, a in placed], min_gap=0.075 * width)
-    used = max(rows, default=-1) + 1
+    label_band = top * _LABEL_ROW_PT / (72 * _PROFILE_AXES_IN[1])  # one row of labels, in depth metres
     for (s, along), row in zip(placed, rows, strict=True):
-        y = -label_band * (used - row - 0.3)
+        y = -label_band * (row + 0.6)  # row 0 just above the surface, the others above it
         ax.annotate(
             f"AUV {s.auv_id}", (along, s.depth_m), xytext=(along, y), textcoords="data",
             ha="center", va="center", fontsize=7.5, gid=f"auv-label-{s.auv_id}",
@@ -127,6 +137,8 @@ def depth_profile_figure(plan: Plan, terrain: Terrain, *, spacing_m: float | Non
         )  # fmt: skip
     ax.axhline(0.0, color="#1f77b4", lw=0.8)
     ax.set_xlim(0, width)
+    ax.set_ylim(top, -label_band * used if used else 0.0)
+    ax.set_yticks([t for t in ax.get_yticks() if 0 <= t <= top])  # no negative depths above the labels
     ax.set_ylim(top, -label_band * used if used else 0.0)
     ax.set_xlabel("distance along the cage (m)")
     ax.set_ylabel("depth (m)")
@@ -150,7 +162,7 @@ def search_figure(summary: Mapping[str, Any]) -> MplFigure | None:
     trace = [e for e in summary.get("search") or [] if isinstance(e, Mapping) and _number(e.get("design_s"))]
     if not trace:
         return None
-    fig = MplFigure(figsize=(9.5, 3.4), layout="constrained")
+    fig = MplFigure(figsize=(9.5, 3.9), layout="constrained")
     ax = fig.add_subplot()
     area_ax = ax.twinx()
     for feasible, filled in ((True, True), (False, False)):
@@ -179,15 +191,15 @@ def search_figure(summary: Mapping[str, Any]) -> MplFigure | None:
     if chosen is not None:
         ax.axvline(chosen, color="#2ca02c", lw=2, alpha=0.7, label=f"chosen: {chosen:,.0f} s")
     ax.set_xscale("log")
-    ax.set_ylim(bottom=0)
-    area_ax.set_ylim(bottom=0)
+    for axis in (ax, area_ax):
+        axis.set_ylim(0, axis.get_ylim()[1] * 1.12 + 1e-9)
     ax.set_xlabel("design time after the sighting (s, log scale)")
     ax.set_ylabel("stations (AUVs)", color="#1f77b4")
     area_ax.set_ylabel("wall area (km²)", color="#d62728")
     ax.set_title("Design-time search: each cage tried", fontsize=10)
     ax.grid(alpha=0.3)
     handles = [h for a in (ax, area_ax) for h in a.get_legend_handles_labels()[0]]
-    ax.legend(handles=handles, loc="upper left", fontsize=7.5, framealpha=0.9, ncol=2)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=7.5, ncol=4)
     return fig
 
 

@@ -261,8 +261,13 @@ def phase_label(plan: Plan, index: int) -> str:
 
 
 def _add_vectors(m: folium.Map, plan: Plan) -> None:
-    """Per phase: its contaminated area, its cage (a white casing under the colour, so the wall
-    shows on any background at any zoom) and its transits, each in the phase's colours."""
+    """Per phase: its contaminated area, its cage and its transits, each in the phase's colours.
+
+    The cage is drawn three times: a wide translucent band, a white casing and
+    the line itself, so that a wall only a few cells long (across a strait
+    between islands) is still a visible mark when the map shows the whole
+    survey, and the line stands out on any background when zoomed in.
+    """
     transits = folium.FeatureGroup(name="Transits").add_to(m)
     for i, phase in enumerate(plan.phases):
         colours, suffix = phase_colours(i), phase_label(plan, i)
@@ -285,11 +290,11 @@ def _add_vectors(m: folium.Map, plan: Plan) -> None:
             )
             geometry = shapely.geometry.mapping(lonlat_geometry(lines, plan.crs))
             group = folium.FeatureGroup(name="Cage" + suffix).add_to(m)
-            folium.GeoJson(
-                geometry,
-                style_function=lambda _: {"color": "#ffffff", "weight": 9, "opacity": 0.85},
-                interactive=False,
-            ).add_to(group)
+            for style in (  # a wide translucent band: a wall a few cells long still shows at any zoom
+                lambda _, c=colours["cage"]: {"color": c, "weight": 18, "opacity": 0.35, "lineCap": "round"},
+                lambda _: {"color": "#ffffff", "weight": 9, "opacity": 0.9, "lineCap": "round"},
+            ):
+                folium.GeoJson(geometry, style_function=style, interactive=False).add_to(group)
             folium.GeoJson(
                 geometry,
                 tooltip=tip,

@@ -26,6 +26,7 @@ import geocage.simulate.kernels as sk
 from geocage.export import json_ready
 from geocage.model import CagePhase, Plan, Sighting
 from geocage.plan.replan import plan_capture_in_run, plan_containing_in_run
+from geocage.progress import progress
 from geocage.simulate.active import Active, _set_region
 from geocage.simulate.results import (
     SimulationResult,
@@ -90,11 +91,13 @@ class Run:
         self._event(0.0, "sighting", source="first", index=0, xyz=self.ent[0])
         self._adopt_first()
         last = 0
-        for i in range(1, self.s.times_s.size):
-            last = i
-            self._step(i)
-            if self.outcome is not None:
-                break
+        with progress(f"simulation seed {self.seed}", total=self.s.times_s.size - 1, unit="step") as update:
+            for i in range(1, self.s.times_s.size):
+                last = i
+                self._step(i)
+                update(1)
+                if self.outcome is not None:
+                    break
         if self.outcome is None:
             self._finish(last)
         logger.info("simulation seed %d (%s): %s", self.seed, s0.time.isoformat(), self.outcome)
