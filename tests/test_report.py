@@ -85,7 +85,11 @@ def test_report_has_layers_legend_table_and_figures(page, containing):
     cage_tip = f"length {containing.cage_length_m:,.0f} m, wall area {containing.wall_area_m2:,.0f} m²"
     assert cage_tip in page
     images = re.findall(r"<img alt='([^']*)' src='data:image/png;base64,([^']+)'", page)
-    assert [alt for alt, _ in images] == ["Seabed along the cage wall", "Cage radius against N"]
+    assert [alt for alt, _ in images] == [
+        "Seabed along the cage wall",
+        "Timeline: vehicles against the entity",  # the fixture has no search: no search plot
+        "Cage radius against N",
+    ]
     for _, data in images:
         assert imread(io.BytesIO(base64.b64decode(data))).shape[2] in (3, 4)
 

@@ -16,6 +16,7 @@ unset; in CI the test must run.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -63,7 +64,16 @@ window.addEventListener('unhandledrejection', function (e) {
 });
 """
 
-LAYERS = ["Bathymetry", "Land", "Contaminated area", "Cage", "Transits", "Stations", "Sightings"]
+LAYERS = [
+    "Bathymetry",
+    "Land",
+    "Contaminated area",
+    "Cage",
+    "Transits",
+    "Stations",
+    "Sightings",
+    "Vehicle starts",
+]
 
 
 @pytest.fixture(scope="module")
@@ -199,6 +209,14 @@ def test_report_works_offline_with_layers_and_station_popups(driver, terrain, tm
     assert sorted(n for n in names if n) == sorted(expected)
     assert driver.find_elements(By.CSS_SELECTOR, ".leaflet-control-measure")
     assert driver.find_elements(By.CSS_SELECTOR, ".geocage-legend")
+    legend = driver.find_element(By.CSS_SELECTOR, ".geocage-legend").text
+    for words in ("cage", "contaminated area", "transit", "station", "vehicle start", "sighting"):
+        assert words in legend
+    headline = driver.find_element(By.CSS_SELECTOR, ".geocage-top .geocage-headline")
+    assert headline.is_displayed() and headline.text.startswith(("Contain", "Capture"))
+    assert "6 of 6 available" in driver.find_element(By.CSS_SELECTOR, ".geocage-keyfigures").text
+    starts = driver.find_elements(By.CSS_SELECTOR, "path.geocage-start")
+    assert len(starts) == len({t.auv_id for t in plan.transits})
 
     images = driver.execute_script(
         "return Array.from(document.images).map(i => [i.className, i.complete && i.naturalWidth > 0])"
@@ -244,6 +262,49 @@ def test_report_works_offline_with_layers_and_station_popups(driver, terrain, tm
     # the measure tool: a two-point line gives a distance (and loads no marker images)
     result = _measure_a_line(driver)
     assert re.search(r"Linear measurement\s+[\d,]+ Meters", result), result
+    assert _problems(driver) == []
+
+
+def test_two_phase_and_cannot_close_reports_in_the_browser(driver, terrain, tmp_path):
+    containing = make_containing_plan(terrain)
+    two = dataclasses.replace(make_capturing_plan(terrain), earlier=(containing,))
+    _open(driver, write_report(two, terrain, tmp_path / "two.html"))
+    wait = WebDriverWait(driver, 20)
+    wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, ".leaflet-control-layers")))
+    names = {
+        e.text.strip()
+        for e in driver.find_elements(By.CSS_SELECTOR, ".leaflet-control-layers-overlays label")
+    }
+    for i, kind in enumerate(("containing", "capturing")):
+        assert f"Cage — phase {i + 1} ({kind})" in names
+        assert f"Contaminated area — phase {i + 1} ({kind})" in names
+    heads = [e.text for e in driver.find_elements(By.CSS_SELECTOR, ".geocage-legend-phase")]
+    assert heads == ["Phase 1: containing", "Phase 2: capturing"]
+    figures = [
+        e.get_attribute("alt") for e in driver.find_elements(By.CSS_SELECTOR, ".geocage-page figure img")
+    ]
+    assert "Seabed along the cage wall" in figures and "Timeline: vehicles against the entity" in figures
+    assert all(driver.execute_script("return Array.from(document.images).map(i => i.naturalWidth > 0)"))
+    _screenshot(driver, tmp_path / "report-two-phase.png")
+    assert _problems(driver) == []
+
+    late = dataclasses.replace(
+        containing,
+        summary={
+            **containing.summary,
+            "reachable": False,
+            "containment_margin_s": -300.0,
+            "advice": "deploy earlier",
+        },
+    )
+    _open(driver, write_report(late, terrain, tmp_path / "late.html"))
+    banner = wait.until(ec.presence_of_element_located((By.CSS_SELECTOR, ".geocage-decision.geocage-red")))
+    assert banner.is_displayed() and "Cannot close" in banner.text and "deploy earlier" in banner.text
+    colour = banner.find_element(By.CSS_SELECTOR, ".geocage-headline").value_of_css_property("color")
+    red, green, blue = (int(v) for v in re.findall(r"\d+", colour)[:3])
+    assert red > 150 and green < 80 and blue < 80, colour
+    assert not driver.find_elements(By.CSS_SELECTOR, "table.geocage-vehicles")  # no mission table
+    _screenshot(driver, tmp_path / "report-cannot-close.png")
     assert _problems(driver) == []
 
 

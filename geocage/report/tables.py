@@ -123,7 +123,7 @@ def _decision_words(summary: Mapping[str, Any]) -> tuple[str, str]:
     if cannot_close(summary):
         return "Cannot close", "geocage-red"
     decision = summary.get("decision")
-    if decision == "capture":
+    if decision == "capture" or (decision is None and summary.get("cage_type") == "capturing"):
         return "Capture: a capturing cage closes around the entity at the later sighting", "geocage-ok"
     if decision == "contain" or summary.get("cage_type") == "containing":
         return "Contain: the containing wall closes before the entity can reach it", "geocage-ok"
