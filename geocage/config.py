@@ -121,7 +121,7 @@ class CageConfig:
 class CaptureConfig:
     """``[capture]`` (optional): how the capturing sphere is built."""
 
-    points: str = "thomson"
+    points: str = "auto"  # thomson or covering, whichever holds more for the N at hand
     rule: str = "exact"
 
 
@@ -329,8 +329,8 @@ def _parse(raw: dict[str, Any], source: Path) -> ScenarioConfig:
                 raw.get("capture", {}),
                 "points",
                 "capture",
-                choices=("thomson", "covering"),
-                default="thomson",
+                choices=("auto", "thomson", "covering"),
+                default="auto",
             ),
             rule=r.text(
                 raw.get("capture", {}), "rule", "capture", choices=("exact", "paper"), default="exact"

@@ -93,3 +93,34 @@ def test_table1_prints_and_writes_figures(group: click.Group, tmp_path) -> None:
 def test_table1_bad_runs(group: click.Group) -> None:
     result = CliRunner().invoke(group, ["table1", "--runs", "0"])
     assert isinstance(result.exception, InputError) and "run count 0" in str(result.exception)
+
+
+# ---------------------------------------------------------------- the auto point set (the default)
+
+
+def test_default_points_are_auto_and_pick_covering_for_20(group: click.Group) -> None:
+    result = CliRunner().invoke(group, ["sphere", "--auvs", "20", "--sensor-range-m", "1", "--json"])
+    data = json.loads(result.stdout)
+    assert data["points"] == "covering" and data["points_option"] == "auto"
+    assert data["radius_m"] == pytest.approx(2.023, abs=5e-4)  # Thomson gives 1.841
+    text = CliRunner().invoke(group, ["sphere", "--auvs", "20", "--sensor-range-m", "1"]).output
+    assert "covering points (auto:" in text and "2.023 m" in text
+
+
+@pytest.mark.parametrize("auvs", [4, 5, 6, 7, 10, 12, 17, 20, 24, 32])
+def test_auto_gives_the_larger_hole_free_radius_of_the_two(auvs: int) -> None:
+    from geocage.capture.sphere import capture_sphere
+
+    auto = capture_sphere(auvs, 1.0)
+    thomson = capture_sphere(auvs, 1.0, points="thomson")
+    covering = capture_sphere(auvs, 1.0, points="covering")
+    assert auto.points in ("thomson", "covering")
+    assert auto.radius_m == pytest.approx(max(thomson.radius_m, covering.radius_m), rel=1e-9)
+    chosen = thomson if auto.points == "thomson" else covering
+    assert auto.radius_m == pytest.approx(chosen.radius_m, rel=1e-12)
+
+
+def test_config_capture_points_default_to_auto() -> None:
+    from geocage.config import CaptureConfig
+
+    assert CaptureConfig().points == "auto"

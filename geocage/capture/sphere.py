@@ -48,6 +48,7 @@ from geocage.capture.sphere_points import (
     RULES,
     _check_count,
     _frozen,
+    best_points,
     cage_radius,
     coulomb_energy,
     covering_radius_deg,
@@ -169,7 +170,7 @@ class CaptureSphere:
 
 
 def capture_sphere(
-    auv_count: int, sensor_range_m: float, *, points: str = "thomson", rule: str = "exact", seed: int = 0
+    auv_count: int, sensor_range_m: float, *, points: str = "auto", rule: str = "exact", seed: int = 0
 ) -> CaptureSphere:
     """Stations of a hole-free spherical cage of ``auv_count`` vehicles in open water.
 
@@ -179,8 +180,11 @@ def capture_sphere(
         N >= 4 (fewer points cannot surround the centre).
     sensor_range_m : float
         r_s > 0, radius of each sensor ball.
-    points : {"thomson", "covering", "damped"}
-        Thomson minimum, minimal covering radius, or one run of the paper's
+    points : {"auto", "thomson", "covering", "damped"}
+        ``"auto"`` (default): Thomson or covering, whichever gives the larger
+        hole-free radius for this N (:func:`~geocage.capture.sphere_points.best_points`;
+        the result's ``points`` names the one chosen). Else the Thomson
+        minimum, the minimal covering radius, or one run of the paper's
         damped simulation.
     rule : {"exact", "paper", "enclose"}
         See :func:`geocage.capture.sphere_points.cage_radius`.
@@ -205,7 +209,11 @@ def capture_sphere(
     if rule not in RULES:
         msg = f"radius rule {rule!r}; use one of {RULES}"
         raise InputError(msg)
-    u = np.asarray(unit_points_for(n, points, seed=seed), dtype=float)
+    if points == "auto":  # name the set chosen, so outputs say which one the cage uses
+        points, chosen = best_points(n, seed=seed)
+    else:
+        chosen = unit_points_for(n, points, seed=seed)
+    u = np.asarray(chosen, dtype=float)
     faces = sphere_faces(u)
     radius = cage_radius(u, sensor_range_m, rule=rule, faces=faces)
     theta_deg = covering_radius_deg(u, faces)

@@ -77,6 +77,7 @@ __all__ = [
     "RULES",
     "DampedRun",
     "Table1Row",
+    "best_points",
     "build_point_table",
     "cage_radius",
     "coulomb_energy",
@@ -93,7 +94,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-POINT_SETS = ("thomson", "covering", "damped")
+POINT_SETS = ("auto", "thomson", "covering", "damped")
 RULES = ("exact", "paper", "enclose")
 #: r_s of the paper's Table I experiments (unit sphere).
 PAPER_SENSOR_RANGE = 0.5 / math.sqrt(3.0)
@@ -335,8 +336,26 @@ def covering_radius_deg(points: np.ndarray, faces: np.ndarray | None = None) -> 
     return math.degrees(_covering_radius_rad(u, sphere_faces(u) if faces is None else faces))
 
 
+def best_points(auv_count: int, *, seed: int = 0) -> tuple[str, np.ndarray]:
+    """``("thomson" | "covering", points)``: the set with the larger hole-free radius for this N.
+
+    The hole-free radius is ``r_s / sin θ`` (θ the covering radius), so the
+    set with the smaller θ cages more for the same vehicles: covering for
+    N = 20 (θ 29.6° against 32.9°, R 2.023 r_s against 1.841 r_s), the same
+    octahedron for N = 6. Ties go to Thomson (evenly spread, the paper's choice).
+    """
+    thomson = solve_thomson(auv_count, seed=seed)
+    covering = optimise_covering(auv_count, seed=seed)
+    if covering_radius_deg(covering) < covering_radius_deg(thomson) - 1e-9:
+        return "covering", covering
+    return "thomson", thomson
+
+
 def unit_points_for(auv_count: int, points: str, *, seed: int = 0) -> np.ndarray:
-    """Unit vectors of a point set: ``"thomson"``, ``"covering"`` or ``"damped"`` (one paper run)."""
+    """Unit vectors of a point set: ``"auto"`` (:func:`best_points`), ``"thomson"``, ``"covering"``
+    or ``"damped"`` (one paper run)."""
+    if points == "auto":
+        return best_points(auv_count, seed=seed)[1]
     if points == "thomson":
         return solve_thomson(auv_count, seed=seed)
     if points == "covering":

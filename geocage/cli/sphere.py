@@ -54,8 +54,9 @@ def _format_sphere(result: CaptureSphere) -> str:
 @click.command("sphere")
 @click.option("--auvs", "auv_count", type=int, required=True, help="Number of vehicles N (>= 4).")
 @click.option("--sensor-range-m", type=float, required=True, help="Sensor ball radius r_s in metres.")
-@click.option("--points", type=click.Choice(POINT_SETS), default="thomson", show_default=True,
-              help="Thomson minimum, minimal covering radius, or one damped run (the paper).")  # fmt: skip
+@click.option("--points", type=click.Choice(POINT_SETS), default="auto", show_default=True,
+              help="auto: thomson or covering, whichever holds more for this N (named in the output); "
+                   "Thomson minimum; minimal covering radius; or one damped run (the paper).")  # fmt: skip
 @click.option("--rule", type=click.Choice(RULES), default="exact", show_default=True,
               help="exact: largest hole-free radius; paper: longest edge = √3 r_s; "
                    "enclose: radius that cages the largest contaminated ball.")  # fmt: skip
@@ -64,7 +65,11 @@ def _format_sphere(result: CaptureSphere) -> str:
 def sphere(auv_count: int, sensor_range_m: float, points: str, rule: str, as_json: bool, seed: int) -> None:
     """The capturing cage for N vehicles in open water."""
     result = capture_sphere(auv_count, sensor_range_m, points=points, rule=rule, seed=seed)
-    click.echo(json.dumps(result.to_dict()) if as_json else _format_sphere(result))
+    if as_json:
+        click.echo(json.dumps({**result.to_dict(), "points_option": points}))
+    else:
+        chosen = " (auto: the larger hole-free radius of thomson and covering)" if points == "auto" else ""
+        click.echo(_format_sphere(result).replace(" points,", f" points{chosen},", 1))
 
 
 def format_table1(rows: list[Table1Row]) -> str:
