@@ -10,6 +10,7 @@ do not run into it. Every option of every command has help text.
 
 from __future__ import annotations
 
+import importlib
 import io
 import logging
 import subprocess
@@ -21,10 +22,10 @@ import pytest
 from click.testing import CliRunner
 
 from geocage import progress as progress_module
-from geocage.cli import main as cli_main
 from geocage.cli.main import cli
 
 ROOT = Path(__file__).resolve().parents[1]
+cli_main = importlib.import_module("geocage.cli.main")  # the module (geocage.cli.main is also a function)
 
 
 @pytest.fixture(autouse=True)
@@ -88,9 +89,9 @@ def test_dash_v_before_the_subcommand_shows_a_traceback_on_bad_input(tmp_path):
 
 def test_the_library_alone_logs_and_draws_nothing():
     code = (
-        "from geocage.capture import sphere_cage\n"
+        "from geocage.capture import capture_sphere\n"
         "from geocage.progress import progress\n"
-        "sphere_cage(6, sensor_range_m=1.0)\n"
+        "capture_sphere(6, 1.0)\n"
         "with progress('x', total=3) as update:\n"
         "    update(1, note='n')\n"
         "import logging; print(len(logging.getLogger('geocage').handlers))\n"
