@@ -178,7 +178,6 @@ def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why:
             "reachable": cap.reachable,
             "radius_m": cap.sphere.radius_m if cap.sphere else None,
             "auv_count": len(cap.stations_xyz_m),
-            "close_s_after_sighting": cap.extra.get("close_after_sighting_s"),
             "margin_m": cap.extra.get("margin_m"),
             "time_to_capture_s": cap.extra.get("time_to_capture_s"),
             **{k: v for k, v in cap.extra.items() if k not in ("margin_m", "time_to_capture_s")},
