@@ -12,6 +12,7 @@ closes in time" means station by station.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -219,6 +220,17 @@ def _deploy_offset_s(plan: Plan, phase: Plan) -> float | None:
     return (closed - phase.sightings[0].time).total_seconds() - bottleneck
 
 
+def _quiet_arrival_s(terrain: Terrain, xy_m: tuple[float, float], speed_m_s: float) -> np.ndarray:
+    """The entity's arrival field, without logging the reach stage's line a second time."""
+    reach_logger = logging.getLogger(entity_arrival_s.__module__)
+    was = reach_logger.disabled
+    reach_logger.disabled = True
+    try:
+        return entity_arrival_s(terrain, xy_m, speed_m_s=speed_m_s)
+    finally:
+        reach_logger.disabled = was
+
+
 def timeline_figure(plan: Plan, terrain: Terrain) -> MplFigure | None:
     """Each vehicle's arrival at its station against the entity's earliest arrival there.
 
@@ -234,7 +246,7 @@ def timeline_figure(plan: Plan, terrain: Terrain) -> MplFigure | None:
     if not stations or not phase.sightings or phase.entity_speed_m_s <= 0:
         return None
     sighting = phase.sightings[0]
-    arrival = entity_arrival_s(terrain, (sighting.x_m, sighting.y_m), speed_m_s=phase.entity_speed_m_s)
+    arrival = _quiet_arrival_s(terrain, (sighting.x_m, sighting.y_m), phase.entity_speed_m_s)
     offset = _deploy_offset_s(plan, phase)
     base = 0.0 if offset is None else offset
     fig = MplFigure(figsize=(9.5, max(2.6, 0.22 * len(stations) + 1.4)), layout="constrained")
