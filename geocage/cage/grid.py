@@ -322,7 +322,9 @@ def build_grid_graph(terrain: Terrain, *, neighbourhood: int = 16) -> GridGraph:
     tail, head, family, capacity = (np.concatenate(p) for p in zip(*parts, strict=True))
     del parts
     rows, cols = terrain.shape
-    logger.debug("grid graph: %d x %d cells, %d-neighbourhood, %d edges", rows, cols, neighbourhood, tail.size)
+    logger.debug(
+        "grid graph: %d x %d cells, %d-neighbourhood, %d edges", rows, cols, neighbourhood, tail.size
+    )
     return GridGraph(
         shape=(rows, cols),
         cell_size_m=float(terrain.cell_size_m),
