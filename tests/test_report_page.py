@@ -231,3 +231,10 @@ def test_timeline_puts_each_vehicle_against_the_entity(containing, terrain):
         assert line.get_xdata()[0] >= straight_m / plan.entity_speed_m_s
     labels = [t.get_text() for t in ax.get_yticklabels()]
     assert labels == [f"AUV {s.auv_id}" for s in stations]
+
+
+def test_an_unreachable_capture_is_said_to_leave_the_containing_plan(containing):
+    plan = _with(containing, decision="contain", capture={"reachable": False, "radius_m": 40.0})
+    top = tables.header_html(plan)
+    assert "radius 40.0 m" in top and "the plan is the containing cage" in top
+    assert "Contain:" in top

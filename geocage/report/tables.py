@@ -187,6 +187,8 @@ def header_html(plan: Plan) -> str:
             text += f", closes {after:,.0f} s ({hms(after)}) after its sighting"
         if _number(capture.get("margin_m")) is not None:
             text += f", margin {capture['margin_m']:,.1f} m"
+        if capture.get("reachable") is False:
+            text += " — does not close in time, so the plan is the containing cage"
         figures.append(("Capture", text))
     rows = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in figures)
     return "".join(parts) + f"<table class='geocage-keyfigures'>{rows}</table>"
