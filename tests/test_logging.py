@@ -176,3 +176,38 @@ def test_plan_logs_one_line_per_stage_with_its_figure(caplog):
         "cover: 5 stations on 2,100 m of wall (48,000 m²), at most 25.0 % above the lower bound",
         "assignment: 5 of 8 AUVs, slowest arrives after 777 s, margin 466 s",
     ]
+
+
+def test_the_simulation_reports_its_steps_to_the_hook(tmp_path):
+    import contextlib
+
+    import numpy as np
+    from test_simulate import _bay_depth, _write_scenario
+
+    from geocage.config import load_config
+    from geocage.simulate import prepare_simulation, simulate_prepared
+
+    rows, cols = np.random.default_rng(7).integers(24, 29, 10), np.random.default_rng(8).integers(17, 28, 10)
+    starts = [(int(r), int(c)) for r, c in zip(rows, cols, strict=True)]
+    path = _write_scenario(
+        tmp_path, _bay_depth(), 50.0, ((20, 22, 0),), starts, deploy="00:30", fleet_speed=3.0
+    )
+    setup = prepare_simulation(load_config(path))
+    bars = []
+
+    @contextlib.contextmanager
+    def hook(what, total, unit):
+        bar = {"what": what, "total": total, "unit": unit, "done": 0}
+        bars.append(bar)
+
+        def update(n=1, *, note=None):
+            bar["done"] += n
+
+        yield update
+
+    progress_module.set_progress_hook(hook)
+    result = simulate_prepared(setup, seed=3)
+    assert [b["what"] for b in bars] == ["simulation seed 3"]
+    assert bars[0]["unit"] == "step" and bars[0]["total"] == setup.times_s.size - 1
+    assert 0 < bars[0]["done"] <= bars[0]["total"]
+    assert result.outcome in ("captured", "contained", "escaped", "not_containable")
