@@ -43,10 +43,12 @@ $(OUT)/sample-sim/timeline.json: pipelines/sample.toml $(OUT)/sample-data/salish
 	$(GEOCAGE) simulate $< --out $(@D) --seed 1 --overwrite
 
 demo: $(OUT)/sample/plan.geojson $(OUT)/sample-sim/timeline.json
-	$(GEOCAGE) verify $(OUT)/sample
+	$(GEOCAGE) -q verify $(OUT)/sample
 	@echo
-	@echo "Outputs: $(OUT)/sample/ (report.html, plan.geojson, plan.kml, mission-auv<K>.plan, routes.gpx, summary.json)"
-	@echo "Simulation: $(OUT)/sample-sim/timeline.json"
+	@echo "Open $(OUT)/sample/report.html in a browser: the decision, the map, the tables and figures."
+	@echo "Missions: $(OUT)/sample/ (QGroundControl .plan files, routes.gpx); GIS: plan.geojson, plan.kml"
+	@echo "Figures: $(OUT)/sample/summary.json (fields and units: docs/summary.schema.json)"
+	@echo "Simulation: $(OUT)/sample-sim/timeline.json and $(OUT)/sample-sim/phase-K/report.html"
 
 lint: $(STAMP)
 	$(BIN)/ruff check geocage tests bench
