@@ -1,26 +1,22 @@
 """Flood fill of :mod:`geocage.verify.check` (private): which open water joins a seed to an exit.
 
-The voxel model (:class:`~geocage.verify.voxels.VoxelGrid`, the sensors'
-coverage, the water voxels) is in :mod:`geocage.verify.voxels`; this module
-takes its open voxels and joins them, through the fine window and around it in
-2-D, to the seeds and the exits, then finds where a leak crosses the cage's
-band. It is separate so that each module stays a readable size; it needs the
-voxel grid only as a type, and :mod:`geocage.verify.voxels` re-exports its
-public names, so callers keep using ``vk.flood`` and friends.
+The voxel model (:class:`~geocage.verify.grid.VoxelGrid`, the water voxels)
+is in :mod:`geocage.verify.grid`, the sensors in :mod:`geocage.verify.sensors`;
+this module takes the open voxels and joins them, through the fine window and
+around it in 2-D over the source cells, to the seeds and the exits, then finds
+where a leak crosses the cage's band. Imports go one way: grid and source
+below, this module above them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage, sparse
 
-from geocage.terrain.read import Terrain
-
-if TYPE_CHECKING:
-    from geocage.verify.voxels import VoxelGrid
+from geocage.verify.grid import VoxelGrid
+from geocage.verify.source import SourceGrid
 
 _SIX = ndimage.generate_binary_structure(3, 1)
 
@@ -85,7 +81,7 @@ class _Joined:
     comp: np.ndarray
 
 
-def _join(grid: VoxelGrid, terrain: Terrain, open_: np.ndarray) -> _Joined:
+def _join(grid: VoxelGrid, terrain: SourceGrid, open_: np.ndarray) -> _Joined:
     """Label open voxels and passable outside cells and join them across the window's border."""
     from scipy.sparse.csgraph import connected_components
 
@@ -108,7 +104,7 @@ def _seed_nodes(j: _Joined, seed_fine: np.ndarray, seed_coarse: np.ndarray) -> n
 
 
 def _exits(
-    j: _Joined, terrain: Terrain, open_: np.ndarray, exit_fine: np.ndarray
+    j: _Joined, terrain: SourceGrid, open_: np.ndarray, exit_fine: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The exit cells outside the window (passable, on the map frame or in unknown water) and the
     exit nodes: components of open exit voxels and of those cells."""
@@ -121,7 +117,7 @@ def _exits(
 
 def flood(
     grid: VoxelGrid,
-    terrain: Terrain,
+    terrain: SourceGrid,
     open_: np.ndarray,
     exit_fine: np.ndarray,
     seed_fine: np.ndarray,
@@ -152,7 +148,7 @@ def flood(
 
 def seed_side(
     grid: VoxelGrid,
-    terrain: Terrain,
+    terrain: SourceGrid,
     open_: np.ndarray,
     exit_fine: np.ndarray,
     seed_fine: np.ndarray,

@@ -1,0 +1,321 @@
+"""verify's recomputation of each phase from the inputs, and its comparison with the plan's claims.
+
+For every cage of the plan (private to :mod:`geocage.verify.check`):
+
+* the **sensors** come from the config (shape, range, cone height), shrunk
+  for station keeping: a vehicle that drifts up to ``keeping_m`` from where it
+  holds still senses the ball of ``range_m - keeping_m`` around its station;
+  a cone keeps the points whose ``keeping_m``-ball lies inside it (the same
+  cone with its apex moved ``keeping_m / sin(half-angle)`` along the axis and
+  its base ``keeping_m`` nearer);
+* the **timing** from the transits' own geometry: each station's vehicle must
+  fly a transit that starts where the vehicle is (its configured start for
+  the containing cage; for a capture, where it is on its containing transit
+  at the capture's sighting) and ends where it holds, never through a land
+  cell of the source; its arrival is the departure (deployment, or the
+  capture's sighting) plus the transit's 3-D length at the config fleet
+  speed. The cage closes when the last vehicle arrives;
+* the **contaminated set** at that closing time from the phase's sighting at
+  the config entity speed (:func:`geocage.verify.timing.entity_arrival_s`).
+
+A claim of the plan that disagrees (a station's ``sensor_range_m``, ``eta_s``,
+the contaminated area, a transit's length) is a *problem*: one line, and the
+plan is not closed. A station whose vehicle arrives after the entity can reach
+the cage's trace within its range is *late*, with the seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from datetime import datetime
+
+import numpy as np
+import shapely
+from pyproj import Transformer
+
+from geocage.verify.inputs import Inputs
+from geocage.verify.phase import PhaseSetup, Sensor
+from geocage.verify.plan_files import PhaseClaims, PlanClaims, StationClaim, TransitClaim
+from geocage.verify.source import SourceGrid
+from geocage.verify.timing import entity_arrival_s, land_crossing, transit_length_m
+
+__all__ = ["Phase", "recompute_phases"]
+
+MATCH_M = 1.5
+"""Largest gap (m) between a transit's end and its station (plan.geojson rounds to ~0.1 m)."""
+ETA_SLACK_S = 0.5
+"""Largest disagreement between a claimed ETA and the recomputed one, plus 0.2 % of it."""
+
+
+@dataclass(slots=True)
+class Phase:
+    """One cage as recomputed: its setup for the voxel check and what is wrong with its claims."""
+
+    cage_type: str
+    setup: PhaseSetup | None
+    close_time: datetime | None
+    arrivals: dict[int, float] = field(default_factory=dict)  # auv -> s after the phase's sighting
+    problems: list[str] = field(default_factory=list)
+    late: list[tuple[int, float, tuple[float, float]]] = field(default_factory=list)  # auv, s, where
+
+
+def _lonlat(src: SourceGrid, x: float, y: float) -> str:
+    lon, lat = Transformer.from_crs(src.work_crs, 4326, always_xy=True).transform(x, y)
+    return f"({lon:.5f}, {lat:.5f})"
+
+
+def _sensor(inp: Inputs, st: StationClaim) -> Sensor | str:
+    """The station's guaranteed sensing volume, or why it cannot be built."""
+    k = inp.keeping_m
+    if inp.sensor_shape == "sphere":
+        return Sensor(st.auv_id, st.xyz, inp.range_m - k)
+    if st.vehicle_xyz is None:
+        return f"station of auv {st.auv_id} has a cone sensor but no vehicle position (property vehicle)"
+    apex, station = np.asarray(st.vehicle_xyz), np.asarray(st.xyz)
+    length = float(np.linalg.norm(station - apex))
+    if length <= 0:
+        return f"station of auv {st.auv_id}: the vehicle sits on its station; a cone needs a positive height"
+    u = (station - apex) / length
+    height, radius = float(inp.cone_height_m), inp.range_m
+    sin_half = radius / math.hypot(radius, height)
+    shift = k / sin_half
+    eroded = height - k - shift
+    if eroded <= 0:
+        return f"station keeping of {k:g} m leaves nothing of a {height:g} m cone"
+    new_apex = apex + shift * u
+    return Sensor(st.auv_id, st.xyz, eroded * radius / height, tuple(map(float, new_apex)), eroded)
+
+
+def _claims_of_station(inp: Inputs, st: StationClaim, cage: str) -> list[str]:
+    out = []
+    who = f"{cage} station of auv {st.auv_id}"
+    rng = st.props.get("sensor_range_m")
+    if (
+        not isinstance(rng, (int, float))
+        or isinstance(rng, bool)
+        or abs(float(rng) - inp.range_m) > 1e-6 * inp.range_m
+    ):
+        out.append(f"{who} claims sensor_range_m = {rng!r} but the config gives {inp.range_m:g}")
+    shape = st.props.get("sensor_shape", inp.sensor_shape)
+    if shape != inp.sensor_shape:
+        out.append(f"{who} claims sensor_shape = {shape!r} but the config gives {inp.sensor_shape!r}")
+    if inp.sensor_shape == "cone":
+        h = st.props.get("cone_height_m")
+        if (
+            not isinstance(h, (int, float))
+            or isinstance(h, bool)
+            or abs(float(h) - float(inp.cone_height_m)) > 1e-6
+        ):
+            out.append(f"{who} claims cone_height_m = {h!r} but the config gives {inp.cone_height_m:g}")
+    return out
+
+
+def _position_along(path: np.ndarray, travelled_m: float) -> np.ndarray:
+    if len(path) == 1 or travelled_m <= 0:
+        return path[0].copy()
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if travelled_m >= cum[-1]:
+        return path[-1].copy()
+    k = int(np.searchsorted(cum, travelled_m, side="right") - 1)
+    frac = (travelled_m - cum[k]) / seg[k] if seg[k] > 0 else 0.0
+    return path[k] + frac * (path[k + 1] - path[k])
+
+
+def _ends_at(tr: TransitClaim, xyz) -> bool:
+    return float(np.linalg.norm(tr.path_xyz[-1] - np.asarray(xyz))) <= MATCH_M
+
+
+class _Fleet:
+    """The vehicles' configured starts and their containing transits, in the work CRS."""
+
+    def __init__(self, inp: Inputs, src: SourceGrid) -> None:
+        tf = Transformer.from_crs(4326, src.work_crs, always_xy=True)
+        self.starts = []
+        for lon, lat, depth in inp.starts:
+            x, y = tf.transform(lon, lat)
+            self.starts.append(np.array([x, y, depth]))
+        self.containing: dict[int, TransitClaim] = {}
+        self.inp = inp
+
+    def start(self, auv: int) -> np.ndarray | None:
+        return self.starts[auv - 1] if 1 <= auv <= len(self.starts) else None
+
+    def position_at(self, auv: int, depart_s_after_deploy: float) -> np.ndarray | None:
+        tr = self.containing.get(auv)
+        if tr is None:
+            return self.start(auv)
+        return _position_along(tr.path_xyz, max(0.0, depart_s_after_deploy) * self.inp.fleet_speed_m_s)
+
+
+def _transit_of(claims: PlanClaims, st: StationClaim, used: set[int]) -> TransitClaim | None:
+    for tr in claims.transits:
+        if tr.auv_id == st.auv_id and tr.index not in used and _ends_at(tr, st.end_xyz):
+            return tr
+    return None
+
+
+def _time_stations(phase: Phase, pc: PhaseClaims, claims, fleet: _Fleet, src, inp, depart_s, start_of, used):
+    """Arrival of every station's vehicle (s after ``depart``'s reference) and the transit problems."""
+    v = inp.fleet_speed_m_s
+    for st in pc.stations:
+        who = f"{pc.cage_type} station of auv {st.auv_id}"
+        tr = _transit_of(claims, st, used)
+        if tr is None:
+            phase.problems.append(f"{who} has no transit ending where it holds; re-run geocage plan")
+            continue
+        used.add(tr.index)
+        if pc.cage_type == "containing":
+            fleet.containing[st.auv_id] = tr
+        start = start_of(st.auv_id)
+        if start is None:
+            phase.problems.append(
+                f"{who}: auv {st.auv_id} is not one of the config's {len(fleet.starts)} vehicles"
+            )
+            continue
+        gap = float(np.linalg.norm(tr.path_xyz[0] - start))
+        if gap > MATCH_M:
+            phase.problems.append(
+                f"the transit of auv {st.auv_id} to its {pc.cage_type} station starts {gap:.0f} m from where the "
+                f"vehicle is then {_lonlat(src, *start[:2])}"
+            )
+        crossing = land_crossing(src, tr.path_xyz)
+        if crossing is not None:
+            phase.problems.append(
+                f"the transit of auv {st.auv_id} to its {pc.cage_type} station crosses land of "
+                f"{src.source} at {_lonlat(src, *crossing)}"
+            )
+        eta = transit_length_m(tr.path_xyz) / v
+        for what, props in (("station", st.props), ("transit", tr.props)):
+            claimed = props.get("eta_s")
+            if isinstance(claimed, (int, float)) and not isinstance(claimed, bool):
+                if abs(float(claimed) - eta) > ETA_SLACK_S + 0.002 * eta:
+                    phase.problems.append(
+                        f"{who}: the {what} claims eta_s = {claimed:g} but its transit is "
+                        f"{eta * v:.0f} m long, {eta:.1f} s at {v:g} m/s"
+                    )
+        phase.arrivals[st.auv_id] = depart_s + eta
+
+
+def _late_on_trace(phase: Phase, setup: PhaseSetup, src: SourceGrid) -> None:
+    """Stations whose vehicle arrives after the entity can reach the cage's trace within their range."""
+    lines = setup.lines
+    if lines is None or lines.is_empty or not setup.sensors:
+        return
+    step = 0.25 * min(src.cell_dx_m, src.cell_dy_m)
+    pts = shapely.get_coordinates(shapely.segmentize(lines, step))
+    row, col = src.work_to_rc(pts[:, 0], pts[:, 1])
+    rows, cols = src.shape
+    t = np.full(len(pts), np.inf)
+    for dr in (-1e-6, 1e-6):  # a point on a cell side is in both cells: each bounds it from below
+        for dc in (-1e-6, 1e-6):
+            r = np.clip(np.floor(row + dr).astype(int), 0, rows - 1)
+            c = np.clip(np.floor(col + dc).astype(int), 0, cols - 1)
+            t = np.minimum(t, np.where(np.isfinite(setup.arrival_s[r, c]), setup.arrival_s[r, c], np.inf))
+    sx, sy, _ = setup.sighting_xyz
+    t = np.maximum(
+        np.where(np.isfinite(t), t, 0.0), np.hypot(pts[:, 0] - sx, pts[:, 1] - sy) / setup.entity_speed_m_s
+    )
+    for s in setup.sensors:
+        arrive = phase.arrivals.get(s.auv_id)
+        if arrive is None:
+            continue
+        near = np.hypot(pts[:, 0] - s.station_xyz[0], pts[:, 1] - s.station_xyz[1]) <= s.range_m
+        if not near.any():
+            continue
+        k = int(np.argmin(np.where(near, t, np.inf)))
+        if arrive > t[k]:
+            phase.late.append((s.auv_id, arrive - float(t[k]), (float(pts[k, 0]), float(pts[k, 1]))))
+
+
+def _area_holds_spread(phase: Phase, setup: PhaseSetup, src: SourceGrid, tol_m: float) -> None:
+    """The plan's contaminated area must hold the recomputed contaminated set at closing."""
+    spread = (setup.arrival_s <= setup.horizon_s) & ~src.land
+    if setup.area is None or setup.area.is_empty:
+        phase.problems.append(f"plan.geojson has no contaminated area for the {setup.cage_type} cage")
+        return
+    r, c = np.nonzero(spread)
+    if not r.size:
+        return
+    x, y = src.cell_centres_work(r, c)
+    grown = setup.area.buffer(tol_m)
+    outside = ~shapely.contains_xy(grown, np.atleast_1d(x), np.atleast_1d(y))
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        phase.problems.append(
+            f"the contaminated_area of the {setup.cage_type} cage in plan.geojson does not hold the recomputed "
+            f"contaminated set at its closing time: {int(outside.sum())} source cells lie outside it, "
+            f"e.g. {_lonlat(src, float(np.atleast_1d(x)[k]), float(np.atleast_1d(y)[k]))}"
+        )
+
+
+def recompute_phases(
+    inp: Inputs, claims: PlanClaims, src: SourceGrid, expected: list[str], tol_m: float, capture_shape: str
+):
+    """The recomputed phases (containing first), each with its setup, timing and problems."""
+    fleet = _Fleet(inp, src)
+    tf = Transformer.from_crs(4326, src.work_crs, always_xy=True)
+    used: set[int] = set()
+    out = []
+    deploy = inp.deploy_time
+    for cage in ("containing", "capturing"):
+        pc = claims.phases.get(cage)
+        if cage not in expected and (pc is None or not pc.stations):
+            continue
+        sighting = inp.sightings[0] if cage == "containing" else inp.sightings[-1]
+        phase = Phase(cage, None, None)
+        out.append(phase)
+        if pc is None or not pc.stations:
+            phase.problems.append(
+                f"plan.geojson has no station of the {cage} cage that summary.json describes"
+            )
+            continue
+        t_sighting = sighting.time
+        if cage == "containing":
+            depart = max(deploy, t_sighting)
+            start_of = fleet.start
+        else:
+            depart = max(deploy, t_sighting)
+            after_deploy = (depart - deploy).total_seconds()
+
+            def start_of(auv, after_deploy=after_deploy):
+                return fleet.position_at(auv, after_deploy)
+
+        depart_s = (depart - t_sighting).total_seconds()
+        _time_stations(phase, pc, claims, fleet, src, inp, depart_s, start_of, used)
+        sensors = []
+        for st in pc.stations:
+            phase.problems.extend(_claims_of_station(inp, st, cage))
+            s = _sensor(inp, st)
+            if isinstance(s, str):
+                phase.problems.append(s)
+            else:
+                sensors.append(s)
+        if not sensors:
+            continue
+        horizon = max(phase.arrivals.values(), default=depart_s)
+        from datetime import timedelta
+
+        phase.close_time = t_sighting + timedelta(seconds=horizon)
+        x, y = tf.transform(sighting.lon, sighting.lat)
+        row, col = src.work_to_rc(x, y)
+        rows, cols = src.shape
+        if not (0 <= row < rows and 0 <= col < cols):
+            phase.problems.append(
+                f"the {cage} cage's sighting ({sighting.lon}, {sighting.lat}) lies outside {src.source}"
+            )
+            continue
+        arrival = entity_arrival_s(src, (float(row), float(col)), inp.entity_speed_m_s, horizon)
+        shell = None
+        if cage == "capturing" and capture_shape == "sphere":
+            centre = np.array([x, y, sighting.depth_m])
+            radius = float(np.median([np.linalg.norm(np.subtract(s.station_xyz, centre)) for s in sensors]))
+            shell = (centre, radius)
+        phase.setup = PhaseSetup(
+            cage, tuple(sensors), pc.area, pc.cage_lines, (float(x), float(y), sighting.depth_m),
+            arrival, horizon, inp.entity_speed_m_s, shell,
+        )  # fmt: skip
+        _area_holds_spread(phase, phase.setup, src, tol_m)
+        _late_on_trace(phase, phase.setup, src)
+    return out
