@@ -79,6 +79,45 @@ def _ring_coords(points) -> list[list[float]]:
     return [lonlat(*p) for p in points]
 
 
+T0 = "2026-06-01T08:00:00Z"
+ENTITY_M_S = 0.001  # the recomputed contaminated set stays around the sighting: the area drives the test
+FLEET_M_S = 2.0
+
+
+def _toml_point(x: float, y: float, depth_m: float, time: str | None = None) -> str:
+    lon, lat = lonlat(x, y)
+    extra = f', time = "{time}"' if time else ""
+    return f"{{ lon = {float(lon)!r}, lat = {float(lat)!r}, depth_m = {float(depth_m)!r}{extra} }}"
+
+
+def write_config(
+    path: Path,
+    tif: Path,
+    *,
+    sightings: list[tuple[float, float, float, str]],
+    starts: list[tuple[float, float, float]],
+    shape: str,
+    range_m: float,
+    height_m: float | None,
+    nodata: str,
+    entity_m_s: float = ENTITY_M_S,
+    fleet_m_s: float = FLEET_M_S,
+    deploy: str = T0,
+) -> Path:
+    """A scenario TOML as CONTRACT.md describes it (station keeping 0: the sensors are as drawn)."""
+    cone = f"cone_height_m = {height_m!r}\n" if shape == "cone" else ""
+    text = (
+        f'name = "synthetic"\n[terrain]\nbathymetry = "{tif.resolve()}"\nvalues = "depth"\nnodata = "{nodata}"\n'
+        f"[entity]\nspeed_m_s = {entity_m_s!r}\nsightings = [\n"
+        + "".join(f"  {_toml_point(x, y, d, t)},\n" for x, y, d, t in sightings)
+        + f']\n[fleet]\nspeed_m_s = {fleet_m_s!r}\ndeploy_time = "{deploy}"\nstarts = [\n'
+        + "".join(f"  {_toml_point(x, y, d)},\n" for x, y, d in starts)
+        + f']\n[sensor]\nshape = "{shape}"\nrange_m = {range_m!r}\n{cone}station_keeping_m = 0.0\n'
+    )
+    path.write_text(text)
+    return path
+
+
 def write_plan(
     folder: Path,
     tif: Path,
@@ -89,42 +128,84 @@ def write_plan(
     cage_type: str = "containing",
     sighting_xyz: tuple[float, float, float] | None = None,
     nodata: str = "land",
+    entity_m_s: float = ENTITY_M_S,
 ) -> Path:
-    """Write plan.geojson + summary.json the way CONTRACT.md describes them."""
+    """Write plan.geojson + summary.json the way CONTRACT.md describes them, and their config.
+
+    Every vehicle starts at the surface above where it holds and flies straight
+    down at FLEET_M_S from the deployment (the first sighting); the config sits
+    beside the folder (``<folder>.toml``).
+    """
     folder.mkdir(parents=True, exist_ok=True)
-    feats = []
-    if sighting_xyz is not None:
-        sx, sy, sd = sighting_xyz
-        feats.append(
-            _feature({"type": "Point", "coordinates": [*lonlat(sx, sy), -sd]}, kind="sighting", index=0)
-        )
+    if sighting_xyz is None:
+        ring = np.array(area)
+        sighting_xyz = (float(ring[:, 0].mean()), float(ring[:, 1].mean()), 1.0)
+    sx, sy, sd = sighting_xyz
+    feats = [
+        _feature({"type": "Point", "coordinates": [*lonlat(sx, sy), -sd]}, kind="sighting", index=0, time=T0)
+    ]
     ring = [*list(area), area[0]]
     feats.append(_feature({"type": "Polygon", "coordinates": [_ring_coords(ring)]}, kind="contaminated_area"))
     if cage_line:
         geom = {"type": "LineString", "coordinates": _ring_coords(cage_line)}
         feats.append(_feature(geom, kind="cage", cage_type=cage_type))
+    top = max([s["auv_id"] for s in stations], default=0)
+    starts = [(sx, sy, 0.0)] * top
+    shape = "sphere"
     for s in stations:
         x, y, d = s["xyz"]
+        hold = s.get("vehicle", s["xyz"])
+        length = float(hold[2])
+        eta = length / FLEET_M_S
+        starts[s["auv_id"] - 1] = (hold[0], hold[1], 0.0)
         props = {
             "kind": "station",
             "auv_id": s["auv_id"],
             "depth_m": d,
             "sensor_range_m": s["range_m"],
-            "eta_s": 100.0,
+            "eta_s": eta,
             "cage_type": s.get("cage_type", cage_type),
         }
         if "vehicle" in s:
             vx, vy, vd = s["vehicle"]
             props.update(vehicle=[*lonlat(vx, vy), -vd], sensor_shape="cone", cone_height_m=s["height_m"])
+            shape = "cone"
         else:
             props["sensor_shape"] = "sphere"
         feats.append(_feature({"type": "Point", "coordinates": [*lonlat(x, y), -d]}, **props))
+        path = [[*lonlat(hold[0], hold[1]), 0.0], [*lonlat(hold[0], hold[1]), -float(hold[2])]]
+        feats.append(
+            _feature(
+                {"type": "LineString", "coordinates": path},
+                kind="transit",
+                auv_id=s["auv_id"],
+                length_m=length,
+                eta_s=eta,
+            )
+        )
     (folder / "plan.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    ranges = {s["range_m"] for s in stations} or {150.0}
+    heights = {s.get("height_m") for s in stations}
+    config = write_config(
+        folder.with_suffix(".toml"),
+        tif,
+        sightings=[(sx, sy, sd, T0)],
+        starts=starts or [(sx, sy, 0.0)],
+        shape=shape,
+        range_m=ranges.pop(),
+        height_m=heights.pop() if shape == "cone" else None,
+        nodata=nodata,
+        entity_m_s=entity_m_s,
+    )
     summary = {
         "cage_type": cage_type,
         "work_crs": f"EPSG:{CRS_EPSG}",
-        "sensor_shape": "cone" if any("vehicle" in s for s in stations) else "sphere",
-        "inputs": {"bathymetry": {"path": str(tif.resolve()), "sha256": sha256_file(tif)}, "coastline": None},
+        "sensor_shape": shape,
+        "inputs": {
+            "config": {"path": str(config.resolve()), "sha256": sha256_file(config)},
+            "bathymetry": {"path": str(tif.resolve()), "sha256": sha256_file(tif)},
+            "coastline": None,
+        },
         "terrain_options": {"values": "depth", "nodata": nodata, "work_crs": None},
     }
     (folder / "summary.json").write_text(json.dumps(summary))
@@ -495,7 +576,7 @@ def test_plan_without_stations(ring_plan):
         return doc
 
     _rewrite(ring_plan, "plan.geojson", drop)
-    with pytest.raises(InputError, match=r"plan\.geojson has no station features of the containing cage"):
+    with pytest.raises(InputError, match=r"plan\.geojson has no station features; nothing to verify"):
         verify_plan(ring_plan)
 
 
@@ -505,8 +586,9 @@ def test_plan_without_contaminated_area(ring_plan):
         return doc
 
     _rewrite(ring_plan, "plan.geojson", drop)
-    with pytest.raises(InputError, match=r"no contaminated_area feature"):
-        verify_plan(ring_plan)
+    result = verify_plan(ring_plan)
+    assert not result.closed and result.status == "mismatch"
+    assert "MISMATCH: plan.geojson has no contaminated area for the containing cage" in result.message
 
 
 def test_changed_or_missing_terrain(ring_plan):
@@ -523,17 +605,22 @@ def test_changed_or_missing_terrain(ring_plan):
         verify_plan(ring_plan)
 
 
-def test_summary_without_inputs_or_with_other_crs(ring_plan):
+def test_summary_without_inputs_or_with_a_bad_crs(ring_plan):
     original = json.loads((ring_plan / "summary.json").read_text())
     _rewrite(ring_plan, "summary.json", lambda d: {k: v for k, v in d.items() if k != "inputs"})
-    with pytest.raises(InputError, match=r"inputs\.bathymetry is missing"):
+    with pytest.raises(InputError, match=r"summary\.json: inputs is missing"):
         verify_plan(ring_plan)
-    _rewrite(ring_plan, "summary.json", lambda d: {**original, "work_crs": "EPSG:32633"})
-    with pytest.raises(InputError, match=r"work_crs is EPSG:32633 but the terrain reads as EPSG:32632"):
+    _rewrite(ring_plan, "summary.json", lambda d: {**original, "work_crs": "EPSG:999999"})
+    with pytest.raises(
+        InputError, match=r"summary\.json: work_crs = 'EPSG:999999' is not a projected metric CRS"
+    ):
+        verify_plan(ring_plan)
+    _rewrite(ring_plan, "summary.json", lambda d: {**original, "work_crs": "EPSG:4326"})
+    with pytest.raises(InputError, match=r"work_crs = 'EPSG:4326' is not a projected metric CRS"):
         verify_plan(ring_plan)
 
 
-def test_cone_without_vehicle(ring_plan):
+def test_cone_claimed_against_a_sphere_config_and_cone_without_vehicle(ring_plan, tmp_path):
     def conify(doc):
         for f in doc["features"]:
             if f["properties"]["kind"] == "station":
@@ -541,10 +628,20 @@ def test_cone_without_vehicle(ring_plan):
         return doc
 
     _rewrite(ring_plan, "plan.geojson", conify)
-    with pytest.raises(
-        InputError, match=r"station feature 0 \(auv_id 1\): a cone sensor needs property vehicle"
-    ):
-        verify_plan(ring_plan)
+    result = verify_plan(ring_plan)
+    assert not result.closed and result.status == "mismatch"
+    assert "station of auv 1 claims sensor_shape = 'cone' but the config gives 'sphere'" in result.message
+    tif, _, area, line = bay_scenario(tmp_path)
+    folder = write_plan(tmp_path / "cones", tif, _bay_cones(), area, cage_line=line)
+
+    def no_vehicle(doc):
+        for f in doc["features"]:
+            f["properties"].pop("vehicle", None)
+        return doc
+
+    _rewrite(folder, "plan.geojson", no_vehicle)
+    with pytest.raises(InputError, match=r"station of auv 1 has a cone sensor but no vehicle position"):
+        verify_plan(folder)
 
 
 def test_contaminated_area_on_land(tmp_path):
@@ -553,7 +650,7 @@ def test_contaminated_area_on_land(tmp_path):
     tif = write_tif(tmp_path / "land.tif", depth)
     stations = [sphere_station(*xy(1500.0, 1500.0), 10.0, 150.0, 1)]
     area = [xy(100, 100), xy(400, 100), xy(400, 400), xy(100, 400)]
-    with pytest.raises(InputError, match=r"the contaminated area covers no water"):
+    with pytest.raises(InputError, match=r"sighting .* lies on land of land\.tif"):
         verify_plan(write_plan(tmp_path / "plan", tif, stations, area))
 
 
@@ -729,8 +826,16 @@ def _shift_stations(folder: Path, out: Path, shifts_m: dict[int, np.ndarray]) ->
         if item.is_file():
             (out / item.name).write_bytes(item.read_bytes())
     doc, stations = _stations_of(folder)
+    transits = [f for f in doc["features"] if f["properties"]["kind"] == "transit"]
     for k, d in shifts_m.items():
         f = stations[k]
+        hold = f["properties"].get("vehicle", f["geometry"]["coordinates"])
+        # the vehicle's transit ends where it holds: move that end too (its length and ETA stay
+        # within verify's slack for a few metres; a long move is a claim verify rejects)
+        for t in transits:
+            end = t["geometry"]["coordinates"][-1]
+            if t["properties"]["auv_id"] == f["properties"]["auv_id"] and np.allclose(end, hold, atol=1e-6):
+                t["geometry"]["coordinates"][-1] = shifted(end, d)
         f["geometry"]["coordinates"] = shifted(f["geometry"]["coordinates"], d)
         f["properties"]["depth_m"] = -f["geometry"]["coordinates"][2]
         if "vehicle" in f["properties"]:

@@ -124,7 +124,10 @@ class VerifyResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every field."""
-        return asdict(self)
+        out = asdict(self)
+        out["phases"] = [dict(p) for p in self.phases]
+        out["problems"] = list(self.problems)
+        return out
 
 
 def _summary_claims(summary: dict, inp: Inputs, source: Path) -> list[str]:
@@ -267,7 +270,8 @@ def verify_plan(
             "(re-run geocage plan, or check that the plan found a cage)"
         )
         raise InputError(msg)
-    expected = ["containing"] + (["capturing"] if final == "capturing" else [])
+    # a capturing plan describes its containing cage under "containing" (the planner always writes it)
+    expected = [c for c in ("containing", "capturing") if c == final or c in summary]
     capture = summary.get("capture") if isinstance(summary.get("capture"), dict) else {}
     cell = summary.get("cell_size_m")
     tol = max(

@@ -89,13 +89,16 @@ def _exits(grid: VoxelGrid, src: SourceGrid, flood: fl.Flood, mask: np.ndarray, 
     return tuple(np.concatenate(a) for a in (xs, ys, kinds))
 
 
-def _where_it_passes(grid, src, the_band, stations_xyz, mask, water, seeds):
+def _where_it_passes(grid, src, the_band, stations_xyz, mask, water, seeds, open_):
     """The voxel where the leak passes the cage and how: "hole", "spill" or "around"."""
     if the_band is None:
         return None, "around"
     exits = unknown_voxels(grid) | (grid.frame[None] & water)
     inside, spill = fl.seed_side(grid, src, mask & ~the_band, exits, seeds[0], seeds[1])
-    if spill.any():  # seeds beyond the cage: the area itself reaches past the wall
+    off_band = seeds[0] & open_ & ~the_band
+    if spill.any() and not (off_band & ~mask).any():  # every seed gets out without the wall: a back door
+        return None, "around"
+    if spill.any():  # some seeds beyond the cage: the area itself reaches past the wall
         dist = ndimage.distance_transform_edt(~the_band[0])
         k, j, i = np.nonzero(spill)
         best = int(np.argmin(dist[j, i]))
@@ -104,15 +107,15 @@ def _where_it_passes(grid, src, the_band, stations_xyz, mask, water, seeds):
     return hole, "hole" if hole is not None else "around"
 
 
-def locate_leak(grid, src, the_band, stations_xyz, flood: fl.Flood, water, seeds, area_point) -> Leak:
-    """Where the leak passes (or leaves) and its nearest exit."""
+def locate_leak(grid, src, the_band, stations_xyz, flood: fl.Flood, water, seeds, area_point, open_) -> Leak:
+    """Where the leak passes (or leaves) and its nearest exit; ``open_`` the voxels the flood may cross."""
     lut = np.zeros(int(flood.labels.max()) + 1, dtype=bool)
     lut[flood.leaking_fine] = True
     mask = lut[flood.labels]
     count = int(mask.sum())
     ex, ey, unknown = _exits(grid, src, flood, mask, water)
     if count:
-        voxel, how = _where_it_passes(grid, src, the_band, stations_xyz, mask, water, seeds)
+        voxel, how = _where_it_passes(grid, src, the_band, stations_xyz, mask, water, seeds, open_)
     else:
         voxel, how = None, "around"
     if voxel is not None:

@@ -231,14 +231,17 @@ def _one_pass(src: SourceGrid, ph: PhaseSetup, cells, sub: int):
             f"the {ph.cage_type} cage's contaminated set covers no water of {src.source}; re-run geocage plan"
         )
         raise InputError(msg)
-    flood = _flood(grid, src, water, _sensed(grid, ph.sensors, optimistic=False), seeds)
+    sensed = _sensed(grid, ph.sensors, optimistic=False)
+    flood = _flood(grid, src, water, sensed, seeds)
     if not (flood.leaking_fine.size or flood.leaking_coarse.size):
         return grid, int(water.sum()), "closed", None, False
     lines_src = to_source(src, ph.lines)
     stations = np.array([s.station_xyz for s in ph.sensors])
     point = ph.sighting_xyz[:2]
     the_band = band(grid, lines_src, ph.shell)
-    leak = locate_leak(grid, src, the_band, stations, flood, water, (seeds.fine, seeds.coarse), point)
+    open_ = (water & ~sensed) | unknown_voxels(grid)
+    leak = locate_leak(grid, src, the_band, stations, flood, water, (seeds.fine, seeds.coarse), point, open_)
+    del sensed, open_
     from_spread = leak.how == "spill" and leak.voxel is not None and bool(seeds.spread_fine[leak.voxel])
     del flood
     optimistic = _flood(grid, src, water, _sensed(grid, ph.sensors, optimistic=True), seeds)

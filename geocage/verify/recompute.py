@@ -34,6 +34,7 @@ import numpy as np
 import shapely
 from pyproj import Transformer
 
+from geocage.errors import InputError
 from geocage.verify.inputs import Inputs
 from geocage.verify.phase import PhaseSetup, Sensor
 from geocage.verify.plan_files import PhaseClaims, PlanClaims, StationClaim, TransitClaim
@@ -71,7 +72,11 @@ def _sensor(inp: Inputs, st: StationClaim) -> Sensor | str:
     if inp.sensor_shape == "sphere":
         return Sensor(st.auv_id, st.xyz, inp.range_m - k)
     if st.vehicle_xyz is None:
-        return f"station of auv {st.auv_id} has a cone sensor but no vehicle position (property vehicle)"
+        msg = (
+            f"plan.geojson features[{st.index}]: the station of auv {st.auv_id} has a cone sensor but no vehicle "
+            "position (property vehicle = [lon, lat, -depth_m]); re-run geocage plan"
+        )
+        raise InputError(msg)
     apex, station = np.asarray(st.vehicle_xyz), np.asarray(st.xyz)
     length = float(np.linalg.norm(station - apex))
     if length <= 0:
@@ -301,11 +306,13 @@ def recompute_phases(
         x, y = tf.transform(sighting.lon, sighting.lat)
         row, col = src.work_to_rc(x, y)
         rows, cols = src.shape
-        if not (0 <= row < rows and 0 <= col < cols):
-            phase.problems.append(
-                f"the {cage} cage's sighting ({sighting.lon}, {sighting.lat}) lies outside {src.source}"
+        if not (0 <= row < rows and 0 <= col < cols) or src.land[int(row), int(col)]:
+            where = "outside" if not (0 <= row < rows and 0 <= col < cols) else "on land of"
+            msg = (
+                f"{inp.config}: the {cage} cage's sighting ({sighting.lon:.5f}, {sighting.lat:.5f}) lies {where} "
+                f"{src.source}; fix the sighting or re-run geocage plan"
             )
-            continue
+            raise InputError(msg)
         arrival = entity_arrival_s(src, (float(row), float(col)), inp.entity_speed_m_s, horizon)
         shell = None
         if cage == "capturing" and capture_shape == "sphere":
