@@ -18,7 +18,6 @@ from hypothesis import strategies as st
 from pyproj import Transformer
 
 from geocage.errors import InputError
-from geocage.terrain import sha256_file
 from geocage.verify import VerifyResult, verify_plan
 
 CRS_EPSG = 32632
@@ -28,6 +27,13 @@ TO_LONLAT = Transformer.from_crs(CRS_EPSG, 4326, always_xy=True)
 
 
 # ---------------------------------------------------------------- fixture writers
+
+
+def sha256_file(path: Path) -> str:
+    """The checksum summary.json records (computed here: the fixtures use no geocage stage)."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def xy(east_m: float, south_m: float) -> tuple[float, float]:
@@ -107,7 +113,8 @@ def write_config(
     """A scenario TOML as CONTRACT.md describes it (station keeping 0: the sensors are as drawn)."""
     cone = f"cone_height_m = {height_m!r}\n" if shape == "cone" else ""
     text = (
-        f'name = "synthetic"\n[terrain]\nbathymetry = "{tif.resolve()}"\nvalues = "depth"\nnodata = "{nodata}"\n'
+        f'name = "synthetic"\n[terrain]\nbathymetry = "{tif.resolve()}"\n'
+        f'values = "depth"\nnodata = "{nodata}"\n'
         f"[entity]\nspeed_m_s = {entity_m_s!r}\nsightings = [\n"
         + "".join(f"  {_toml_point(x, y, d, t)},\n" for x, y, d, t in sightings)
         + f']\n[fleet]\nspeed_m_s = {fleet_m_s!r}\ndeploy_time = "{deploy}"\nstarts = [\n'

@@ -69,7 +69,10 @@ PLAN_CASES = {
     "a feature that is a string": (_feature_a_string, r"features\[1\] = 'station' is not a GeoJSON Feature"),
     "properties as a list": (_properties_a_list, r"features\[\d+\]\.properties is a list, not an object"),
     "NaN coordinates": (_nan_coordinates, r"features\[\d+\].*coordinates .*not finite"),
-    "NaN in the contaminated area": (_nan_in_the_area, r"features\[\d+\].*coordinates must be finite numbers"),
+    "NaN in the contaminated area": (
+        _nan_in_the_area,
+        r"features\[\d+\].*coordinates must be finite numbers",
+    ),
     "transit coordinates as strings": (_transit_coords_strings, r"features\[\d+\] \(transit.*coordinates"),
     "auv_id as text": (_auv_id_text, r"features\[\d+\].*auv_id = 'one' is not a vehicle number"),
 }
@@ -97,10 +100,19 @@ def _summary_overrides_text(s):
 
 
 SUMMARY_CASES = {
-    "a bad work_crs": (_summary_work_crs, r"summary\.json: work_crs = 'EPSG:999999' is not a projected metric CRS"),
+    "a bad work_crs": (
+        _summary_work_crs,
+        r"summary\.json: work_crs = 'EPSG:999999' is not a projected metric CRS",
+    ),
     "path as an integer": (_summary_path_int, r"summary\.json: inputs\.bathymetry = .* must be \{path: text"),
-    "terrain_options as a list": (_summary_options_list, r"summary\.json: terrain_options = .* must be an object"),
-    "an unknown cage_type": (_summary_cage_type, r"summary\.json: cage_type = 'sphere'; use containing or capturing"),
+    "terrain_options as a list": (
+        _summary_options_list,
+        r"summary\.json: terrain_options = .* must be an object",
+    ),
+    "an unknown cage_type": (
+        _summary_cage_type,
+        r"summary\.json: cage_type = 'sphere'; use containing or capturing",
+    ),
     "overrides not a list": (_summary_overrides_text, r"summary\.json: overrides = .* must be a list"),
 }
 
@@ -160,5 +172,7 @@ def test_summary_without_the_config_is_an_input_error(plan):
         return s
 
     _edit(plan, "summary.json", drop)
-    with pytest.raises(InputError, match=r"summary\.json: inputs\.config = None must be \{path: text, sha256: text\}"):
+    with pytest.raises(
+        InputError, match=r"summary\.json: inputs\.config = None must be \{path: text, sha256: text\}"
+    ):
         verify_plan(plan)

@@ -25,12 +25,12 @@ from test_verify import (
     lonlat,
     real_plan,
     ring_scenario,
+    sha256_file,
     sphere_station,
     write_plan,
 )
 
 from geocage.errors import InputError
-from geocage.terrain import sha256_file
 from geocage.verify import verify_plan
 
 TWO_PHASE = ("kattegat", "firth_of_lorn")
@@ -175,7 +175,7 @@ def test_self_claim_tampers_are_not_closed(tmp_path_factory):
     bathy = Path(summary["inputs"]["bathymetry"]["path"])
     text = config.read_text()
     for key in ("bathymetry", "coastline"):  # keep the terrain paths resolvable from the copy
-        rel = [line for line in text.splitlines() if line.startswith(key)][0]
+        rel = next(line for line in text.splitlines() if line.startswith(key))
         text = text.replace(
             rel, f'{key} = "{Path(summary["inputs"][key]["path"]) if key == "coastline" else bathy}"'
         )
@@ -403,5 +403,5 @@ def test_the_plans_feature_collection_is_checked_per_phase_in_one_line_each(tmp_
     _edit(folder, "plan.geojson", lambda d: dict(d, features=[f for f in d["features"] if f != gone]))
     result = verify_plan(folder)
     assert not result.closed
-    assert [p["status"] for p in result.phases][0] == "closed"
+    assert result.phases[0]["status"] == "closed"
     assert _phase(result, "capturing")["status"] == "leak", result.message

@@ -135,7 +135,10 @@ def _summary_claims(summary: dict, inp: Inputs, source: Path) -> list[str]:
     out = []
     options = summary.get("terrain_options", {})
     if not isinstance(options, dict):
-        msg = f"{source}: terrain_options = {str(options)[:40]} must be an object {{values, nodata, work_crs}}; re-run geocage plan"
+        msg = (
+            f"{source}: terrain_options = {str(options)[:40]} must be an object "
+            "{values, nodata, work_crs}; re-run geocage plan"
+        )
         raise InputError(msg)
     for key, value in (("values", inp.values), ("nodata", inp.nodata), ("work_crs", inp.work_crs)):
         if key in options and options[key] != value:
@@ -162,7 +165,8 @@ def _summary_claims(summary: dict, inp: Inputs, source: Path) -> list[str]:
             out.append(f"summary.json {key} = {claimed!r} but the config gives {value!r}")
     if "sensor_shape" in summary and summary["sensor_shape"] != inp.sensor_shape:
         out.append(
-            f"summary.json sensor_shape = {summary['sensor_shape']!r} but the config gives {inp.sensor_shape!r}"
+            f"summary.json sensor_shape = {summary['sensor_shape']!r} "
+            f"but the config gives {inp.sensor_shape!r}"
         )
     if out and not inp.overrides:
         out[-1] += " (summary.json records no --set overrides)"
@@ -336,12 +340,14 @@ def _phase_line(src: SourceGrid, ph: Phase, out: PhaseOutcome | None) -> tuple[s
     lon, lat = _to_lonlat(src, leak.xyz[0], leak.xyz[1])
     elon, elat = _to_lonlat(src, *leak.exit_xy)
     auv, dist = _nearest(ph, leak.xyz[:2])
-    near = f"near ({lon:.5f}, {lat:.5f}) at {leak.xyz[2]:.1f} m depth, {dist:.0f} m from the station of auv {auv}"
+    depth = leak.xyz[2]
+    near = f"near ({lon:.5f}, {lat:.5f}) at {depth:.1f} m depth, {dist:.0f} m from the station of auv {auv}"
     exit_ = f"{leak.exit_kind} at ({elon:.5f}, {elat:.5f})"
     if out.status == "leak" and out.spill_from_spread:
         late_s = _spill_late_s(src, ph, leak, auv)
         return "late", (
-            f"LATE: {cage} {closes}: the entity can pass the wall before it closes, {late_s:.0f} s before the "
+            f"LATE: {cage} {closes}: the entity can pass the wall before it closes, "
+            f"{late_s:.0f} s before the "
             f"vehicle of auv {auv} holds there, {near}; it reaches {exit_}"
         )
     what = {

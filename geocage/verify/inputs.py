@@ -80,13 +80,17 @@ def _entry(summary: dict, key: str, source: Path, *, optional: bool = False) -> 
         raise InputError(msg)
     path = Path(entry["path"])
     if not path.is_file():
-        msg = f"{key} file {path} named in {source} (inputs.{key}.path) does not exist; restore it or re-run geocage plan"
+        msg = (
+            f"{key} file {path} named in {source} (inputs.{key}.path) does not exist; "
+            "restore it or re-run geocage plan"
+        )
         raise InputError(msg)
     digest = sha256_of(path)
     if digest != entry["sha256"]:
         msg = (
             f"{key} file {path} has changed since the plan was written (sha256 {digest[:12]}… but "
-            f"{source} inputs.{key}.sha256 records {entry['sha256'][:12]}…); restore the file or re-run geocage plan"
+            f"{source} inputs.{key}.sha256 records {entry['sha256'][:12]}…); "
+            "restore the file or re-run geocage plan"
         )
         raise InputError(msg)
     return path

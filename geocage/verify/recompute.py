@@ -73,8 +73,8 @@ def _sensor(inp: Inputs, st: StationClaim) -> Sensor | str:
         return Sensor(st.auv_id, st.xyz, inp.range_m - k)
     if st.vehicle_xyz is None:
         msg = (
-            f"plan.geojson features[{st.index}]: the station of auv {st.auv_id} has a cone sensor but no vehicle "
-            "position (property vehicle = [lon, lat, -depth_m]); re-run geocage plan"
+            f"plan.geojson features[{st.index}]: the station of auv {st.auv_id} has a cone sensor "
+            "but no vehicle position (property vehicle = [lon, lat, -depth_m]); re-run geocage plan"
         )
         raise InputError(msg)
     apex, station = np.asarray(st.vehicle_xyz), np.asarray(st.xyz)
@@ -182,8 +182,8 @@ def _time_stations(phase: Phase, pc: PhaseClaims, claims, fleet: _Fleet, src, in
         gap = float(np.linalg.norm(tr.path_xyz[0] - start))
         if gap > MATCH_M:
             phase.problems.append(
-                f"the transit of auv {st.auv_id} to its {pc.cage_type} station starts {gap:.0f} m from where the "
-                f"vehicle is then {_lonlat(src, *start[:2])}"
+                f"the transit of auv {st.auv_id} to its {pc.cage_type} station starts {gap:.0f} m "
+                f"from where the vehicle is then {_lonlat(src, *start[:2])}"
             )
         crossing = land_crossing(src, tr.path_xyz)
         if crossing is not None:
@@ -194,12 +194,12 @@ def _time_stations(phase: Phase, pc: PhaseClaims, claims, fleet: _Fleet, src, in
         eta = transit_length_m(tr.path_xyz) / v
         for what, props in (("station", st.props), ("transit", tr.props)):
             claimed = props.get("eta_s")
-            if isinstance(claimed, (int, float)) and not isinstance(claimed, bool):
-                if abs(float(claimed) - eta) > ETA_SLACK_S + 0.002 * eta:
-                    phase.problems.append(
-                        f"{who}: the {what} claims eta_s = {claimed:g} but its transit is "
-                        f"{eta * v:.0f} m long, {eta:.1f} s at {v:g} m/s"
-                    )
+            number = isinstance(claimed, (int, float)) and not isinstance(claimed, bool)
+            if number and abs(float(claimed) - eta) > ETA_SLACK_S + 0.002 * eta:
+                phase.problems.append(
+                    f"{who}: the {what} claims eta_s = {claimed:g} but its transit is "
+                    f"{eta * v:.0f} m long, {eta:.1f} s at {v:g} m/s"
+                )
         phase.arrivals[st.auv_id] = depart_s + eta
 
 
@@ -249,8 +249,9 @@ def _area_holds_spread(phase: Phase, setup: PhaseSetup, src: SourceGrid, tol_m: 
     if outside.any():
         k = int(np.flatnonzero(outside)[0])
         phase.problems.append(
-            f"the contaminated_area of the {setup.cage_type} cage in plan.geojson does not hold the recomputed "
-            f"contaminated set at its closing time: {int(outside.sum())} source cells lie outside it, "
+            f"the contaminated_area of the {setup.cage_type} cage in plan.geojson does not hold "
+            f"the recomputed contaminated set at its closing time: {int(outside.sum())} source cells "
+            "lie outside it, "
             f"e.g. {_lonlat(src, float(np.atleast_1d(x)[k]), float(np.atleast_1d(y)[k]))}"
         )
 
@@ -309,8 +310,8 @@ def recompute_phases(
         if not (0 <= row < rows and 0 <= col < cols) or src.land[int(row), int(col)]:
             where = "outside" if not (0 <= row < rows and 0 <= col < cols) else "on land of"
             msg = (
-                f"{inp.config}: the {cage} cage's sighting ({sighting.lon:.5f}, {sighting.lat:.5f}) lies {where} "
-                f"{src.source}; fix the sighting or re-run geocage plan"
+                f"{inp.config}: the {cage} cage's sighting ({sighting.lon:.5f}, {sighting.lat:.5f}) "
+                f"lies {where} {src.source}; fix the sighting or re-run geocage plan"
             )
             raise InputError(msg)
         arrival = entity_arrival_s(src, (float(row), float(col)), inp.entity_speed_m_s, horizon)

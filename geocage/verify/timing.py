@@ -1,4 +1,4 @@
-"""Time in the independent check (private to :mod:`geocage.verify.check`): the entity's spread and the fleet's transits.
+"""Time in the independent check (private to :mod:`geocage.verify.check`): spread and transits.
 
 * :func:`entity_arrival_s` -- a lower bound of when the entity could first be
   in each *source* cell, through water and unknown water, from a sighting.
