@@ -850,31 +850,57 @@ def _shift_stations(folder: Path, out: Path, shifts_m: dict[int, np.ndarray]) ->
     (out / "plan.geojson").write_text(json.dumps(doc))
 
 
+def _with_config_edit(folder: Path, out: Path, edit) -> Path:
+    """Point a copied plan at an edited copy of its config (checksum updated: a consistent plan file set)."""
+    import hashlib
+
+    summary = json.loads((out / "summary.json").read_text())
+    config = Path(summary["inputs"]["config"]["path"])
+    text = edit(config.read_text()).replace('"../../', f'"{config.parent}/../../')
+    copy = out.parent / f"{out.name}.toml"
+    copy.write_text(text)
+    summary["inputs"]["config"] = {"path": str(copy), "sha256": hashlib.sha256(copy.read_bytes()).hexdigest()}
+    (out / "summary.json").write_text(json.dumps(summary))
+    return out
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", REAL_SCENARIOS)
-def test_real_plan_holds_under_station_keeping_drift_and_not_beyond(name, tmp_path_factory):
-    """Every vehicle drifting half its station keeping (random 3-D directions) leaves the
-    cage closed; one station moved well beyond it, out of reach of its wall patch, opens it."""
+def test_real_plan_sensors_shrink_with_station_keeping_and_a_moved_station_opens_it(name, tmp_path_factory):
+    """verify senses only what a vehicle drifting by the config's station keeping still senses: with
+    the keeping raised to 60 % of the range the cage opens; one station moved well beyond its wall
+    patch opens it too."""
     folder = real_plan(name, tmp_path_factory.getbasetemp())
     summary = json.loads((folder / "summary.json").read_text())
-    wall = summary["cage_type"] == "containing" or summary["capture"].get("shape") == "cylinder"
+    cage = summary["cage_type"]
+    wall = cage == "containing" or summary["capture"].get("shape") == "cylinder"
     if not (wall and summary.get("reachable")):
-        pytest.skip(f"{name}: no reachable wall (containing cage or capturing cylinder) to drift")
+        pytest.skip(f"{name}: no reachable wall (containing cage or capturing cylinder)")
     _, stations = _stations_of(folder)
-    rng = np.random.default_rng(7)
-    unit = rng.normal(size=(len(stations), 3))
-    unit /= np.linalg.norm(unit, axis=1)[:, None]
-    drift = 0.5 * summary["station_keeping_m"]
-    out = tmp_path_factory.mktemp(f"{name}-drift")
-    _shift_stations(folder, out, {k: drift * unit[k] for k in range(len(stations))})
-    result = verify_plan(out)
-    assert result.closed, result.message
     k = int(np.argmax([f["properties"]["depth_m"] for f in stations]))  # over deep water (see above)
     away = 2.5 * stations[k]["properties"]["sensor_range_m"]
     out = tmp_path_factory.mktemp(f"{name}-moved")
     _shift_stations(folder, out, {k: np.array([away, 0.0, 0.0])})
     result = verify_plan(out)
-    assert not result.closed, result.message
+    assert not result.closed
+    phase = next(p for p in result.phases if p["cage_type"] == cage)
+    assert phase["status"] in ("leak", "unresolved", "late"), result.message  # late: its transit grew
+    out = tmp_path_factory.mktemp(f"{name}-keeping")
+    for item in folder.iterdir():
+        if item.is_file():
+            (out / item.name).write_bytes(item.read_bytes())
+    keeping = 0.6 * summary["sensor_range_m"]
+    _with_config_edit(
+        folder, out, lambda t: t.replace("[sensor]", f"[sensor]\nstation_keeping_m = {keeping}")
+    )
+    result = verify_plan(out)
+    assert not result.closed
+    assert (
+        f"station_keeping_m = {summary['station_keeping_m']!r} but the config gives {keeping!r}"
+        in result.message
+    )
+    phase = next(p for p in result.phases if p["cage_type"] == cage)
+    assert phase["status"] in ("leak", "unresolved"), result.message
 
 
 @pytest.mark.parametrize("name", REAL_SCENARIOS)

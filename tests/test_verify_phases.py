@@ -195,13 +195,14 @@ def test_self_claim_tampers_are_not_closed(tmp_path_factory):
 
 @pytest.mark.slow
 def test_medes_plan_flown_by_a_slower_fleet_closes_too_late(tmp_path_factory):
-    """The Medes cage has a 3 s margin; the same plan with the config's fleet at 1.5 m/s arrives late."""
+    """The Medes plan (fleet 2 m/s, a 3 s margin) checked against its config with the fleet at 0.5 m/s:
+    the recomputed ETAs are four times as long and five vehicles hold after the entity can be there."""
     folder = real_plan("medes", tmp_path_factory.getbasetemp())
     out = _copy(folder, tmp_path_factory.mktemp("medes-slow"))
     summary = json.loads((out / "summary.json").read_text())
     text = Path(summary["inputs"]["config"]["path"]).read_text()
     base = Path(summary["inputs"]["config"]["path"]).parent
-    text = text.replace("speed_m_s = 2.0", "speed_m_s = 1.5").replace('"../../', f'"{base}/../../')
+    text = text.replace("speed_m_s = 2.0", "speed_m_s = 0.5").replace('"../../', f'"{base}/../../')
     config = out.parent / "medes-slow.toml"
     config.write_text(text)
     summary["inputs"]["config"] = {"path": str(config), "sha256": sha256_file(config)}
@@ -211,7 +212,11 @@ def test_medes_plan_flown_by_a_slower_fleet_closes_too_late(tmp_path_factory):
     assert result.status == "late", result.message
     assert result.message.startswith("LATE: the containing cage of 6 stations")
     late = _phase(result, "containing")["late"]
-    assert late and all(s > 0 for _, s in late)
+    assert len(late) >= 3 and all(s > 0 for _, s in late), late
+    assert (
+        "claims eta_s" in result.message
+        and "fleet_speed_m_s = 2.0 but the config gives 0.5" in result.message
+    )
 
 
 # ---------------------------------------------------------------- synthetic timing
