@@ -176,3 +176,15 @@ def test_summary_without_the_config_is_an_input_error(plan):
         InputError, match=r"summary\.json: inputs\.config = None must be \{path: text, sha256: text\}"
     ):
         verify_plan(plan)
+
+
+def test_a_moved_sighting_feature_is_a_mismatch(plan):
+    def move(doc):
+        f = _first(doc, "sighting")
+        f["geometry"]["coordinates"][0] += 0.01  # about 600 m east
+        return doc
+
+    _edit(plan, "plan.geojson", move)
+    result = verify_plan(plan)
+    assert not result.closed and result.status == "mismatch"
+    assert "plan.geojson puts sighting 0 6" in result.message

@@ -210,6 +210,23 @@ def _close_claims(summary: dict, phases: list[Phase], problems: list[str]) -> No
             )
 
 
+def _sighting_claims(claims, inp: Inputs, work: CRS, problems: list[str]) -> None:
+    """Each sighting feature of plan.geojson must be the config's sighting of its index."""
+    tf = Transformer.from_crs(4326, work, always_xy=True)
+    for index, xyz in claims.sightings:
+        if not 0 <= index < len(inp.sightings):
+            problems.append(f"plan.geojson has sighting {index} but the config lists {len(inp.sightings)}")
+            continue
+        s = inp.sightings[index]
+        x, y = tf.transform(s.lon, s.lat)
+        off = math.hypot(xyz[0] - x, xyz[1] - y)
+        if off > 1.0 or abs(xyz[2] - s.depth_m) > 0.5:
+            problems.append(
+                f"plan.geojson puts sighting {index} {off:.0f} m from ({s.lon}, {s.lat}) at {xyz[2]:.1f} m "
+                f"depth; the config says {s.depth_m:g} m"
+            )
+
+
 def verify_plan(
     plan_dir: str | Path,
     *,
@@ -283,6 +300,7 @@ def verify_plan(
     )
     phases = recompute_phases(inp, claims, src, expected, tol, str(capture.get("shape", "sphere")))
     _close_claims(summary, phases, problems)
+    _sighting_claims(claims, inp, work, problems)
     outcomes = [
         check_phase(src, ph.setup, voxel_size_m=voxel_size_m, max_voxels=max_voxels, refine=refine)
         if ph.setup is not None
