@@ -38,7 +38,7 @@ from pyproj import CRS, Geod, Transformer
 
 from geocage.errors import InputError
 
-__all__ = ["SourceGrid", "read_source", "utm_of_raster"]
+__all__ = ["SourceGrid", "read_source", "scale_factors", "utm_of_raster"]
 
 _AUTO_HINTS_ELEVATION = ("elev", "height", "topo")
 
@@ -190,12 +190,31 @@ def _enclosed_to_land(land: np.ndarray, unknown: np.ndarray) -> None:
     unknown &= ~enclosed
 
 
+def scale_factors(crs: CRS, lon, lat) -> np.ndarray:
+    """Smallest and largest point scale (projected length / ground length) of a projected CRS at points.
+
+    Returns an array (2,): (min, max) over the points and both directions; (1, 1) if geographic.
+    """
+    from pyproj import Proj
+
+    if not crs.is_projected:
+        return np.array([1.0, 1.0])
+    f = Proj(crs).get_factors(np.atleast_1d(lon), np.atleast_1d(lat))
+    k = np.concatenate([np.atleast_1d(f.meridional_scale), np.atleast_1d(f.parallel_scale)])
+    k = k[np.isfinite(k)]
+    return np.array([k.min(), k.max()]) if k.size else np.array([1.0, 1.0])
+
+
 def _cell_sides_m(crs: CRS, transform: Affine, shape: tuple[int, int]) -> tuple[float, float]:
-    """Lower bounds of the cells' sides in metres (geodesic at the raster's extreme latitudes)."""
+    """Lower bounds of the cells' sides in ground metres (geodesic at the raster's extreme latitudes;
+    a projected raster's sides divided by its largest point scale over the raster)."""
+    rows, cols = shape
     if crs.is_projected:
         unit = crs.axis_info[0].unit_conversion_factor
-        return abs(transform.a) * unit, abs(transform.e) * unit
-    rows, _cols = shape
+        xs, ys = transform @ (np.array([0, cols, 0, cols, cols / 2]), np.array([0, 0, rows, rows, rows / 2]))
+        lon, lat = Transformer.from_crs(crs, 4326, always_xy=True).transform(xs, ys)
+        k_max = max(1.0, float(scale_factors(crs, lon, lat)[1]))
+        return abs(transform.a) * unit / k_max, abs(transform.e) * unit / k_max
     to_ll = Transformer.from_crs(crs, 4326, always_xy=True)
     geod = Geod(ellps="WGS84")
     dx, dy = math.inf, math.inf
