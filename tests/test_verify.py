@@ -868,8 +868,8 @@ def _with_config_edit(folder: Path, out: Path, edit) -> Path:
 @pytest.mark.parametrize("name", REAL_SCENARIOS)
 def test_real_plan_sensors_shrink_with_station_keeping_and_a_moved_station_opens_it(name, tmp_path_factory):
     """verify senses only what a vehicle drifting by the config's station keeping still senses: with
-    the keeping raised to 60 % of the range the cage opens; one station moved well beyond its wall
-    patch opens it too."""
+    the keeping raised to 60 % of the range (a cone's to 20 %) the cage opens; one station moved well
+    beyond its wall patch opens it too."""
     folder = real_plan(name, tmp_path_factory.getbasetemp())
     summary = json.loads((folder / "summary.json").read_text())
     cage = summary["cage_type"]
@@ -889,7 +889,8 @@ def test_real_plan_sensors_shrink_with_station_keeping_and_a_moved_station_opens
     for item in folder.iterdir():
         if item.is_file():
             (out / item.name).write_bytes(item.read_bytes())
-    keeping = 0.6 * summary["sensor_range_m"]
+    # a cone loses keeping * (1 + 1 / sin(half-angle)) of its height: a fifth of the range is plenty
+    keeping = (0.2 if summary["sensor_shape"] == "cone" else 0.6) * summary["sensor_range_m"]
     _with_config_edit(
         folder, out, lambda t: t.replace("[sensor]", f"[sensor]\nstation_keeping_m = {keeping}")
     )

@@ -336,7 +336,7 @@ def _spill_late_s(src: SourceGrid, ph: Phase, leak: Leak, auv: int) -> float:
 
 def _phase_line(src: SourceGrid, ph: Phase, out: PhaseOutcome | None) -> tuple[str, str]:
     """(status, one line) of a phase."""
-    n = len(ph.setup.sensors) if ph.setup is not None else 0
+    n = len(ph.setup.sensors) if ph.setup is not None else ph.station_count
     cage = f"the {ph.cage_type} cage of {n} stations"
     if out is None:
         return "missing", f"NOT CHECKED: {cage}: " + (ph.problems[0] if ph.problems else "nothing to check")
@@ -399,7 +399,7 @@ def _result(src: SourceGrid, phases: list[Phase], outcomes: list, problems: list
             "late": [[auv, round(s, 1)] for auv, s, _ in ph.late],
         })  # fmt: skip
     mismatches = [p for ph in phases for p in (ph.problems if ph.setup is not None else ph.problems[1:])]
-    mismatches = problems + mismatches
+    mismatches = list(dict.fromkeys(problems + mismatches))
     lines += [f"MISMATCH: {p}" for p in mismatches]
     failing = [k for k, s in enumerate(statuses) if s != "closed"]
     status = statuses[failing[0]] if failing else ("mismatch" if mismatches else "closed")

@@ -59,6 +59,7 @@ class Phase:
     arrivals: dict[int, float] = field(default_factory=dict)  # auv -> s after the phase's sighting
     problems: list[str] = field(default_factory=list)
     late: list[tuple[int, float, tuple[float, float]]] = field(default_factory=list)  # auv, s, where
+    station_count: int = 0
 
 
 def _lonlat(src: SourceGrid, x: float, y: float) -> str:
@@ -277,6 +278,7 @@ def recompute_phases(
                 f"plan.geojson has no station of the {cage} cage that summary.json describes"
             )
             continue
+        phase.station_count = len(pc.stations)
         t_sighting = sighting.time
         if cage == "containing":
             depart = max(deploy, t_sighting)
@@ -295,7 +297,8 @@ def recompute_phases(
             phase.problems.extend(_claims_of_station(inp, st, cage))
             s = _sensor(inp, st)
             if isinstance(s, str):
-                phase.problems.append(s)
+                if s not in phase.problems:
+                    phase.problems.append(s)
             else:
                 sensors.append(s)
         if not sensors:
