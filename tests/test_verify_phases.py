@@ -67,9 +67,10 @@ def test_two_phase_plan_verifies_each_phase_closed(name, tmp_path_factory):
     folder = real_plan(name, tmp_path_factory.getbasetemp())
     result = verify_plan(folder)
     assert result.closed, result.message
-    assert [p["cage_type"] for p in result.phases] == ["containing", "capturing"]
+    # the capturing cylinder is checked where it closes and where its shrink ends
+    assert [p["cage_type"] for p in result.phases] == ["containing", "capturing", "shrunk capturing"]
     assert all(p["status"] == "closed" for p in result.phases)
-    assert len(result.message.splitlines()) == 2  # one line per phase
+    assert len(result.message.splitlines()) == 3  # one line per phase
 
 
 @pytest.mark.slow
@@ -109,6 +110,40 @@ def test_deleting_every_containing_station_is_not_closed(name, tmp_path_factory)
     assert not result.closed
     assert _phase(result, "containing")["status"] == "missing"
     assert result.message.startswith("NOT CHECKED: the containing cage")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", TWO_PHASE)
+def test_a_shrink_that_ends_with_its_stations_apart_is_not_closed(name, tmp_path_factory):
+    """Every capture_position pushed out to three times its distance from the sighting: where the
+    'shrink' ends the four sensors no longer touch (and it takes longer than summary.json says)."""
+    folder = real_plan(name, tmp_path_factory.getbasetemp())
+    out = _copy(folder, tmp_path_factory.mktemp(f"{name}-shrink"))
+    work = json.loads((folder / "summary.json").read_text())["work_crs"]
+    to_work = Transformer.from_crs(4326, work, always_xy=True)
+    to_ll = Transformer.from_crs(work, 4326, always_xy=True)
+
+    def push(d):
+        sighting = max(
+            (f for f in d["features"] if f["properties"]["kind"] == "sighting"),
+            key=lambda f: f["properties"]["index"],
+        )
+        cx, cy = to_work.transform(*sighting["geometry"]["coordinates"][:2])
+        for f in _stations(d, "capturing"):
+            lon, lat, z = f["properties"]["capture_position"]
+            x, y = to_work.transform(lon, lat)
+            f["properties"]["capture_position"] = [
+                *to_ll.transform(cx + 3.0 * (x - cx), cy + 3.0 * (y - cy)),
+                z,
+            ]
+        return d
+
+    _edit(out, "plan.geojson", push)
+    result = verify_plan(out)
+    assert not result.closed
+    assert _phase(result, "capturing")["status"] == "closed"
+    assert _phase(result, "shrunk capturing")["status"] in ("leak", "late", "unresolved"), result.message
+    assert "time_to_capture_s" in result.message  # the shrink is longer than summary.json says
 
 
 @pytest.mark.slow

@@ -191,8 +191,19 @@ def _work_crs(summary: dict, inp: Inputs, source: Path, problems: list[str]) -> 
 
 def _close_claims(summary: dict, phases: list[Phase], problems: list[str]) -> None:
     final = summary.get("cage_type")
+    capture = summary.get("capture") if isinstance(summary.get("capture"), dict) else {}
+    closes = {p.cage_type: p.close_time for p in phases}
+    claimed_s = capture.get("time_to_capture_s")
+    shrunk, capturing = closes.get("shrunk capturing"), closes.get("capturing")
+    if shrunk and capturing and isinstance(claimed_s, (int, float)) and not isinstance(claimed_s, bool):
+        took = (shrunk - capturing).total_seconds()
+        if abs(took - float(claimed_s)) > 1.0 + 0.002 * took:
+            problems.append(
+                f"summary.json capture.time_to_capture_s = {claimed_s:g} but the stations' capture positions "
+                f"are {took:.1f} s of shrink away at the config fleet speed"
+            )
     for ph in phases:
-        if ph.close_time is None:
+        if ph.close_time is None or ph.cage_type not in ("containing", "capturing"):
             continue
         figures = summary if ph.cage_type == final else summary.get("containing")
         claimed = figures.get("close_time") if isinstance(figures, dict) else None
@@ -340,7 +351,8 @@ def _phase_line(src: SourceGrid, ph: Phase, out: PhaseOutcome | None) -> tuple[s
     cage = f"the {ph.cage_type} cage of {n} stations"
     if out is None:
         return "missing", f"NOT CHECKED: {cage}: " + (ph.problems[0] if ph.problems else "nothing to check")
-    closes = f"closes {ph.close_time.isoformat().replace('+00:00', 'Z')}" if ph.close_time else ""
+    when = ph.close_time.isoformat().replace("+00:00", "Z") if ph.close_time else ""
+    closes = f"shrink ends {when}" if ph.cage_type == "shrunk capturing" else f"closes {when}"
     if ph.late:
         auv, late_s, xy = max(ph.late, key=lambda item: item[1])
         lon, lat = _to_lonlat(src, *xy)
@@ -414,7 +426,7 @@ def _result(src: SourceGrid, phases: list[Phase], outcomes: list, problems: list
         "voxel_size_m": size,
         "station_count": len(ph.setup.sensors) if ph.setup is not None else 0,
         "status": status,
-        "cage_type": phases[-1].cage_type,
+        "cage_type": [p.cage_type for p in phases if p.cage_type in ("containing", "capturing")][-1],
         "seconds": round(seconds, 3),
         "phases": tuple(per_phase),
         "problems": tuple(mismatches),

@@ -46,6 +46,7 @@ class StationClaim:
     xyz: tuple[float, float, float]
     props: dict
     vehicle_xyz: tuple[float, float, float] | None  # a cone's vehicle (its apex)
+    capture_xyz: tuple[float, float, float] | None = None  # a capture's station at the end of its shrink
 
     @property
     def end_xyz(self) -> tuple[float, float, float]:
@@ -224,7 +225,9 @@ def parse_plan(doc: Any, work_crs: CRS, source: Path) -> PlanClaims:
                 rd.xyz(props["vehicle"], f"{what} vehicle") if props.get("vehicle") is not None else None
             )
             phase = phases.setdefault(str(cage or "containing"), PhaseClaims(str(cage or "containing")))
-            phase.stations.append(StationClaim(i, auv, (xyz[0], xyz[1], depth), props, vehicle))
+            end = props.get("capture_position")
+            end = rd.xyz(end, f"{what} capture_position") if end is not None else None
+            phase.stations.append(StationClaim(i, auv, (xyz[0], xyz[1], depth), props, vehicle, end))
         elif kind == "transit":
             auv = props.get("auv_id")
             if isinstance(auv, bool) or not isinstance(auv, int):

@@ -317,7 +317,9 @@ def recompute_phases(
                 f"lies {where} {src.source}; fix the sighting or re-run geocage plan"
             )
             raise InputError(msg)
-        arrival = entity_arrival_s(src, (float(row), float(col)), inp.entity_speed_m_s, horizon)
+        shrink = _shrink_s(pc, inp) if cage == "capturing" else None
+        reach_s = horizon + (shrink or 0.0)
+        arrival = entity_arrival_s(src, (float(row), float(col)), inp.entity_speed_m_s, reach_s)
         shell = None
         if cage == "capturing" and capture_shape == "sphere":
             centre = np.array([x, y, sighting.depth_m])
@@ -329,4 +331,54 @@ def recompute_phases(
         )  # fmt: skip
         _area_holds_spread(phase, phase.setup, src, tol_m)
         _late_on_trace(phase, phase.setup, src)
+        if shrink is not None:
+            out.append(_shrunk_phase(phase, pc, sensors, shrink))
+    return out
+
+
+def _shrink_s(pc: PhaseClaims, inp: Inputs) -> float | None:
+    """How long the capture's shrink takes at fleet speed, if every station claims where it ends."""
+    if not pc.stations or any(st.capture_xyz is None for st in pc.stations):
+        return None
+    moves = [float(np.linalg.norm(np.subtract(st.capture_xyz, st.xyz))) for st in pc.stations]
+    return max(moves) / inp.fleet_speed_m_s
+
+
+def _shrunk_phase(phase: Phase, pc: PhaseClaims, sensors: list[Sensor], shrink_s: float) -> Phase:
+    """The capturing cage at the end of its shrink: each sensor moved to its claimed capture position.
+
+    It must still hold the entity's spread from the capture's sighting at the time the last vehicle
+    gets there (the cage's closing time plus the longest move at fleet speed).
+    """
+    from datetime import timedelta
+
+    setup = phase.setup
+    by_index = {st.auv_id: st for st in pc.stations}
+    moved = []
+    for s in sensors:
+        d = np.subtract(by_index[s.auv_id].capture_xyz, s.station_xyz)
+        apex = None if s.apex_xyz is None else tuple(map(float, np.add(s.apex_xyz, d)))
+        moved.append(
+            Sensor(s.auv_id, tuple(map(float, np.add(s.station_xyz, d))), s.range_m, apex, s.height_m)
+        )
+    ring = [st.capture_xyz[:2] for st in pc.stations]
+    lines = None
+    if len(ring) >= 3 and setup.shell is None:
+        c = np.mean(ring, axis=0)
+        order = np.argsort([math.atan2(p[1] - c[1], p[0] - c[0]) for p in ring])
+        lines = shapely.LineString([ring[k] for k in [*order, order[0]]])
+    shell = None
+    if setup.shell is not None:
+        centre = setup.shell[0]
+        shell = (
+            centre,
+            float(np.median([np.linalg.norm(np.subtract(s.station_xyz, centre)) for s in moved])),
+        )
+    out = Phase("shrunk capturing", None, None, station_count=len(moved))
+    horizon = setup.horizon_s + shrink_s
+    out.close_time = phase.close_time + timedelta(seconds=shrink_s) if phase.close_time else None
+    out.setup = PhaseSetup(
+        out.cage_type, tuple(moved), None, lines, setup.sighting_xyz, setup.arrival_s, horizon,
+        setup.entity_speed_m_s, shell,
+    )  # fmt: skip
     return out
