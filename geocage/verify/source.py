@@ -17,9 +17,9 @@ The option meanings follow the planner's documentation (``read_terrain``):
 * ``nodata``: "land"; "unknown" (water of unknown depth: an escape route, no
   wall rests on it); "coastline" (land where the coastline covers or touches
   the cell, else unknown; pockets of unknown that do not reach the frame are
-  land). "auto" is taken as "coastline" when a coastline is given (a nodata
-  cell the coastline calls water is unknown water: the cautious reading of
-  issue 19), else "land".
+  land). "auto" with a coastline: land where the coastline covers or touches
+  the cell, unknown water where it does not (the coastline calls it water),
+  pockets included; without one, "land".
 * A raster water cell whose centre lies inside a coastline polygon is land
   (the user's coastline says so).
 
@@ -142,7 +142,7 @@ def read_source(
     water = ~nod & (depth > 0)
     land = ~nod & ~water
     unknown = np.zeros_like(water)
-    mode = nodata if nodata != "auto" else ("coastline" if coastline is not None else "land")
+    mode = nodata if nodata != "auto" else ("auto" if coastline is not None else "land")
     if coastline is not None:
         inside, touched = _burn_coastline(coastline, depth.shape, transform, crs, bathymetry)
         land |= inside & water
@@ -153,10 +153,11 @@ def read_source(
         land |= nod
     elif mode == "unknown":
         unknown |= nod
-    else:
+    else:  # "coastline" or "auto" with a coastline
         land |= nod & touched
         unknown |= nod & ~touched
-        _enclosed_to_land(land, unknown)
+        if mode == "coastline":
+            _enclosed_to_land(land, unknown)
     depth = np.where(water, depth, np.where(land, 0.0, np.nan))
     dx, dy = _cell_sides_m(crs, transform, depth.shape)
     name = bathymetry.name if coastline is None else f"{bathymetry.name} + {coastline.name}"
