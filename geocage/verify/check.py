@@ -13,8 +13,9 @@ files (checksums must match), and recomputes rather than trusts:
   coastline polygons, with verify's own reading (:mod:`geocage.verify.source`),
   so a fault in the planner's conversion shows up as a leak.
 
-Then every phase (the containing cage, and the capturing sphere or cylinder
-when the plan has one) is checked on a voxel model of the source water
+Then every phase (the containing cage; the capturing sphere or cylinder when
+the plan has one; and that capture where its shrink ends, with the stations
+at their claimed ``capture_position``) is checked on a voxel model of the source water
 (:mod:`geocage.verify.phase`): the open water is flooded from the recomputed
 contaminated set (joined with the plan's own area) and the cage is closed iff
 the flood cannot reach the map edge or unknown water. A vehicle that arrives
