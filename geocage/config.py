@@ -11,6 +11,7 @@ string).
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -413,10 +414,17 @@ def _cage(r: _Reader, c: dict) -> CageConfig:
     n = c.get("neighbourhood", 16)
     if n not in (4, 8, 16):
         raise r.fail("cage.neighbourhood", f"= {n!r} is not allowed", "use 4 (the paper's), 8 or 16")
+    margin_s = r.number(c, "margin_s", "cage", default=0.0, positive=False)
+    if not (math.isfinite(margin_s) and margin_s >= 0):  # a negative margin accepts cages that close too late
+        raise r.fail(
+            "cage.margin_s",
+            f"= {margin_s:g} must be finite and >= 0",
+            "give how many seconds the cage must close before the entity can reach its wall, e.g. 60",
+        )
     return CageConfig(
         neighbourhood=int(n),
         spread=r.text(c, "spread", "cage", choices=("water", "euclidean"), default="water"),
-        margin_s=r.number(c, "margin_s", "cage", default=0.0, positive=False),
+        margin_s=margin_s,
     )
 
 
