@@ -50,7 +50,7 @@ import numpy as np
 import shapely
 from pyproj import Transformer
 
-from geocage.cage.cut import Cage, solve_cage
+from geocage.cage.cut import Cage
 from geocage.config import ScenarioConfig
 from geocage.cover.wall import WallCover, cover_wall
 from geocage.errors import InfeasibleError, InputError
@@ -60,10 +60,7 @@ from geocage.plan.summary import assemble_plan
 from geocage.plan.summary import phase_plan as phase_plan
 from geocage.reach.fields import (
     assigned_transits,
-    contaminated_mask,
     contaminated_polygon,
-    entity_arrival_s,
-    fleet_arrival_s,
     transit_routes,
 )
 from geocage.terrain.read import Terrain, read_terrain
@@ -78,11 +75,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-_SCAN_FACTOR = 1.6
-_SCAN_STEPS = 16
-_STEPS_PAST_FIRST = 2
-_BISECT_STEPS = 4
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -237,8 +229,41 @@ def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarra
     return region
 
 
-def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, cage: Cage) -> CagePhase:
+def cover_cage(scn: Scenario, cage: Cage, *, max_stations: int | None = None) -> WallCover:
+    """The set cover of ``cage``'s wall with the configured sensor.
+
+    Raises
+    ------
+    InfeasibleError
+        The wall needs more than ``max_stations`` stations (None: no limit).
+    """
+    cfg = scn.config
+    return cover_wall(
+        scn.terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
+        cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
+        max_stations=max_stations,
+    )  # fmt: skip
+
+
+def evaluate_containing(
+    scn: Scenario,
+    arrival_s: np.ndarray,
+    design_s: float,
+    cage: Cage,
+    *,
+    cover: WallCover | None = None,
+    per_base: bool = False,
+) -> CagePhase:
     """Cover, assign and time the containing cage ``cage`` designed for ``design_s``.
+
+    Parameters
+    ----------
+    cover : WallCover, optional
+        The cage's cover if already computed (:func:`cover_cage`).
+    per_base : bool
+        Fleet sizing: every vehicle start is a base with as many vehicles as
+        needed, so each station takes the nearest start's time and the
+        station count is not limited by the fleet.
 
     Raises
     ------
@@ -247,17 +272,23 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
     """
     cfg = scn.config
     terrain = scn.terrain
+    n_fleet = len(scn.starts_xyz_m)
     if cage.closed_basin or cage.lines.is_empty:
         return CagePhase.empty(
             "containing", design_s, cage.lines, reachable=True, close_s=scn.deploy_s,
             contaminated=contaminated_polygon(terrain, arrival_s, design_s), auv_lower_bound=0.0,
             extra={"closed_basin": True, "cage": cage},
         )  # fmt: skip
-    cover: WallCover = cover_wall(
-        terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
-        cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
-        max_stations=len(cfg.fleet.starts),
-    )  # fmt: skip
+    if cover is None:
+        cover = cover_cage(scn, cage, max_stations=None if per_base else n_fleet)
+    if not per_base and cover.station_count > n_fleet:
+        bound = math.ceil(cover.lower_bound - 1e-6) if math.isfinite(cover.lower_bound) else None
+        proof = f" (no cover has fewer than {bound})" if bound is not None else ""
+        msg = (
+            f"the wall needs {cover.station_count} stations{proof}; the fleet has {n_fleet}: add vehicles, "
+            "use a longer sensor range or a shorter cage"
+        )
+        raise InfeasibleError(msg)
     routes = transit_routes(
         terrain,
         scn.starts_xyz_m,
@@ -266,7 +297,13 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
         allow_unreachable=True,
         snap_targets=True,
     )
-    assignment: Assignment = assign_vehicles(routes.eta_s)
+    if per_base:
+        nearest = np.argmin(routes.eta_s, axis=0)
+        etas_min = np.min(routes.eta_s, axis=0)
+        unused = np.setdiff1d(np.arange(n_fleet), nearest)
+        assignment = Assignment(nearest, float(np.max(etas_min, initial=0.0)), float(etas_min.sum()), unused)
+    else:
+        assignment = assign_vehicles(routes.eta_s)
     close_s = scn.deploy_s + assignment.bottleneck_eta_s
     wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
     margin = wall_arrival - close_s
@@ -290,119 +327,27 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
 def search_containing_cage(
     scn: Scenario, *, on_evaluated: Callable[[dict[str, Any]], None] | None = None
 ) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
-    """Find the smallest containing cage the fleet can close in time (see the module notes).
+    """Find the containing cage with the fewest AUVs the fleet can close in time (see the module notes).
 
     Returns
     -------
     best : CagePhase or None
-        The reachable cage with the smallest wall, else the unreachable
-        candidate with the largest margin (``reachable`` False), else None.
+        The reachable cage with the fewest AUVs (the smaller wall on a tie),
+        else the unreachable candidate with the largest margin (``reachable``
+        False), else None.
     trace : list of dict
         Every evaluated design time with its figures, for the summary.
     why : str
         Why the search stopped (for messages).
 
     ``on_evaluated`` (optional) is called with each trace entry as it is
-    made, e.g. to drive a progress bar.
+    made, e.g. to drive a progress bar. :func:`geocage.plan.search.run_search`
+    returns the bracket and resolution as well.
     """
-    cfg = scn.config
-    s0 = scn.sightings[0]
-    arrival = entity_arrival_s(
-        scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
-    )
-    fleet_s = scn.deploy_s + fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
-    search = _Search(scn, arrival, entity_first_region(scn, arrival, fleet_s), fleet_s, on_evaluated)
-    t = max(scn.deploy_s, 60.0)
-    found: list[CagePhase] = []
-    for _ in range(_SCAN_STEPS):
-        phase = search.evaluate(t)
-        if phase is not None and phase.reachable:
-            found.append(phase)
-        if search.stopped or len(found) > _STEPS_PAST_FIRST:
-            break
-        t *= _SCAN_FACTOR
-    if not found:
-        return search.best_bad, search.trace, search.why
-    best = min(found, key=lambda p: p.wall_area_m2)
-    if best is found[0]:
-        best = search.bisect(best)
-    return best, search.trace, "found"
+    from geocage.plan.search import run_search
 
-
-class _Search:
-    """Evaluations of design times for :func:`search_containing_cage`."""
-
-    def __init__(
-        self,
-        scn: Scenario,
-        arrival: np.ndarray,
-        dominance: np.ndarray,
-        fleet_s: np.ndarray,
-        on_evaluated: Callable[[dict[str, Any]], None] | None = None,
-    ) -> None:
-        self.scn, self.arrival, self.dominance, self.fleet_s = scn, arrival, dominance, fleet_s
-        self.on_evaluated = on_evaluated
-        self.trace: list[dict[str, Any]] = []
-        self.best_bad: CagePhase | None = None
-        self.last_bad: float | None = None
-        self.stopped = False
-        self.why = "scan finished without a reachable cage"
-
-    def evaluate(self, t: float) -> CagePhase | None:
-        sources = contaminated_mask(self.arrival, t) | self.dominance
-        unmanned = self.scn.terrain.water & (self.fleet_s > t) & ~sources
-        try:
-            cage = solve_cage(
-                self.scn.terrain, sources, neighbourhood=self.scn.config.cage.neighbourhood, outside=unmanned
-            )
-        except InfeasibleError as exc:
-            self._note(t, str(exc))
-            self.stopped, self.why = True, str(exc)
-            return None
-        try:
-            phase = evaluate_containing(self.scn, self.arrival, t, cage)
-        except InfeasibleError as exc:
-            self._note(t, str(exc), wall_area_m2=float(cage.wall_area_m2))
-            self.last_bad = t
-            return None
-        self._record(t, phase)
-        if not phase.reachable:
-            self.last_bad = t
-            if self.best_bad is None or phase.margin_s > self.best_bad.margin_s:
-                self.best_bad = phase
-        return phase
-
-    def bisect(self, found: CagePhase) -> CagePhase:
-        """Move ``found`` to an earlier reachable design time after the last unreachable one."""
-        lo = self.last_bad
-        for _ in range(_BISECT_STEPS if lo is not None else 0):
-            mid = 0.5 * (lo + found.design_s)
-            phase = self.evaluate(mid)
-            if phase is not None and phase.reachable:
-                if phase.wall_area_m2 <= found.wall_area_m2:
-                    found = phase
-            else:
-                lo = mid
-        return found
-
-    def _note(self, t: float, text: str, **extra: float) -> None:
-        self._append({"design_s": t, "feasible": False, "note": text, **extra})
-        logger.info("design time %.0f s: %s", t, text)
-
-    def _append(self, entry: dict[str, Any]) -> None:
-        self.trace.append(entry)
-        if self.on_evaluated is not None:
-            self.on_evaluated(entry)
-
-    def _record(self, t: float, phase: CagePhase) -> None:
-        self._append({
-            "design_s": t, "feasible": phase.reachable, "wall_area_m2": phase.wall_area_m2,
-            "stations": len(phase.stations_xyz_m), "close_s": phase.close_s, "margin_s": phase.margin_s,
-        })  # fmt: skip
-        logger.info(
-            "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
-            t, phase.wall_area_m2, len(phase.stations_xyz_m), phase.close_s, phase.margin_s,
-        )  # fmt: skip
+    found = run_search(scn, on_evaluated=on_evaluated)
+    return found.best, found.trace, found.why
 
 
 def plan_scenario(
@@ -419,16 +364,23 @@ def plan_scenario(
     InputError
         Bad positions or inputs.
     InfeasibleError
-        No containing cage exists on this map at all (the contaminated set
-        reaches the edge before any cage can be designed).
+        No containing cage the fleet can man: the message is the fleet
+        sizing's advice (:func:`geocage.plan.search.size_fleet`), what would
+        make one.
     """
     from geocage.capture.planning import plan_capture
+    from geocage.plan.search import _Cache, run_search, size_fleet
 
     scn = prepare_scenario(cfg)
-    containing, trace, why = search_containing_cage(scn, on_evaluated=on_evaluated)
+    cache = _Cache(scn)
+    found = run_search(scn, on_evaluated=on_evaluated, cache=cache)
+    containing = found.best
+    sizing = None
+    if containing is None or not containing.reachable:
+        sizing = size_fleet(scn, cache=cache, searched=found)
+        logger.warning("%s", sizing.advice)
     if containing is None:
-        msg = f"no containing cage can be designed: {why}"
-        raise InfeasibleError(msg)
+        raise InfeasibleError(sizing.advice)
     phases = [containing]
     decision = "contain" if containing.reachable else "wait"
     if len(scn.sightings) > 1 and containing.reachable:
@@ -436,5 +388,5 @@ def plan_scenario(
         phases.append(capture)
         if capture.reachable:
             decision = "capture"
-    plan = assemble_plan(scn, phases, trace, decision, why)
+    plan = assemble_plan(scn, phases, found, decision, sizing)
     return PlanResult(plan=plan, terrain=scn.terrain, figures={}, phases=tuple(phases))

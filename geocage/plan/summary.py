@@ -4,7 +4,7 @@
 the capturing one when the planner switches to it) into the exportable
 :class:`~geocage.model.Plan`: :func:`phase_plan` for each phase with its
 stations, and the ``summary.json`` figures (the inputs and their checksums,
-the options, the design-time search, the capture, and advice on the fleet
+the options, the design-time search (its bracket, resolution and stop), the capture, the fleet
 speed when no cage closes in time). It is apart from :mod:`geocage.plan.planner`
 so that the planner holds the decision itself: reading the scenario, the
 design-time search and Algorithm 1. :class:`~geocage.plan.planner.Scenario` and
@@ -14,6 +14,8 @@ go one way.
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import math
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
@@ -26,6 +28,12 @@ from geocage.terrain.read import sha256_file
 
 if TYPE_CHECKING:
     from geocage.plan.planner import CagePhase, Scenario
+    from geocage.plan.search import FleetSizing, SearchResult
+
+logger = logging.getLogger(__name__)
+
+MARGIN_WARN_S = 60.0  # a margin under this many seconds ...
+MARGIN_WARN_FRACTION = 0.05  # ... or under this share of the close time is reported
 
 __all__ = ["assemble_plan", "phase_plan"]
 
@@ -81,10 +89,20 @@ def phase_plan(
     )
 
 
-def assemble_plan(scn: Scenario, phases: list[CagePhase], trace, decision: str, why: str) -> Plan:
-    """The containing plan, or the capturing plan with the containing one as its earlier phase."""
+def assemble_plan(
+    scn: Scenario,
+    phases: list[CagePhase],
+    search: SearchResult,
+    decision: str,
+    sizing: FleetSizing | None = None,
+) -> Plan:
+    """The containing plan, or the capturing plan with the containing one as its earlier phase.
+
+    ``search`` is the design-time search (:func:`geocage.plan.search.run_search`);
+    ``sizing`` the fleet sizing made when no cage was reachable.
+    """
     final = phases[-1] if decision == "capture" else phases[0]
-    summary = _summary(scn, phases, final, trace, decision, why)
+    summary = _summary(scn, phases, final, search, decision, sizing)
     containing = phase_plan(scn, phases[0], summary)
     if final is phases[0]:
         return containing
@@ -121,7 +139,28 @@ def _cage_figures(scn: Scenario, phase: CagePhase) -> dict[str, Any]:
     }
 
 
-def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why: str) -> dict[str, Any]:
+def margin_warning(phase: CagePhase) -> str | None:
+    """A warning when a reachable cage closes with little time to spare, else None.
+
+    Under :data:`MARGIN_WARN_S` or :data:`MARGIN_WARN_FRACTION` of its close
+    time (s after the sighting) a small delay of one vehicle lets the entity
+    through before the wall is complete.
+    """
+    if not phase.reachable or not math.isfinite(phase.margin_s) or not math.isfinite(phase.close_s):
+        return None
+    need = max(MARGIN_WARN_S, MARGIN_WARN_FRACTION * phase.close_s)
+    if phase.margin_s >= need:
+        return None
+    return (
+        f"the cage closes only {phase.margin_s:.0f} s before the entity can reach its wall (under "
+        f"{need:.0f} s: {MARGIN_WARN_S:.0f} s or {100 * MARGIN_WARN_FRACTION:.0f} % of its close time); "
+        "a late vehicle lets it through: raise cage.margin_s to plan with time to spare"
+    )
+
+
+def _summary(
+    scn: Scenario, phases, final: CagePhase, search: SearchResult, decision: str, sizing: FleetSizing | None
+) -> dict[str, Any]:
     cfg = scn.config
     t = cfg.terrain
     containing = phases[0]
@@ -151,13 +190,25 @@ def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why:
         "cell_size_m": scn.terrain.cell_size_m,
         "inputs": inputs,
         "terrain_options": {"values": t.values, "nodata": t.nodata, "work_crs": t.work_crs},
-        "search": trace,
-        "search_stop": why,
+        "search": search.trace,
+        "search_stop": search.why,
+        "search_bracket": list(search.bracket_s) if search.bracket_s is not None else None,
+        "search_resolution_s": _finite(search.resolution_s),
+        "search_work": {
+            "design_times": len(search.trace),
+            "max_flows": search.max_flows,
+            "covers": search.covers,
+        },
     }
+    warning = margin_warning(containing)
+    if warning is not None:
+        logger.warning("%s", warning)
+        out["margin_warning"] = warning
     if final is not containing:
         out["containing"] = _cage_figures(scn, containing)
-    if not containing.reachable:
-        out["advice"] = _advice(scn, containing)
+    if sizing is not None:
+        out["advice"] = sizing.advice
+        out["fleet_sizing"] = {k: v for k, v in dataclasses.asdict(sizing).items() if k != "advice"}
     if len(phases) > 1:
         cap = phases[1]
         out["capture"] = {
@@ -170,17 +221,3 @@ def _summary(scn: Scenario, phases, final: CagePhase, trace, decision: str, why:
             **{k: v for k, v in cap.extra.items() if k not in ("margin_m", "time_to_capture_s")},
         }
     return out
-
-
-def _advice(scn: Scenario, phase: CagePhase) -> str:
-    """What fleet speed would close the best unreachable cage in time."""
-    cfg = scn.config
-    travel_m = float(np.max(phase.etas_s)) * cfg.fleet.speed_m_s if len(phase.etas_s) else 0.0
-    window = phase.wall_arrival_s - scn.deploy_s - cfg.cage.margin_s
-    if window <= 0:
-        return "the entity reaches the wall before the fleet deploys: deploy earlier"
-    need = travel_m / window
-    return (
-        f"the best cage found closes {-phase.margin_s:.0f} s too late; a fleet speed of at least "
-        f"{need:.2f} m/s (now {cfg.fleet.speed_m_s}) or vehicles starting closer would close it"
-    )

@@ -1,0 +1,527 @@
+"""The design-time search of the containing cage, and fleet sizing (private to :mod:`geocage.plan`).
+
+:func:`run_search` is the search of :func:`geocage.plan.planner.search_containing_cage`
+(why it is built this way: the module notes of :mod:`geocage.plan.planner`);
+:func:`size_fleet` runs the same search as if every vehicle start were a base
+with as many vehicles as needed, to say how many AUVs a cage in time needs.
+
+Both evaluate design times through one :class:`_Cache`: the entity and fleet
+arrival fields and the entity-first region are computed once; a min cut is
+solved once per distinct (source mask, outside mask) and a cage is covered,
+routed and timed once per distinct cut (its inside mask), whatever design
+time asked for it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import logging
+import math
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import shapely
+from scipy import ndimage
+
+from geocage.cage.cut import Cage, solve_cage
+from geocage.errors import InfeasibleError
+from geocage.reach.fields import contaminated_mask, entity_arrival_s, fleet_arrival_s
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from geocage.cover.wall import WallCover
+    from geocage.plan.planner import CagePhase, Scenario
+
+__all__ = ["FleetSizing", "SearchResult", "run_search", "size_fleet", "station_area_bound_m2"]
+
+logger = logging.getLogger(__name__)
+
+SCAN_FACTOR = 1.6  # the geometric scan's ratio of consecutive design times
+SCAN_STEPS = 16  # at most this many scan points before the first reachable cage, and as many after
+_LINE_SLACK = 0.97
+SIZING_FACTOR = 10  # fleet sizing covers walls of up to this many times the fleet's vehicles
+
+
+def station_area_bound_m2(range_m: float, depth_max_m: float) -> float:
+    """Most wall area one station can cover: ``min(pi r D, 4 r**2)``.
+
+    A station on a wall covers the wall inside its ball of radius r. On a
+    wall that bends no more sharply than a circle, the line inside the ball
+    is at most ``pi r`` long (a circle of radius r/2 through the station) and
+    the wall there at most ``D`` deep (the deepest water on the map), and the
+    area inside the ball at most ``4 r**2`` (the same circle: 4/pi times the
+    flat disc). A min-cut wall is straight in open water and wraps convex
+    obstacles, so this holds for the walls the search compares.
+    """
+    return float(min(math.pi * range_m * depth_max_m, 4.0 * range_m**2))
+
+
+@dataclass(slots=True)
+class _Eval:
+    """One design time: its cut (or why none), and the cage's phase (or why none)."""
+
+    design_s: float
+    status: str  # "reachable", "late", "fleet" (too few vehicles), "skipped" (cannot beat the best), "edge"
+    phase: CagePhase | None = None
+    note: str = ""
+    wall_area_m2: float = math.nan
+
+    @property
+    def reachable(self) -> bool:
+        return self.status == "reachable"
+
+    @property
+    def count(self) -> int:
+        return len(self.phase.stations_xyz_m) if self.phase is not None else -1
+
+
+def _key(*masks: np.ndarray) -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for m in masks:
+        h.update(np.packbits(m).tobytes())
+    return h.digest()
+
+
+class _Cache:
+    """Arrival fields, min cuts and evaluated cages of one scenario, shared by its searches."""
+
+    def __init__(self, scn: Scenario) -> None:
+        from geocage.plan.planner import entity_first_region
+
+        cfg, s0 = scn.config, scn.sightings[0]
+        self.scn = scn
+        self.arrival = entity_arrival_s(
+            scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
+        )
+        fleet = fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
+        self.fleet_s = scn.deploy_s + fleet
+        self.first = entity_first_region(scn, self.arrival, self.fleet_s)
+        water = scn.terrain.water
+        depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
+        depth_max_m = float(depth.max()) if depth.size else 0.0
+        self.station_area_m2 = station_area_bound_m2(cfg.sensor.range_m, depth_max_m)
+        # the bilinear seabed anywhere in a cell is at most the deepest of its 3 x 3 cell centres
+        wet = np.where(water & np.isfinite(scn.terrain.depth_m), scn.terrain.depth_m, 0.0)
+        self.depth_around_m = ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")
+        self.cuts: dict[bytes, Cage | str] = {}
+        self.phases: dict[tuple, CagePhase | str] = {}
+        self.walls: dict[bytes, tuple[WallCover | None, int | None, str]] = {}
+        self.max_flows = 0
+        self.covers = 0
+
+    def stations_lower_bound(self, cage: Cage) -> float:
+        """A cheap lower bound on the stations of ``cage``'s wall, before covering it.
+
+        The wall needs at least its area over the most one station covers
+        (:func:`station_area_bound_m2` at the deepest seabed along this wall),
+        and at least its wet surface length over ``pi r`` (the most line a
+        ball of radius r holds on a wall bending no more sharply than a circle).
+        """
+        if cage.closed_basin or cage.lines.is_empty:
+            return 0.0
+        terrain, r = self.scn.terrain, self.scn.config.sensor.range_m
+        xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
+        col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
+        rr = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
+        cc = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+        depth_m = float(self.depth_around_m[rr, cc].max()) if len(xy) else 0.0
+        per_station = station_area_bound_m2(r, depth_m)
+        by_area = float(cage.wall_area_m2) / per_station if per_station > 0 else 0.0
+        return max(by_area, float(cage.length_m) / (math.pi * r))
+
+    def sources(self, t: float) -> np.ndarray:
+        return contaminated_mask(self.arrival, t) | self.first
+
+    def cut(self, sources: np.ndarray, outside: np.ndarray | None, *, length: bool = False) -> Cage | str:
+        """The min cut (or the reason there is none), solved once per distinct masks.
+
+        ``length``: the cut of least wet *length* (the wall over a 1 m deep sea).
+        """
+        key = (b"L" if length else b"A") + (_key(sources) if outside is None else _key(sources, outside))
+        if key not in self.cuts:
+            self.max_flows += 1
+            terrain = self.scn.terrain
+            if length:
+                terrain = dataclasses.replace(terrain, depth_m=np.where(terrain.water, 1.0, terrain.depth_m))
+            nbhd = self.scn.config.cage.neighbourhood
+            try:
+                self.cuts[key] = solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside)
+            except InfeasibleError as exc:
+                self.cuts[key] = str(exc)
+        return self.cuts[key]
+
+    def phase(self, t: float, cage: Cage, limit: int | None, per_base: bool) -> CagePhase | str:
+        """The covered, routed and timed cage (or why it cannot be), once per distinct cut.
+
+        ``limit`` caps the stations of a cover still to be computed (a cover
+        needing more fails fast); a cover already known is reused whatever
+        the limit, and one that failed is tried again only with a higher limit.
+        """
+        from geocage.plan.planner import evaluate_containing
+
+        ck = _key(cage.inside)
+        cover = self._cover(ck, cage, limit)
+        if isinstance(cover, str):
+            return cover
+        if cover is not None and limit is not None and cover.station_count > limit:
+            return f"the wall needs {cover.station_count} stations, more than {limit}"
+        key = (ck, per_base)
+        if key not in self.phases:
+            try:
+                self.phases[key] = evaluate_containing(
+                    self.scn, self.arrival, t, cage, cover=cover, per_base=per_base
+                )
+            except InfeasibleError as exc:
+                self.phases[key] = str(exc)
+        found = self.phases[key]
+        return found if isinstance(found, str) or found.design_s == t else replace(found, design_s=t)
+
+    def _cover(self, ck: bytes, cage: Cage, limit: int | None) -> WallCover | str:
+        from geocage.plan.planner import cover_cage
+
+        known = self.walls.get(ck)
+        if known is not None:
+            cover, failed_at, msg = known
+            if cover is not None or (limit is not None and limit <= failed_at):
+                return cover if cover is not None else msg
+        if cage.closed_basin or cage.lines.is_empty:
+            return None  # nothing to cover: evaluate_containing makes the empty phase
+        self.covers += 1
+        try:
+            cover = cover_cage(self.scn, cage, max_stations=limit)
+        except InfeasibleError as exc:
+            self.walls[ck] = (None, limit, str(exc))
+            return str(exc)
+        self.walls[ck] = (cover, None, "")
+        return cover
+
+
+@dataclass(slots=True)
+class SearchResult:
+    """What :func:`run_search` found, and how.
+
+    Attributes
+    ----------
+    best : CagePhase or None
+        The reachable cage with the fewest AUVs (the smaller wall on a tie);
+        else the unreachable candidate with the largest margin; else None.
+    trace : list of dict
+        Every evaluated design time with its figures (``summary.json``'s ``search``).
+    why : str
+        Why the search stopped (``search_stop``).
+    bracket_s : (float, float) or None
+        The last unreachable design time before the first reachable one, and
+        that one, after narrowing (``search_bracket``); None if none was reachable.
+    resolution_s : float
+        The width the bracket was narrowed to (``search_resolution_s``).
+    """
+
+    best: CagePhase | None
+    trace: list[dict[str, Any]]
+    why: str
+    bracket_s: tuple[float, float] | None = None
+    resolution_s: float = math.nan
+    evals: list[_Eval] = field(default_factory=list)
+    max_flows: int = 0
+    covers: int = 0
+
+
+def resolution_s(scn: Scenario, t: float) -> float:
+    """The bracket's target width at design time t: one cell of the faster of entity and fleet, or 1 % of t.
+
+    The masks a cut depends on change no faster than that: the contaminated
+    set grows a cell in ``cell / v_e``, the manned water in ``cell / v_p``.
+    """
+    speed = max(scn.config.entity.speed_m_s, scn.config.fleet.speed_m_s)
+    return max(scn.terrain.cell_size_m / speed, 0.01 * t)
+
+
+class _Search:
+    """One search over design times (see the module notes of :mod:`geocage.plan.planner`)."""
+
+    def __init__(
+        self,
+        cache: _Cache,
+        *,
+        per_base: bool = False,
+        on_evaluated: Callable[[dict[str, Any]], None] | None = None,
+    ) -> None:
+        self.cache, self.scn, self.per_base, self.on_evaluated = cache, cache.scn, per_base, on_evaluated
+        n = len(self.scn.starts_xyz_m)
+        # covers are computed up to this many stations, so fleet sizing can reuse them
+        self.max_stations: int | None = SIZING_FACTOR * n
+        self.evals: list[_Eval] = []
+        self.trace: list[dict[str, Any]] = []
+        self.best: _Eval | None = None
+
+    def _better(self, e: _Eval) -> bool:
+        if not e.reachable:
+            return False
+        if self.best is None:
+            return True
+        return (e.count, e.phase.wall_area_m2) < (self.best.count, self.best.phase.wall_area_m2)
+
+    def evaluate(self, t: float, *, beat: bool = False) -> _Eval:
+        """Design, cover and time the cage at ``t``; with ``beat``, skip a wall that cannot beat the best."""
+        cache = self.cache
+        sources = cache.sources(t)
+        unmanned = self.scn.terrain.water & (cache.fleet_s > t) & ~sources
+        cage = cache.cut(sources, unmanned)
+        if isinstance(cage, str):
+            return self._done(_Eval(t, "edge", note=cage))
+        area = float(cage.wall_area_m2)
+        limit = self.max_stations
+        if beat and self.best is not None:
+            need, best = cache.stations_lower_bound(cage), self.best.count
+            if need > best:
+                note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; the best has {best}"
+                return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
+            limit = self.best.count if limit is None else min(limit, self.best.count)
+        phase = cache.phase(t, cage, limit, self.per_base)
+        if isinstance(phase, str):
+            return self._done(_Eval(t, "fleet", note=phase, wall_area_m2=area))
+        return self._done(_Eval(t, "reachable" if phase.reachable else "late", phase, wall_area_m2=area))
+
+    def _done(self, e: _Eval) -> _Eval:
+        self.evals.append(e)
+        if e.phase is None:
+            entry = {"design_s": e.design_s, "feasible": False, "note": e.note}
+            if math.isfinite(e.wall_area_m2):
+                entry["wall_area_m2"] = e.wall_area_m2
+            logger.info("design time %.0f s: %s", e.design_s, e.note)
+        else:
+            p = e.phase
+            entry = {
+                "design_s": e.design_s, "feasible": e.reachable, "wall_area_m2": p.wall_area_m2,
+                "stations": len(p.stations_xyz_m), "close_s": p.close_s, "margin_s": p.margin_s,
+            }  # fmt: skip
+            logger.info(
+                "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
+                e.design_s, p.wall_area_m2, len(p.stations_xyz_m), p.close_s, p.margin_s,
+            )  # fmt: skip
+        self.trace.append(entry)
+        if self.on_evaluated is not None:
+            self.on_evaluated(entry)
+        if self._better(e):
+            self.best = e
+        return e
+
+    def run(self) -> SearchResult:
+        scn = self.scn
+        t = max(scn.deploy_s, 60.0)
+        lo: float | None = scn.deploy_s if scn.deploy_s < t else None
+        first: _Eval | None = None
+        last_s = t * SCAN_FACTOR ** (SCAN_STEPS - 1)
+        why = f"no reachable cage in {SCAN_STEPS} design times up to {last_s:.0f} s"
+        for _ in range(SCAN_STEPS):  # 1. geometric scan up to the first reachable cage
+            e = self.evaluate(t)
+            if e.status == "edge":
+                why = e.note
+                break
+            if e.reachable:
+                first = e
+                break
+            lo, t = t, t * SCAN_FACTOR
+        if first is None:
+            return self._result(why)
+        hi = first.design_s  # 2. narrow the bracket (lo unreachable, hi reachable)
+        while lo is not None and hi - lo > resolution_s(scn, hi):
+            mid = 0.5 * (lo + hi)
+            if self.evaluate(mid).reachable:
+                hi = mid
+            else:
+                lo = mid
+        bracket = (lo if lo is not None else hi, hi)
+        why = self._later(first.design_s)  # 3. a cheaper far wall later
+        return self._result(why, bracket)
+
+    def _later(self, t_first: float) -> str:
+        """Scan on past the first reachable cage until no later cage can have fewer stations."""
+        cache, prev, t = self.cache, t_first, t_first * SCAN_FACTOR
+        for _ in range(SCAN_STEPS):
+            best = self.best.count
+            free = cache.cut(cache.sources(t), None, length=True)
+            if isinstance(free, str):
+                return f"stopped at {t:.0f} s: {free}"
+            # the cut's lines are measured within ~2 % of its graph value (geocage.cage.cut): keep 3 %
+            wet_m = _LINE_SLACK * float(free.cut_value_m2)
+            per_m = math.pi * self.scn.config.sensor.range_m
+            if wet_m / per_m > best:
+                return (
+                    f"stopped at {t:.0f} s: every cage from then on has at least {wet_m:,.0f} m of wall at "
+                    f"the surface (the shortest line around the contaminated set alone, which only grows), "
+                    f"more than {best} stations can span at {per_m:,.0f} m each"
+                )
+            e = self.evaluate(t, beat=True)
+            if e.status == "edge":
+                return f"stopped at {t:.0f} s: {e.note}"
+            if e is self.best:  # a cheaper far wall: look for it earlier, between the scan points
+                lo, hi = prev, t
+                while hi - lo > resolution_s(self.scn, hi):
+                    mid = 0.5 * (lo + hi)
+                    if self.evaluate(mid, beat=True) is self.best:
+                        hi = mid
+                    else:
+                        lo = mid
+            prev, t = t, t * SCAN_FACTOR
+        return f"stopped after {SCAN_STEPS} design times past the first reachable cage"
+
+    def _result(self, why: str, bracket: tuple[float, float] | None = None) -> SearchResult:
+        best = self.best.phase if self.best is not None else None
+        if best is None:
+            late = [e.phase for e in self.evals if e.status == "late"]
+            best = max(late, key=lambda p: p.margin_s) if late else None
+        res = resolution_s(self.scn, bracket[1]) if bracket else math.nan
+        return SearchResult(
+            best, self.trace, why, bracket, res, self.evals, self.cache.max_flows, self.cache.covers
+        )
+
+
+def run_search(
+    scn: Scenario,
+    *,
+    on_evaluated: Callable[[dict[str, Any]], None] | None = None,
+    cache: _Cache | None = None,
+) -> SearchResult:
+    """The reachable containing cage with the fewest AUVs (see :mod:`geocage.plan.planner`)."""
+    return _Search(cache or _Cache(scn), on_evaluated=on_evaluated).run()
+
+
+@dataclass(frozen=True, slots=True)
+class FleetSizing:
+    """What would make a containing cage close in time (:func:`size_fleet`).
+
+    Attributes
+    ----------
+    auvs_available : int
+        The fleet's vehicles (one per configured start).
+    auvs_needed : int or None
+        The fewest AUVs of a containing cage that closes in time if every
+        start were a base with as many vehicles as needed; None if no cage
+        the search evaluated closes in time even so (then the fleet is too
+        slow or deploys too late).
+    design_s, close_s, wall_area_m2 : float or None
+        That cage's design time and closing time (s after the sighting) and wall.
+    most_per_start : int or None
+        The most of its stations one start serves (its nearest stations).
+    speed_needed_m_s : float or None
+        The least fleet speed that would close, at the same starts and
+        deployment, the cage that comes closest to closing in time.
+    deploy_earlier_s : float or None
+        How much earlier a deployment would close that cage.
+    advice : str
+        One line: what binds across the whole search and what would make a cage.
+    """
+
+    auvs_available: int
+    auvs_needed: int | None
+    design_s: float | None
+    close_s: float | None
+    wall_area_m2: float | None
+    most_per_start: int | None
+    speed_needed_m_s: float | None
+    deploy_earlier_s: float | None
+    advice: str
+
+
+def size_fleet(
+    scn: Scenario, *, cache: _Cache | None = None, searched: SearchResult | None = None
+) -> FleetSizing:
+    """The fewest AUVs that close a containing cage in time, with as many vehicles per start as needed.
+
+    Runs the design-time search of :func:`run_search` with every start a
+    base of unlimited vehicles: each station is manned from its nearest
+    start, and the station count is not capped by the fleet (walls are
+    covered up to :data:`SIZING_FACTOR` times the fleet's vehicles). When no
+    cage closes in time even so, the binding constraint is time: the result
+    gives the fleet speed and the earlier deployment that would close the
+    cage that comes closest, over every cage evaluated.
+
+    Parameters
+    ----------
+    scn : Scenario
+        As from :func:`geocage.plan.planner.prepare_scenario`.
+    cache : optional
+        The cache of an earlier search of the same scenario (its cuts and
+        covers are reused).
+    searched : SearchResult, optional
+        That search: its cages count for the speed and deployment figures.
+
+    Returns
+    -------
+    FleetSizing
+        ``advice`` is the one-line answer (the planner's error and
+        ``summary.json``'s ``advice`` when no cage is reachable).
+
+    Examples
+    --------
+    A sweep over scenarios calls it per scenario::
+
+        sizing = size_fleet(prepare_scenario(load_config("pipelines/kattegat.toml")))
+        print(sizing.auvs_needed, sizing.advice)
+    """
+    cache = cache or _Cache(scn)
+    cfg, n = scn.config, len(scn.starts_xyz_m)
+    found = _Search(cache, per_base=True).run()
+    evals = found.evals + (searched.evals if searched is not None else [])
+    speed, earlier = _time_figures(scn, [e.phase for e in evals if e.status == "late"])
+    if found.best is not None and found.best.reachable:
+        p = found.best
+        count = len(p.stations_xyz_m)
+        most = int(np.bincount(np.asarray(p.station_vehicle, int)).max()) if count else 0
+        if count > n:
+            advice = (
+                f"no containing cage closes in time with the fleet's {n} AUVs: the fewest that would close "
+                f"one are {count} (design time {p.design_s:.0f} s, closing {p.close_s:.0f} s after the "
+                f"sighting, up to {most} from one start); add {count - n} vehicles at the starts or use a "
+                "longer sensor range"
+            )
+        else:
+            advice = (
+                f"no containing cage closes in time with one vehicle per start: {count} AUVs would close one "
+                f"(design time {p.design_s:.0f} s, closing {p.close_s:.0f} s after the sighting) with up to "
+                f"{most} at one start; put more vehicles at the starts nearest the wall"
+            )
+        return FleetSizing(n, count, p.design_s, p.close_s, p.wall_area_m2, most, speed, earlier, advice)
+    designed = [e for e in evals if e.status != "edge"]
+    if not designed:
+        edge = next((e.note for e in evals if e.status == "edge"), found.why)
+        advice = f"no containing cage can be designed at any design time: {edge}"
+    elif speed is None and earlier is None:
+        advice = (
+            f"no containing cage closes in time, at any fleet size up to {SIZING_FACTOR * n} AUVs: "
+            f"{found.why}"
+        )
+    else:
+        parts = []
+        if speed is not None:
+            parts.append(f"a fleet speed of at least {speed:.2f} m/s (now {cfg.fleet.speed_m_s})")
+        if earlier is not None:
+            parts.append(f"deploying at least {earlier:.0f} s earlier")
+        advice = (
+            "no containing cage closes in time even with as many vehicles per start as needed (the fleet "
+            f"is too slow for every cage evaluated, up to {SIZING_FACTOR * n} AUVs): "
+            + " or ".join(parts)
+            + " would close the one that comes closest"
+        )
+    return FleetSizing(n, None, None, None, None, None, speed, earlier, advice)
+
+
+def _time_figures(scn: Scenario, late: list[CagePhase]) -> tuple[float | None, float | None]:
+    """The least fleet speed and the least earlier deployment that close one of the ``late`` cages."""
+    cfg = scn.config
+    speeds, earlier = [], []
+    for p in late:
+        if not len(p.etas_s) or not np.isfinite(p.etas_s).all():
+            continue
+        short_s = cfg.cage.margin_s - p.margin_s  # how late it closes
+        travel_m = float(np.max(p.etas_s)) * cfg.fleet.speed_m_s
+        window = p.wall_arrival_s - scn.deploy_s - cfg.cage.margin_s
+        if window > 0:
+            speeds.append(travel_m / window)
+        if short_s <= scn.deploy_s:  # the fleet cannot deploy before the sighting is made
+            earlier.append(short_s)
+    return (min(speeds) if speeds else None), (min(earlier) if earlier else None)
