@@ -17,11 +17,14 @@ from geocage.plan.replan import (
     plan_containing_in_run,
     replan_window,
 )
+from geocage.plan.search import FleetSizing, SearchResult, run_search, size_fleet
 
 __all__ = [
     "CagePhase",
+    "FleetSizing",
     "PlanResult",
     "Scenario",
+    "SearchResult",
     "cage_of",
     "explain_no_cage",
     "plan_capture_in_run",
@@ -29,5 +32,7 @@ __all__ = [
     "plan_scenario",
     "prepare_scenario",
     "replan_window",
+    "run_search",
     "search_containing_cage",
+    "size_fleet",
 ]

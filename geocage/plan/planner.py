@@ -24,15 +24,58 @@ Two restrictions keep the cut on walls the fleet can man:
   outside), so the wall stands where some vehicle can be by the design
   time. Without it the min cut happily closes a narrow strait 100 km away.
 
-With both, the wall area is no longer monotone in ``T`` (more of the map
-becomes manned as ``T`` grows, so a cheaper far wall may appear). The
-search therefore scans ``T`` geometrically from the deployment time until
-the contaminated set reaches the map edge, keeps scanning a few steps past
-the first reachable cage, returns the reachable cage with the smallest
-wall, and, when that is the first one found, bisects back towards the last
-unreachable design time for an earlier, smaller one. It is a search, not a
-proof: it finds the best of the cages it evaluates (all listed in
-``summary.json`` under ``search``).
+With both, neither the wall area nor the station count is monotone in
+``T``: the contaminated set grows with ``T`` (sources only grow) but the
+unmanned water shrinks (more of the map becomes manned), so a cheaper far
+wall may appear later, e.g. across a strait the fleet reaches late. The
+search (:mod:`geocage.plan.search`) returns the reachable cage with the
+*fewest AUVs*, the smaller wall breaking a tie:
+
+1. *Scan* ``T`` geometrically (x1.6) from the deployment time (at least
+   60 s) up to the first reachable cage, or until the contaminated set
+   reaches the map edge (no cage at that ``T`` or later).
+2. *Bracket and narrow*: the first reachable design time and the last
+   unreachable one *before* it (the previous scan point, or the
+   deployment) bracket where reachability sets in; bisection narrows the
+   bracket to ``max(cell / max(v_e, v_p), 1 % of T)``. The cut depends on
+   ``T`` only through the contaminated mask (its edge moves a cell in
+   ``cell / v_e``) and the manned mask (a cell in ``cell / v_p``), so no two
+   design times closer than one cell of the faster of the two give
+   different cages but by one cell's growth. On a flat seabed the cage
+   with the fewest AUVs is the first reachable one (the smallest
+   circle where entity and fleet arrive together), so this finds it to
+   the resolution.
+3. *Later*: scan on from the first reachable cage (the scan's own
+   points, bisecting back between two of them when a cheaper wall
+   appears) and stop at the first ``T`` where no later cage can have fewer
+   stations than the best: any cage for ``T' >= T`` separates
+   ``C(T') ⊇ C(T)`` (plus the entity-first region) from the map frame, so
+   its wet surface line is at least the *shortest* such line around
+   ``C(T)`` alone, a min cut over a 1 m deep sea (monotone in ``T``: the
+   sources only grow); a sphere or cone of range r spans at most ``pi r``
+   of a line bending no more sharply than a circle (a min-cut line is
+   straight in open water and wraps convex obstacles), so once that line
+   over ``pi r`` exceeds the best count (with 3 % slack for the traced
+   line against the graph cut) the search stops. A later candidate whose
+   own line or area already needs more stations than the best is not
+   covered (:meth:`geocage.plan.search._Cache.stations_lower_bound`).
+
+The search is exact to its resolution where reachability sets in once;
+where it sets in, is lost and sets in again between two scan points, it
+finds the first onset the bisection meets. Every evaluated design time is
+in ``summary.json`` under ``search``, with ``search_bracket``,
+``search_resolution_s`` and ``search_stop`` (why it stopped). The arrival
+fields are computed once per search, a min cut once per distinct pair of
+masks and a cover once per distinct cut; candidates are covered without
+the lower bound, which only the chosen cage gets.
+
+When no cage is reachable, :func:`geocage.plan.search.size_fleet` runs the
+same search with as many vehicles per start as needed: the fewest AUVs
+that close a cage in time (and when), or, if none would, the fleet speed
+or earlier deployment that closes the one that comes closest. That is
+the error (:class:`~geocage.errors.InfeasibleError`) and ``advice``. A
+reachable cage with a margin under 60 s or 5 % of its close time carries
+``margin_warning``.
 
 The exportable plan of the phases and its ``summary.json`` figures are
 built in :mod:`geocage.plan.summary`.
@@ -229,8 +272,14 @@ def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarra
     return region
 
 
-def cover_cage(scn: Scenario, cage: Cage, *, max_stations: int | None = None) -> WallCover:
+def cover_cage(
+    scn: Scenario, cage: Cage, *, max_stations: int | None = None, compute_bound: bool = True
+) -> WallCover:
     """The set cover of ``cage``'s wall with the configured sensor.
+
+    ``compute_bound`` False skips the lower bound (``lower_bound`` NaN): the
+    stations do not depend on it (:func:`geocage.cover.wall.cover_wall`), so
+    the search covers its candidates without it and bounds the chosen cage.
 
     Raises
     ------
@@ -241,7 +290,7 @@ def cover_cage(scn: Scenario, cage: Cage, *, max_stations: int | None = None) ->
     return cover_wall(
         scn.terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
         cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
-        max_stations=max_stations,
+        max_stations=max_stations, compute_bound=compute_bound,
     )  # fmt: skip
 
 

@@ -179,6 +179,24 @@ class _Cache:
         found = self.phases[key]
         return found if isinstance(found, str) or found.design_s == t else replace(found, design_s=t)
 
+    def bounded(self, phase: CagePhase, per_base: bool) -> CagePhase:
+        """``phase`` with its cover's lower bound (the candidates are covered without it)."""
+        from geocage.plan.planner import cover_cage, evaluate_containing
+
+        cage = phase.extra.get("cage")
+        if cage is None or cage.closed_basin or cage.lines.is_empty or math.isfinite(phase.auv_lower_bound):
+            return phase
+        self.covers += 1
+        cover = cover_cage(self.scn, cage, max_stations=None)
+        if cover.station_count != len(phase.stations_xyz_m):  # the placement stopped at its time limit
+            logger.info(
+                "cover with its bound: %d stations, %d before", cover.station_count, len(phase.stations_xyz_m)
+            )
+            return phase
+        return evaluate_containing(
+            self.scn, self.arrival, phase.design_s, cage, cover=cover, per_base=per_base
+        )
+
     def _cover(self, ck: bytes, cage: Cage, limit: int | None) -> WallCover | str:
         from geocage.plan.planner import cover_cage
 
@@ -191,7 +209,7 @@ class _Cache:
             return None  # nothing to cover: evaluate_containing makes the empty phase
         self.covers += 1
         try:
-            cover = cover_cage(self.scn, cage, max_stations=limit)
+            cover = cover_cage(self.scn, cage, max_stations=limit, compute_bound=False)
         except InfeasibleError as exc:
             self.walls[ck] = (None, limit, str(exc))
             return str(exc)
@@ -374,6 +392,8 @@ class _Search:
         if best is None:
             late = [e.phase for e in self.evals if e.status == "late"]
             best = max(late, key=lambda p: p.margin_s) if late else None
+        if best is not None and not self.per_base:
+            best = self.cache.bounded(best, self.per_base)
         res = resolution_s(self.scn, bracket[1]) if bracket else math.nan
         return SearchResult(
             best, self.trace, why, bracket, res, self.evals, self.cache.max_flows, self.cache.covers
