@@ -346,14 +346,13 @@ def evaluate_containing(
         allow_unreachable=True,
         snap_targets=True,
     )
-    if per_base:
-        nearest = np.argmin(routes.eta_s, axis=0)
-        etas_min = np.min(routes.eta_s, axis=0)
-        unused = np.setdiff1d(np.arange(n_fleet), nearest)
-        assignment = Assignment(nearest, float(np.max(etas_min, initial=0.0)), float(etas_min.sum()), unused)
+    if per_base:  # each station from its nearest start (a base with as many vehicles as needed)
+        station_vehicle = np.argmin(routes.eta_s, axis=0)
+        bottleneck_s = float(np.max(np.min(routes.eta_s, axis=0), initial=0.0))
     else:
-        assignment = assign_vehicles(routes.eta_s)
-    close_s = scn.deploy_s + assignment.bottleneck_eta_s
+        assignment: Assignment = assign_vehicles(routes.eta_s)
+        station_vehicle, bottleneck_s = assignment.station_vehicle, assignment.bottleneck_eta_s
+    close_s = scn.deploy_s + bottleneck_s
     wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
     margin = wall_arrival - close_s
     reachable = bool(margin >= cfg.cage.margin_s)
@@ -361,12 +360,12 @@ def evaluate_containing(
     polygon = contaminated_polygon(terrain, arrival_s, close_s)
     if reachable:
         polygon = polygon.intersection(cage.region)
-    transits, etas = assigned_transits(routes, assignment.station_vehicle)
+    transits, etas = assigned_transits(routes, station_vehicle)
     return CagePhase(
         cage_type="containing", design_s=design_s, cage_lines=cage.lines,
         wall_area_m2=float(cage.wall_area_m2), cage_length_m=float(cage.length_m),
         stations_xyz_m=np.asarray(cover.disc_centres_xyz_m),
-        vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(assignment.station_vehicle),
+        vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(station_vehicle),
         etas_s=etas, transits=transits, close_s=close_s, wall_arrival_s=wall_arrival, margin_s=margin,
         reachable=reachable, contaminated=polygon, auv_lower_bound=float(cover.lower_bound),
         extra={"cover_gap": float(cover.gap), "cover_method": cover.method, "cage": cage},

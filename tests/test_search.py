@@ -1,0 +1,133 @@
+"""The design-time search finds the reachable cage with the fewest AUVs, and says what would make one.
+
+Synthetic flat seabeds written as GeoTIFFs (EPSG:32632) so the whole
+pipeline runs on them, and one scenario per real region.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geocage.config import load_config
+from geocage.errors import InfeasibleError, InputError
+from geocage.plan import plan_scenario, prepare_scenario, size_fleet
+from geocage.plan.search import SCAN_FACTOR, _Cache, _Search
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL_M = 25.0
+ORIGIN = (600_000.0, 6_200_000.0)
+
+
+def _write_flat(tmp: Path, *, size_m: float, depth_m: float = 40.0) -> tuple[Path, tuple[float, float]]:
+    """A flat seabed of ``depth_m`` (25 m cells), square of side ``size_m``; returns the tif and its centre."""
+    import rasterio
+    from affine import Affine
+
+    n = round(size_m / CELL_M)
+    path = tmp / "flat.tif"
+    with rasterio.open(
+        path, "w", driver="GTiff", width=n, height=n, count=1, dtype="float32", crs="EPSG:32632",
+        transform=Affine(CELL_M, 0, ORIGIN[0], 0, -CELL_M, ORIGIN[1]), nodata=np.nan,
+    ) as ds:  # fmt: skip
+        ds.write(np.full((n, n), depth_m, dtype="float32"), 1)
+    return path, (ORIGIN[0] + size_m / 2 + CELL_M / 2, ORIGIN[1] - size_m / 2 - CELL_M / 2)
+
+
+def _flat_config(tmp: Path, *, size_m: float, vehicles: int, starts_xy=None, extra: str = "") -> Path:
+    """The issue's flat case: entity 0.5 m/s, fleet 2 m/s, deployment 20 min after the sighting, 120 m spheres."""
+    from pyproj import Transformer
+
+    tif, (cx, cy) = _write_flat(tmp, size_m=size_m)
+    to_ll = Transformer.from_crs(32632, 4326, always_xy=True)
+    lon, lat = to_ll.transform(cx, cy)
+    points = starts_xy or [(cx, cy)] * vehicles
+    starts = ",\n".join(
+        "  {{ lon = {:.7f}, lat = {:.7f}, depth_m = 0.0 }}".format(*to_ll.transform(x, y)) for x, y in points
+    )
+    cfg = tmp / "flat.toml"
+    cfg.write_text(
+        f'name = "flat"\n[terrain]\nbathymetry = "{tif}"\nvalues = "depth"\n'
+        f"[entity]\nsightings = [{{ lon = {lon:.7f}, lat = {lat:.7f}, depth_m = 10.0, "
+        'time = "2026-06-01T08:00:00Z" }]\nspeed_m_s = 0.5\n'
+        f'[fleet]\nspeed_m_s = 2.0\ndeploy_time = "2026-06-01T08:20:00Z"\nstarts = [\n{starts}\n]\n'
+        f'[sensor]\nshape = "sphere"\nrange_m = 120.0\n{extra}'
+    )
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def flat(tmp_path_factory):
+    """60 vehicles at the sighting of a flat 40 m seabed (5 km square)."""
+    cfg = load_config(_flat_config(tmp_path_factory.mktemp("flat"), size_m=5000.0, vehicles=60))
+    return cfg, plan_scenario(cfg)
+
+
+def test_flat_best_cage_lies_between_two_scan_points(flat):
+    """The scan evaluates 1200 s and 1920 s; the cage with the fewest AUVs is designed between them.
+
+    Today's main returns 28 AUVs at 1920 s (the bisection starts from the last unreachable design
+    time of the whole scan, far above the first reachable one); this search returns 25 or fewer.
+    """
+    _cfg, result = flat
+    summary = result.plan.summary
+    design_s = summary["design_time_s"]
+    assert summary["reachable"] is True
+    assert 1200.0 < design_s < 1200.0 * SCAN_FACTOR
+    assert summary["auv_count"] <= 25
+    # the continuous optimum: the circle where entity and fleet arrive together, r = 800 m
+    optimum_m2 = 2 * math.pi * 800.0 * 40.0
+    assert summary["wall_area_m2"] <= 1.10 * optimum_m2
+
+
+def test_flat_summary_states_bracket_resolution_and_stop(flat):
+    _cfg, result = flat
+    s = result.plan.summary
+    lo, hi = s["search_bracket"]
+    assert lo < hi == pytest.approx(s["design_time_s"]) or s["design_time_s"] < hi
+    assert hi - lo <= s["search_resolution_s"] == pytest.approx(max(CELL_M / 2.0, 0.01 * hi))
+    reach = {round(e["design_s"], 6): e["feasible"] for e in s["search"]}
+    assert reach[round(lo, 6)] is False and reach[round(hi, 6)] is True
+    assert s["search_stop"].startswith("stopped at")
+
+
+def test_flat_no_finer_scan_does_better(flat):
+    """Design times 1 % apart from the deployment to the chosen one find no reachable cage with fewer AUVs."""
+    cfg, result = flat
+    best = result.plan.summary["auv_count"]
+    assert _no_finer_scan_does_better(prepare_scenario(cfg), best, result.plan.summary["design_time_s"])
+
+
+def _no_finer_scan_does_better(scn, best: int, design_s: float, *, upto: float = 1.25) -> bool:
+    """Evaluate design times 1 % apart from the deployment to ``upto`` x ``design_s``: none beats ``best``."""
+    search = _Search(_Cache(scn))
+    t = max(scn.deploy_s, 60.0)
+    while t <= upto * design_s:
+        cage = search.cache.cut(search.cache.sources(t), scn.terrain.water & (search.cache.fleet_s > t))
+        if not isinstance(cage, str) and search.cache.stations_lower_bound(cage) <= best - 1:
+            phase = search.cache.phase(t, cage, best - 1, False)  # a cover of more fails fast
+            if not isinstance(phase, str) and phase.reachable:
+                assert len(phase.stations_xyz_m) >= best, f"{len(phase.stations_xyz_m)} AUVs at {t:.0f} s"
+        t *= 1.01
+    return True
+
+
+def test_flat_too_few_vehicles_gives_the_fleet_size(tmp_path):
+    """With 12 AUVs no cage closes in time; the error names the fewest AUVs that would, and when."""
+    cfg = load_config(_flat_config(tmp_path, size_m=5000.0, vehicles=12))
+    with pytest.raises(InfeasibleError, match=r"the fewest that would close one are (\d+)") as err:
+        plan_scenario(cfg)
+    need = int(err.value.args[0].split("the fewest that would close one are ")[1].split()[0])
+    assert 20 <= need <= 30 and "design time" in str(err.value)
+    sizing = size_fleet(prepare_scenario(cfg))
+    assert sizing.auvs_needed == need and sizing.auvs_available == 12
+
+
+@pytest.mark.parametrize("margin", ["-100000.0", "inf", "nan"])
+def test_margin_must_be_finite_and_not_negative(tmp_path, margin):
+    path = _flat_config(tmp_path, size_m=1000.0, vehicles=1, extra=f"[cage]\nmargin_s = {margin}\n")
+    with pytest.raises(InputError, match=r"cage\.margin_s .* must be finite and >= 0"):
+        load_config(path)
