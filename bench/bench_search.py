@@ -9,7 +9,7 @@ For each scenario, in one process and one after the other: the old rule
 bisection steps from the *last* unreachable design time of the whole scan,
 every evaluation solved and covered afresh with its lower bound: main
 before issue 14) and the new search (:func:`geocage.plan.search.run_search`,
-plus :func:`geocage.plan.search.size_fleet` when no cage is reachable).
+plus :func:`geocage.plan.sizing.size_fleet` when no cage is reachable).
 Prints evaluations, AUVs, wall, design time and CPU-wall seconds.
 """
 
@@ -28,7 +28,8 @@ from geocage.cage.cut import solve_cage
 from geocage.config import load_config
 from geocage.errors import InfeasibleError
 from geocage.plan.planner import evaluate_containing, prepare_scenario
-from geocage.plan.search import _Cache, run_search, size_fleet
+from geocage.plan.search import _Cache, run_search
+from geocage.plan.sizing import size_fleet
 from geocage.reach.fields import contaminated_mask
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -23,7 +23,7 @@ ORIGIN = (600_000.0, 6_200_000.0)
 
 
 def _write_flat(tmp: Path, *, size_m: float, depth_m: float = 40.0) -> tuple[Path, tuple[float, float]]:
-    """A flat seabed of ``depth_m`` (25 m cells), square of side ``size_m``; returns the tif and its centre."""
+    """A flat seabed of ``depth_m`` (25 m cells), a square of side ``size_m``; the tif and its centre."""
     import rasterio
     from affine import Affine
 
@@ -38,7 +38,7 @@ def _write_flat(tmp: Path, *, size_m: float, depth_m: float = 40.0) -> tuple[Pat
 
 
 def _flat_config(tmp: Path, *, size_m: float, vehicles: int, starts_xy=None, extra: str = "") -> Path:
-    """The issue's flat case: entity 0.5 m/s, fleet 2 m/s, deployment 20 min after the sighting, 120 m spheres."""
+    """The issue's flat case: entity 0.5 m/s, fleet 2 m/s, deployed 20 min after sighting, 120 m spheres."""
     from pyproj import Transformer
 
     tif, (cx, cy) = _write_flat(tmp, size_m=size_m)

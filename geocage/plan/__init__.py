@@ -17,7 +17,8 @@ from geocage.plan.replan import (
     plan_containing_in_run,
     replan_window,
 )
-from geocage.plan.search import FleetSizing, SearchResult, run_search, size_fleet
+from geocage.plan.search import SearchResult, run_search
+from geocage.plan.sizing import FleetSizing, size_fleet
 
 __all__ = [
     "CagePhase",

@@ -69,7 +69,7 @@ fields are computed once per search, a min cut once per distinct pair of
 masks and a cover once per distinct cut; candidates are covered without
 the lower bound, which only the chosen cage gets.
 
-When no cage is reachable, :func:`geocage.plan.search.size_fleet` runs the
+When no cage is reachable, :func:`geocage.plan.sizing.size_fleet` runs the
 same search with as many vehicles per start as needed: the fewest AUVs
 that close a cage in time (and when), or, if none would, the fleet speed
 or earlier deployment that closes the one that comes closest. That is
@@ -413,11 +413,12 @@ def plan_scenario(
         Bad positions or inputs.
     InfeasibleError
         No containing cage the fleet can man: the message is the fleet
-        sizing's advice (:func:`geocage.plan.search.size_fleet`), what would
+        sizing's advice (:func:`geocage.plan.sizing.size_fleet`), what would
         make one.
     """
     from geocage.capture.planning import plan_capture
-    from geocage.plan.search import _Cache, run_search, size_fleet
+    from geocage.plan.search import _Cache, run_search
+    from geocage.plan.sizing import size_fleet
 
     scn = prepare_scenario(cfg)
     cache = _Cache(scn)
