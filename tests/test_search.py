@@ -131,3 +131,17 @@ def test_margin_must_be_finite_and_not_negative(tmp_path, margin):
     path = _flat_config(tmp_path, size_m=1000.0, vehicles=1, extra=f"[cage]\nmargin_s = {margin}\n")
     with pytest.raises(InputError, match=r"cage\.margin_s .* must be finite and >= 0"):
         load_config(path)
+
+
+def test_quiet_cli_ends_with_the_fleet_size(tmp_path):
+    """``geocage plan -q`` on a fleet too small for any cage: exit 1 and one line with the fleet size."""
+    from click.testing import CliRunner
+
+    from geocage.cli import cli
+
+    cfg = _flat_config(tmp_path, size_m=5000.0, vehicles=12)
+    result = CliRunner().invoke(cli, ["plan", str(cfg), "--out", str(tmp_path / "out"), "-q"])
+    assert result.exit_code == 1
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert lines and "the fewest that would close one are" in lines[-1]
+    assert not any("design time" in line and "stations" in line for line in lines[:-1])  # no INFO log

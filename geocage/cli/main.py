@@ -175,7 +175,7 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
     )
     click.echo(f"wrote {len(paths)} files to {out_dir}")
     if not summary.get("reachable", False):
-        click.echo("geocage: the fleet cannot close this cage in time (see summary.json)", err=True)
+        click.echo(f"geocage: the fleet cannot close this cage in time: {summary.get('advice')}", err=True)
         sys.exit(1)
 
 

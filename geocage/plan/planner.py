@@ -427,7 +427,7 @@ def plan_scenario(
     sizing = None
     if containing is None or not containing.reachable:
         sizing = size_fleet(scn, cache=cache, searched=found)
-        logger.warning("%s", sizing.advice)
+        logger.info("fleet sizing: %s", sizing.advice)
     if containing is None:
         raise InfeasibleError(sizing.advice)
     phases = [containing]
