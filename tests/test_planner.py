@@ -125,3 +125,55 @@ def test_empty_phase_has_no_stations_and_its_own_extra():
     a.extra["note"] = 1  # each phase gets its own dict
     assert "note" not in CagePhase.empty("containing", 0.0, None, reachable=True).extra
     assert b.extra == {"reason": "x"}
+
+
+# One scenario per real region whose cage needs 10-60 AUVs (a shorter sensor range than the
+# pipeline's): the search's cage has the fewest AUVs that any design time 1 % apart finds.
+REGION_SCENARIOS = [
+    pytest.param("firth_of_lorn", 100.0, id="firth_of_lorn"),
+    pytest.param("kattegat", 400.0, id="kattegat", marks=pytest.mark.slow),
+    pytest.param("medes", 25.0, id="medes", marks=pytest.mark.slow),
+    pytest.param("sandy_strait", 150.0, id="sandy_strait", marks=pytest.mark.slow),
+]
+
+
+@pytest.mark.parametrize(("region", "range_m"), REGION_SCENARIOS)
+def test_no_finer_scan_finds_fewer_auvs_on_real_regions(region, range_m):
+    from geocage.plan.search import run_search
+    from tests.conftest import region_paths
+    from tests.test_search import _no_finer_scan_does_better
+
+    region_paths(region)
+    cfg = load_config(ROOT / "pipelines" / f"{region}.toml", overrides=[f"sensor.range_m={range_m}"])
+    scn = prepare_scenario(cfg)
+    found = run_search(scn)
+    assert found.best is not None and found.best.reachable
+    best = len(found.best.stations_xyz_m)
+    assert 10 <= best <= 60
+    lo, hi = found.bracket_s
+    assert hi - lo <= found.resolution_s
+    assert _no_finer_scan_does_better(scn, best, found.best.design_s)
+
+
+def test_summary_states_the_search_and_warns_of_a_thin_margin(firth):
+    summary = firth.plan.summary
+    lo, hi = summary["search_bracket"]
+    assert lo < hi and hi - lo <= summary["search_resolution_s"]
+    assert summary["search_stop"] and summary["search_work"]["design_times"] == len(summary["search"])
+    margin = summary["containing"]["containment_margin_s"]
+    close_s = firth.phases[0].close_s
+    assert ("margin_warning" in summary) == (margin < max(60.0, 0.05 * close_s))
+
+
+@pytest.mark.parametrize(
+    ("close_s", "margin_s", "warned"),
+    [(1000.0, 30.0, True), (1000.0, 70.0, False), (2000.0, 70.0, True), (2000.0, 120.0, False)],
+)
+def test_margin_warning_under_60_s_or_5_percent_of_the_close_time(close_s, margin_s, warned):
+    from geocage.plan import CagePhase
+    from geocage.plan.summary import margin_warning
+
+    phase = CagePhase.empty("containing", 0.0, None, reachable=True, close_s=close_s, margin_s=margin_s)
+    assert (margin_warning(phase) is not None) == warned
+    late = CagePhase.empty("containing", 0.0, None, reachable=False, close_s=close_s, margin_s=-5.0)
+    assert margin_warning(late) is None  # an unreachable cage gets advice instead

@@ -88,7 +88,7 @@ def test_flat_summary_states_bracket_resolution_and_stop(flat):
     s = result.plan.summary
     lo, hi = s["search_bracket"]
     assert lo < hi == pytest.approx(s["design_time_s"]) or s["design_time_s"] < hi
-    assert hi - lo <= s["search_resolution_s"] == pytest.approx(max(CELL_M / 2.0, 0.01 * hi))
+    assert hi - lo <= s["search_resolution_s"] == pytest.approx(0.01 * hi)
     reach = {round(e["design_s"], 6): e["feasible"] for e in s["search"]}
     assert reach[round(lo, 6)] is False and reach[round(hi, 6)] is True
     assert s["search_stop"].startswith("stopped at")
@@ -106,8 +106,14 @@ def _no_finer_scan_does_better(scn, best: int, design_s: float, *, upto: float =
     search = _Search(_Cache(scn))
     t = max(scn.deploy_s, 60.0)
     while t <= upto * design_s:
-        cage = search.cache.cut(search.cache.sources(t), scn.terrain.water & (search.cache.fleet_s > t))
-        if not isinstance(cage, str) and search.cache.stations_lower_bound(cage) <= best - 1:
+        cache = search.cache
+        cage = cache.design_cut(t)
+        assert not isinstance(cage, str) or "edge" in cage or "unknown water" in cage, cage
+        if (
+            not isinstance(cage, str)
+            and cache.stations_lower_bound(cage) <= best - 1
+            and cache.could_close_in_time(cage)
+        ):
             phase = search.cache.phase(t, cage, best - 1, False)  # a cover of more fails fast
             if not isinstance(phase, str) and phase.reachable:
                 assert len(phase.stations_xyz_m) >= best, f"{len(phase.stations_xyz_m)} AUVs at {t:.0f} s"

@@ -37,14 +37,12 @@ search (:mod:`geocage.plan.search`) returns the reachable cage with the
 2. *Bracket and narrow*: the first reachable design time and the last
    unreachable one *before* it (the previous scan point, or the
    deployment) bracket where reachability sets in; bisection narrows the
-   bracket to ``max(cell / max(v_e, v_p), 1 % of T)``. The cut depends on
-   ``T`` only through the contaminated mask (its edge moves a cell in
-   ``cell / v_e``) and the manned mask (a cell in ``cell / v_p``), so no two
-   design times closer than one cell of the faster of the two give
-   different cages but by one cell's growth. On a flat seabed the cage
-   with the fewest AUVs is the first reachable one (the smallest
-   circle where entity and fleet arrive together), so this finds it to
-   the resolution.
+   bracket to 1 % of ``T`` (:func:`geocage.plan.search.resolution_s`: not
+   one cell of entity travel, as the cut changes whenever ``T`` passes the
+   arrival time of any cell on the edge of the contaminated set or of the
+   manned water). On a flat seabed the cage with the fewest AUVs is the
+   first reachable one (the smallest circle where entity and fleet arrive
+   together), so this finds it to the resolution.
 3. *Later*: scan on from the first reachable cage (the scan's own
    points, bisecting back between two of them when a cheaper wall
    appears) and stop at the first ``T`` where no later cage can have fewer

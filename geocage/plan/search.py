@@ -112,6 +112,31 @@ class _Cache:
         self.max_flows = 0
         self.covers = 0
 
+    def could_close_in_time(self, cage: Cage) -> bool:
+        """False if no manning of ``cage`` can close before the entity reaches its wall (before covering it).
+
+        Every wall point p has a vehicle within ``reach`` of it when the cage
+        closes (its station's ball covers p: ``reach = r``; a cone's vehicle
+        stands off at most ``sqrt(r**2 + h**2)``), and no route is shorter
+        than the straight line, so the cage closes no earlier than
+        ``deploy + max_p (min_i |p - start_i| - reach) / v_p``. The entity's
+        earliest arrival at the wall is the planner's own figure.
+        """
+        from geocage.plan.planner import _wall_arrival_s
+
+        if cage.closed_basin or cage.lines.is_empty:
+            return True
+        cfg, terrain = self.scn.config, self.scn.terrain
+        xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
+        starts = self.scn.starts_xyz_m[:, :2]
+        near_m = np.min(
+            np.hypot(xy[:, None, 0] - starts[None, :, 0], xy[:, None, 1] - starts[None, :, 1]), axis=1
+        )
+        cone_m = cfg.sensor.cone_height_m if cfg.sensor.shape == "cone" else 0.0
+        reach_m = math.hypot(cfg.sensor.range_m, cone_m or 0.0)
+        close_s = self.scn.deploy_s + max(0.0, float(near_m.max()) - reach_m) / cfg.fleet.speed_m_s
+        return _wall_arrival_s(terrain, self.arrival, cage.lines) - close_s >= cfg.cage.margin_s
+
     def stations_lower_bound(self, cage: Cage) -> float:
         """A cheap lower bound on the stations of ``cage``'s wall, before covering it.
 
@@ -133,7 +158,13 @@ class _Cache:
         return max(by_area, float(cage.length_m) / (math.pi * r))
 
     def sources(self, t: float) -> np.ndarray:
+        """The cut's sources at design time t: the contaminated set and the entity-first region."""
         return contaminated_mask(self.arrival, t) | self.first
+
+    def design_cut(self, t: float) -> Cage | str:
+        """The cage designed for t: sources as above, the water no vehicle reaches by t outside."""
+        sources = self.sources(t)
+        return self.cut(sources, self.scn.terrain.water & (self.fleet_s > t) & ~sources)
 
     def cut(self, sources: np.ndarray, outside: np.ndarray | None, *, length: bool = False) -> Cage | str:
         """The min cut (or the reason there is none), solved once per distinct masks.
@@ -248,13 +279,16 @@ class SearchResult:
 
 
 def resolution_s(scn: Scenario, t: float) -> float:
-    """The bracket's target width at design time t: one cell of the faster of entity and fleet, or 1 % of t.
+    """The bracket's target width at design time t: 1 % of t.
 
-    The masks a cut depends on change no faster than that: the contaminated
-    set grows a cell in ``cell / v_e``, the manned water in ``cell / v_p``.
+    Not one cell of entity travel (``cell / v_e``): the cut changes whenever
+    ``t`` passes the arrival time of any cell on the contaminated set's edge
+    or of the manned water's, far more often than one cell's travel. On the
+    Firth of Lorn with 100 m spheres the bracket (732, 768) s at that width
+    (40 s) missed a 15-AUV cage at 749 s (16 at 768 s). Design times whose
+    masks are the same as an evaluated one's cost nothing (cached).
     """
-    speed = max(scn.config.entity.speed_m_s, scn.config.fleet.speed_m_s)
-    return max(scn.terrain.cell_size_m / speed, 0.01 * t)
+    return 0.01 * t
 
 
 class _Search:
@@ -285,9 +319,7 @@ class _Search:
     def evaluate(self, t: float, *, beat: bool = False) -> _Eval:
         """Design, cover and time the cage at ``t``; with ``beat``, skip a wall that cannot beat the best."""
         cache = self.cache
-        sources = cache.sources(t)
-        unmanned = self.scn.terrain.water & (cache.fleet_s > t) & ~sources
-        cage = cache.cut(sources, unmanned)
+        cage = cache.design_cut(t)
         if isinstance(cage, str):
             return self._done(_Eval(t, "edge", note=cage))
         area = float(cage.wall_area_m2)
@@ -296,6 +328,9 @@ class _Search:
             need, best = cache.stations_lower_bound(cage), self.best.count
             if need > best:
                 note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; the best has {best}"
+                return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
+            if not cache.could_close_in_time(cage):
+                note = f"the wall ({area:,.0f} m2) is too far from the starts to close in time"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
             limit = self.best.count if limit is None else min(limit, self.best.count)
         phase = cache.phase(t, cage, limit, self.per_base)
