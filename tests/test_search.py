@@ -151,3 +151,27 @@ def test_quiet_cli_ends_with_the_fleet_size(tmp_path):
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert lines and "the fewest that would close one are" in lines[-1]
     assert not any("design time" in line and "stations" in line for line in lines[:-1])  # no INFO log
+
+
+@pytest.mark.slow
+def test_great_belt_with_too_few_vehicles_advises_the_fleet_size():
+    """Great Belt, 12 AUVs on four boats 3 km around the sighting, 500 m spheres: no cage closes in time.
+
+    The advice is the fleet size from the whole search (the fewest AUVs that close a cage in time,
+    with as many vehicles per start as needed), not the last evaluation's reason.
+    """
+    import sys
+
+    from tests.conftest import region_paths
+
+    region_paths("kattegat")
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_search import SCENARIOS
+
+    name, overrides = SCENARIOS["great_belt_12"]
+    result = plan_scenario(load_config(ROOT / "pipelines" / name, overrides=overrides))
+    summary = result.plan.summary
+    assert summary["reachable"] is False
+    sizing = summary["fleet_sizing"]
+    assert sizing["auvs_available"] == 12 and sizing["auvs_needed"] > 12
+    assert f"the fewest that would close one are {sizing['auvs_needed']}" in summary["advice"]
