@@ -388,11 +388,12 @@ def search_containing_cage(
 
     ``on_evaluated`` (optional) is called with each trace entry as it is
     made, e.g. to drive a progress bar. :func:`geocage.plan.search.run_search`
-    returns the bracket and resolution as well.
+    returns the bracket and resolution as well. The cage's ``auv_lower_bound``
+    is NaN here (the simulator does not report it; :func:`plan_scenario` does).
     """
     from geocage.plan.search import run_search
 
-    found = run_search(scn, on_evaluated=on_evaluated)
+    found = run_search(scn, on_evaluated=on_evaluated, bound=False)  # no lower bound: runs need none
     return found.best, found.trace, found.why
 
 

@@ -299,9 +299,11 @@ class _Search:
         cache: _Cache,
         *,
         per_base: bool = False,
+        bound: bool = False,
         on_evaluated: Callable[[dict[str, Any]], None] | None = None,
     ) -> None:
         self.cache, self.scn, self.per_base, self.on_evaluated = cache, cache.scn, per_base, on_evaluated
+        self.bound = bound
         n = len(self.scn.starts_xyz_m)
         # covers are computed up to this many stations, so fleet sizing can reuse them
         self.max_stations: int | None = SIZING_FACTOR * n
@@ -445,7 +447,7 @@ class _Search:
         if best is None:
             late = [e.phase for e in self.evals if e.status == "late"]
             best = max(late, key=lambda p: p.margin_s) if late else None
-        if best is not None and not self.per_base:
+        if best is not None and self.bound:
             best = self.cache.bounded(best, self.per_base)
         res = resolution_s(self.scn, bracket[1]) if bracket else math.nan
         return SearchResult(
@@ -458,6 +460,11 @@ def run_search(
     *,
     on_evaluated: Callable[[dict[str, Any]], None] | None = None,
     cache: _Cache | None = None,
+    bound: bool = True,
 ) -> SearchResult:
-    """The reachable containing cage with the fewest AUVs (see :mod:`geocage.plan.planner`)."""
-    return _Search(cache or _Cache(scn), on_evaluated=on_evaluated).run()
+    """The reachable containing cage with the fewest AUVs (see :mod:`geocage.plan.planner`).
+
+    ``bound``: give the chosen cage its cover's lower bound (``auv_lower_bound``;
+    one more cover), as the summary reports it; the candidates never get it.
+    """
+    return _Search(cache or _Cache(scn), bound=bound, on_evaluated=on_evaluated).run()
