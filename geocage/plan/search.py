@@ -43,6 +43,7 @@ SCAN_FACTOR = 1.6  # the geometric scan's ratio of consecutive design times
 SCAN_STEPS = 16  # at most this many scan points before the first reachable cage, and as many after
 _LINE_SLACK = 0.97
 SIZING_FACTOR = 10  # fleet sizing covers walls of up to this many times the fleet's vehicles
+SIZING_RESOLUTION = 0.05  # and narrows its bracket to this share of the design time (advice, not a plan)
 
 
 def station_area_bound_m2(range_m: float, depth_max_m: float) -> float:
@@ -278,8 +279,8 @@ class SearchResult:
     covers: int = 0
 
 
-def resolution_s(scn: Scenario, t: float) -> float:
-    """The bracket's target width at design time t: 1 % of t.
+def resolution_s(scn: Scenario, t: float, fraction: float = 0.01) -> float:
+    """The bracket's target width at design time t: 1 % of t (``fraction``; fleet sizing takes 5 %).
 
     Not one cell of entity travel (``cell / v_e``): the cut changes whenever
     ``t`` passes the arrival time of any cell on the contaminated set's edge
@@ -288,7 +289,7 @@ def resolution_s(scn: Scenario, t: float) -> float:
     (40 s) missed a 15-AUV cage at 749 s (16 at 768 s). Design times whose
     masks are the same as an evaluated one's cost nothing (cached).
     """
-    return 0.01 * t
+    return fraction * t
 
 
 class _Search:
@@ -304,6 +305,7 @@ class _Search:
     ) -> None:
         self.cache, self.scn, self.per_base, self.on_evaluated = cache, cache.scn, per_base, on_evaluated
         self.bound = bound
+        self.fraction = SIZING_RESOLUTION if per_base else 0.01
         n = len(self.scn.starts_xyz_m)
         # covers are computed up to this many stations, so fleet sizing can reuse them
         self.max_stations: int | None = SIZING_FACTOR * n
@@ -389,7 +391,7 @@ class _Search:
         if first is None:
             return self._result(why)
         hi = first.design_s  # 2. narrow the bracket (lo unreachable, hi reachable)
-        while lo is not None and hi - lo > resolution_s(scn, hi):
+        while lo is not None and hi - lo > resolution_s(scn, hi, self.fraction):
             mid = 0.5 * (lo + hi)
             if self.evaluate(mid).reachable:
                 hi = mid
@@ -433,7 +435,7 @@ class _Search:
                 return f"stopped at {t:.0f} s: {e.note}"
             if e is self.best:  # a cheaper far wall: look for it earlier, between the scan points
                 lo, hi = prev, t
-                while hi - lo > resolution_s(self.scn, hi):
+                while hi - lo > resolution_s(self.scn, hi, self.fraction):
                     mid = 0.5 * (lo + hi)
                     if self.evaluate(mid, beat=True) is self.best:
                         hi = mid
@@ -449,7 +451,7 @@ class _Search:
             best = max(late, key=lambda p: p.margin_s) if late else None
         if best is not None and self.bound:
             best = self.cache.bounded(best, self.per_base)
-        res = resolution_s(self.scn, bracket[1]) if bracket else math.nan
+        res = resolution_s(self.scn, bracket[1], self.fraction) if bracket else math.nan
         return SearchResult(
             best, self.trace, why, bracket, res, self.evals, self.cache.max_flows, self.cache.covers
         )
