@@ -71,8 +71,9 @@ def size_fleet(
     Runs the design-time search of :func:`run_search` with every start a
     base of unlimited vehicles: each station is manned from its nearest
     start, and the station count is not capped by the fleet (walls are
-    covered up to :data:`SIZING_FACTOR` times the fleet's vehicles, the bracket narrowed to 5 %). When no
-    cage closes in time even so, the binding constraint is time: the result
+    covered up to :data:`SIZING_FACTOR` times the fleet's vehicles; the
+    bracket is narrowed to 5 %). When no cage closes in time even so, the
+    binding constraint is time: the result
     gives the fleet speed and the earlier deployment that would close the
     cage that comes closest, over every cage evaluated.
 
