@@ -17,14 +17,18 @@ from geocage.plan.replan import (
     plan_containing_in_run,
     replan_window,
 )
+from geocage.plan.search import SearchResult, run_search
+from geocage.plan.sizing import FleetSizing, size_fleet
 from geocage.plan.summary import (
     scenario_inputs,
 )
 
 __all__ = [
     "CagePhase",
+    "FleetSizing",
     "PlanResult",
     "Scenario",
+    "SearchResult",
     "cage_of",
     "explain_no_cage",
     "plan_capture_in_run",
@@ -32,6 +36,8 @@ __all__ = [
     "plan_scenario",
     "prepare_scenario",
     "replan_window",
+    "run_search",
     "scenario_inputs",
     "search_containing_cage",
+    "size_fleet",
 ]
