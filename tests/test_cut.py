@@ -188,7 +188,7 @@ def test_closed_basin_returns_an_empty_cage_and_logs(caplog):
     depth[:, 17:] = 30.0  # the open sea, beyond land
     terrain = make_terrain(depth)
     contaminated = disc(terrain.shape, (10, 10), 3)
-    with caplog.at_level(logging.INFO, logger="geocage.cage.cut"):
+    with caplog.at_level(logging.DEBUG, logger="geocage.cage.cut"):
         cage = solve_cage(terrain, contaminated)
     assert cage.closed_basin
     assert cage.lines.is_empty and cage.wall_area_m2 == 0.0 and cage.length_m == 0.0
