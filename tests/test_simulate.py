@@ -446,3 +446,35 @@ def test_real_region_runs(region, tmp_path):
         for p0, p1 in zip(result.entity_xyz_m[:-1], result.entity_xyz_m[1:], strict=True):
             assert setup.water.clear(p0[:2], p1[:2])
         _check_outcome_against_plans(setup, result)
+
+
+# --------------------------------------------------------------------------- deployment time
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_no_vehicle_moves_before_the_deployment(tmp_path, seed):
+    """The fleet deploys 8 min after the sighting; a scheduled sighting at 3 min and sure detections
+    must not send any vehicle off early (#15: vehicles moved at t = 300 s before a 1800 s deployment)."""
+    rng = np.random.default_rng(7)
+    starts = [
+        (int(r), int(c)) for r, c in zip(rng.integers(24, 29, 10), rng.integers(17, 28, 10), strict=True)
+    ]
+    path = _write_scenario(
+        tmp_path / "late", _bay_depth(), 50.0, ((20, 22, 0), (24, 22, 3)), starts,
+        deploy="08:00", fleet_speed=3.0, detection=1.0,
+    )  # fmt: skip
+    setup = prepare_simulation(load_config(path))
+    deploy_s = setup.scenario.deploy_s
+    assert deploy_s == pytest.approx(480.0)
+    result = simulate_prepared(setup, seed=seed)
+    before = result.times_s <= deploy_s
+    assert before.sum() > 10  # the run does go through the wait
+    still = result.vehicles_xyz_m[before] - setup.scenario.starts_xyz_m[None, :, :]
+    assert np.abs(still).max() < 1e-3  # metres (float noise of the route knots only)
+    moved = np.abs(result.vehicles_xyz_m[~before] - setup.scenario.starts_xyz_m[None]).max()
+    assert moved > 0.0  # and they do leave afterwards
+    for ev in result.events:
+        if ev["event"] == "sighting" and ev["source"] == "detection":
+            assert ev["t_s"] >= deploy_s
+        if ev["event"] in ("cage_closed", "shrink_started", "captured"):
+            assert ev["t_s"] > deploy_s

@@ -399,6 +399,8 @@ class Run:
         p = self.cfg.simulate.detection_probability
         if a is None or p <= 0 or not len(a.sensors_xyz) or (a.kind == "capturing" and a.reachable):
             return
+        if t < self.s.scenario.deploy_s:  # the vehicles are not in the water yet: no sensor is on
+            return
         sensors = np.where((a.arrive_s <= t)[:, None], a.sensors_xyz, self.veh[i, a.station_vehicle])
         dist = sk.segment_point_distance(p0, p1, sensors)
         j = int(np.argmin(dist))
@@ -416,7 +418,8 @@ class Run:
         self.last_plan_s = float(self.s.times_s[i])
         if a is not None and a.kind == "capturing" and a.reachable:
             return "keep (capture in progress)"
-        depart = float(self.s.times_s[i])
+        # no vehicle leaves before the fleet deploys (a scheduled sighting may come earlier)
+        depart = max(float(self.s.times_s[i]), self.s.scenario.deploy_s)
         veh_now = self.veh[i].copy()
         number = sum(1 for ev in self.events if ev["event"] == "sighting") - 1
         sighting = Sighting(
