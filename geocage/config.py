@@ -25,6 +25,7 @@ __all__ = [
     "CaptureConfig",
     "EntityConfig",
     "FleetConfig",
+    "MissionsConfig",
     "Point",
     "ScenarioConfig",
     "SensorConfig",
@@ -137,6 +138,23 @@ class SimulationConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MissionsConfig:
+    """``[missions]`` (optional): how the QGroundControl missions hold and how much water a station needs.
+
+    ``hold_s``: unset (the default), a vehicle holds at its station until
+    released (MAV_CMD_NAV_LOITER_UNLIM: the wall stays manned until the
+    operator starts the next mission set); a number of seconds (0 to 65535,
+    ArduSub's limit) holds that long and then ends the mission.
+    ``min_water_m``: the water a holding vehicle keeps above and below it
+    (default 2 m): no station holds shallower than this under the surface or
+    nearer than this to the seabed.
+    """
+
+    hold_s: float | None = None
+    min_water_m: float = 2.0
+
+
+@dataclass(frozen=True, slots=True)
 class ScenarioConfig:
     """One scenario, as read from a pipelines/*.toml file."""
 
@@ -148,6 +166,7 @@ class ScenarioConfig:
     cage: CageConfig = field(default_factory=CageConfig)
     capture: CaptureConfig = field(default_factory=CaptureConfig)
     simulate: SimulationConfig = field(default_factory=SimulationConfig)
+    missions: MissionsConfig = field(default_factory=MissionsConfig)
     name: str = ""
     overrides: tuple[str, ...] = ()  # the --set strings applied on top of the file, in order
 
@@ -160,6 +179,7 @@ _SECTIONS: dict[str, set[str]] = {
     "cage": {"neighbourhood", "spread", "margin_s"},
     "capture": {"points", "rule"},
     "simulate": {"duration_s", "step_s", "entity_model", "detection_probability", "runs"},
+    "missions": {"hold_s", "min_water_m"},
 }
 _REQUIRED = ("terrain", "entity", "fleet")
 _TOP_LEVEL = {"name", "description"}
@@ -337,6 +357,7 @@ def _parse(raw: dict[str, Any], source: Path) -> ScenarioConfig:
             ),
         ),
         simulate=_simulate(r, raw.get("simulate", {})),
+        missions=_missions(r, raw.get("missions", {})),
     )
 
 
@@ -442,3 +463,23 @@ def _simulate(r: _Reader, s: dict) -> SimulationConfig:
         detection_probability=p,
         runs=runs,
     )
+
+
+def _missions(r: _Reader, m: dict) -> MissionsConfig:
+    hold = None
+    if "hold_s" in m:
+        hold = r.number(m, "hold_s", "missions", positive=False)
+        if not 0.0 <= hold <= 65535.0:
+            raise r.fail(
+                "missions.hold_s",
+                f"= {hold:g} is not in [0, 65535]",
+                "give the seconds ArduSub holds (it stores 16 bits), or leave it out to hold until released",
+            )
+    water = r.number(m, "min_water_m", "missions", default=2.0, positive=False)
+    if not 0.0 <= water < 1000.0:
+        raise r.fail(
+            "missions.min_water_m",
+            f"= {water:g} is not in [0, 1000)",
+            "give the metres of water a holding vehicle keeps above and below it (default 2)",
+        )
+    return MissionsConfig(hold_s=hold, min_water_m=water)

@@ -46,6 +46,10 @@ PROPERTIES = {
     "station": {"kind", "auv_id", "depth_m", "sensor_range_m", "eta_s", "cage_type", "sensor_shape"},
     "transit": {"kind", "auv_id", "length_m", "eta_s"},
 }
+# which mission set flies a station or transit, and when (Algorithm 1: one set per phase)
+MISSION_PROPERTIES = {"phase", "mission_folder", "fly_from", "on_station_by"}
+PROPERTIES["station"] |= MISSION_PROPERTIES
+PROPERTIES["transit"] |= MISSION_PROPERTIES
 # what a cone-sensor station adds: where the vehicle holds, off the wall
 CONE_PROPERTIES = {"vehicle", "cone_height_m"}
 
@@ -268,7 +272,8 @@ def test_qgc_plans_are_valid_and_one_per_vehicle(plan, tmp_path):
 def test_qgc_schema_rejects_a_positive_relative_altitude(containing):
     validator = _qgc_validator()
     doc = export_qgc.qgc_plan(containing, 1)
-    doc["mission"]["items"][0]["params"][6] = 5.0  # 5 m above home: not a depth
+    assert not list(validator.iter_errors(doc))
+    doc["mission"]["items"][1]["params"][6] = 5.0  # 5 m above home: not a depth (item 0 sets the speed)
     assert list(validator.iter_errors(doc))
 
 
@@ -276,9 +281,12 @@ def test_qgc_items_follow_the_route_and_hold_at_the_station(containing):
     to_work = _to_work(containing)
     for station in containing.stations:
         doc = export_qgc.qgc_plan(containing, station.auv_id, hold_s=600.0)
-        items = doc["mission"]["items"]
+        assert [it["doJumpId"] for it in doc["mission"]["items"]] == list(
+            range(1, len(doc["mission"]["items"]) + 1)
+        )
+        speed, *items = doc["mission"]["items"]  # a set hold_s: no unlimited loiter after the station
+        assert (speed["command"], speed["params"][:3]) == (export_qgc.MAV_CMD_DO_CHANGE_SPEED, [1, 2.0, -1])
         route = export_gpx.route_xyz_m(containing, station.auv_id)
-        assert [it["doJumpId"] for it in items] == list(range(1, len(items) + 1))
         assert len(items) == len(route) - 1  # the start is home, not a waypoint
         for item, (x, y, depth) in zip(items, route[1:], strict=True):
             _, _, _, yaw, lat, lon, alt = item["params"]
@@ -299,7 +307,10 @@ def test_qgc_items_follow_the_route_and_hold_at_the_station(containing):
 def test_qgc_home_option_and_errors(containing):
     doc = export_qgc.qgc_plan(containing, 2, home=(10.9, 56.0))
     assert doc["mission"]["plannedHomePosition"] == [56.0, 10.9, 0]
-    assert len(doc["mission"]["items"]) == len(export_gpx.route_xyz_m(containing, 2))  # start kept
+    items = doc["mission"]["items"]  # speed, the start kept, the route, the loiter until released
+    assert len(items) == len(export_gpx.route_xyz_m(containing, 2)) + 2
+    assert [items[0]["command"], items[-1]["command"]] == [178, export_qgc.MAV_CMD_NAV_LOITER_UNLIM]
+    assert items[-1]["params"][4:] == items[-2]["params"][4:] and items[-2]["params"][0] == 0
     with pytest.raises(InputError, match="hold_s 70000"):
         export_qgc.qgc_plan(containing, 2, hold_s=70000)
     with pytest.raises(InputError, match=r"vehicle 9 has no station.*\[1, 2, 3, 4, 5, 6\]"):
@@ -308,7 +319,10 @@ def test_qgc_home_option_and_errors(containing):
     with pytest.raises(InputError, match="pass home="):
         export_qgc.qgc_plan(no_transit, 1)
     only_station = export_qgc.qgc_plan(no_transit, 1, home=(10.9, 56.0))["mission"]["items"]
-    assert len(only_station) == 1 and only_station[0]["params"][0] == 3600.0
+    assert [i["command"] for i in only_station] == [178, 16, 17]  # no hidden 3600 s timeout
+    assert only_station[1]["params"][0] == 0
+    held = export_qgc.qgc_plan(no_transit, 1, home=(10.9, 56.0), hold_s=1200.0)["mission"]["items"]
+    assert [i["command"] for i in held] == [178, 16] and held[1]["params"][0] == 1200.0
 
 
 def test_route_keeps_every_transit_vertex_within_tolerance(containing):
@@ -428,7 +442,9 @@ def test_qgc_cone_vehicles_turn_to_face_their_station(containing):
         items = doc["mission"]["items"]
         assert [i["doJumpId"] for i in items] == list(range(1, len(items) + 1))
         yaws = [k for k, i in enumerate(items) if i["command"] == export_qgc.MAV_CMD_CONDITION_YAW]
-        assert len(yaws) == 1 and items[yaws[0] - 1]["params"][0] > 0  # right after the hold
+        assert len(yaws) == 1  # right after the station waypoint, run with the hold that follows it
+        assert [items[yaws[0] - 1]["command"], items[yaws[0] + 1]["command"]] == [16, 17]
+        assert items[yaws[0] + 1]["params"][4:6] == items[yaws[0] - 1]["params"][4:6]
         (vlon, vlat), (slon, slat) = (
             to_lonlat.transform(*s.vehicle_xyz_m[:2]),
             to_lonlat.transform(s.x_m, s.y_m),
@@ -472,6 +488,7 @@ def test_capture_missions_wait_for_the_last_vehicle_then_shrink(tmp_path):
     fc = export.plan_feature_collection(plan)
     for s in plan.stations:
         items = export_qgc.qgc_plan(plan, s.auv_id, hold_s=900.0)["mission"]["items"]
+        items = [it for it in items if it["command"] == export_qgc.MAV_CMD_NAV_WAYPOINT]
         waits = [it["params"][0] for it in items]
         assert waits[-2] == pytest.approx(last - s.eta_s, abs=0.1) and waits[-1] == 900.0
         assert all(w == 0 for w in waits[:-2])

@@ -222,7 +222,12 @@ def test_write_plan_files_writes_the_set(containing, terrain, tmp_path):
     out = tmp_path / "plan"
     paths = outputs.write_plan_files(containing, terrain, out)
     assert {p.name for p in paths} == _names(containing) == {p.name for p in out.iterdir()}
-    assert json.loads((out / "summary.json").read_text()) == containing.summary
+    summary = json.loads((out / "summary.json").read_text())
+    assert {k: v for k, v in summary.items() if k not in ("flyable", "missions")} == containing.summary
+    assert summary["flyable"] is True
+    (m,) = summary["missions"]  # one phase: the missions at the top, held until released
+    assert (m["phase"], m["folder"], m["hold"], m["cage_type"]) == (1, ".", "until released", "containing")
+    assert m["auv_ids"] == sorted(s.auv_id for s in containing.stations)
     assert (out / "summary.json").read_text().startswith('{\n  "cage_type"')  # indent 2
     assert [p.name for p in tmp_path.iterdir()] == ["plan"]  # no staging folder left
 

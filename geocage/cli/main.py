@@ -15,6 +15,7 @@ import functools
 import json
 import logging
 import math
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -136,6 +137,40 @@ _set_option = click.option(
 )
 
 
+class _Signalled(BaseException):
+    """SIGTERM or SIGHUP during a run: unwinds like KeyboardInterrupt, so temporary files are removed."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _ends_cleanly():
+    """SIGTERM and SIGHUP handled like SIGINT while a command plans and writes.
+
+    Each raises :class:`_Signalled` where the program is, so the ``finally``
+    blocks of the writers remove their temporary folders and the output
+    lock; the command then exits 128 + the signal (143 for SIGTERM, 129 for
+    SIGHUP, 130 for SIGINT) with one line.
+    """
+
+    def handler(signum: int, _frame: Any) -> None:
+        raise _Signalled(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    except (_Signalled, KeyboardInterrupt) as exc:
+        signum = exc.signum if isinstance(exc, _Signalled) else signal.SIGINT
+        name = signal.Signals(signum).name
+        click.echo(f"geocage: stopped by {name}; nothing half-written is left", err=True)
+        sys.exit(128 + int(signum))
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 @cli.command()
 @click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
@@ -143,7 +178,8 @@ _set_option = click.option(
     "out_dir",
     required=True,
     type=click.Path(file_okay=False, path_type=Path),
-    help="Folder for plan.geojson, plan.kml, mission-auv<K>.plan, routes.gpx, report.html, summary.json.",
+    help="Folder for plan.geojson, plan.kml, the missions (mission-auv<K>.plan; phase<N>-contain/ and "
+    "phase<N>-capture/ for a two-phase plan), routes.gpx, report.html, summary.json.",
 )
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @_set_option
@@ -151,16 +187,32 @@ _set_option = click.option(
 def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...]) -> None:
     """Plan the cage for one scenario CONFIG and write the plan files."""
     from geocage.config import load_config
+    from geocage.errors import InfeasibleError
     from geocage.plan.planner import plan_scenario
-    from geocage.report.outputs import check_outputs_free, write_plan_files
-
-    cfg = load_config(config, overrides=list(overrides))
-    check_outputs_free(out_dir, overwrite=overwrite)
-    with _progress("cage search", unit="design time") as step:
-        result = plan_scenario(cfg, on_evaluated=lambda entry: step(entry))
-    paths = write_plan_files(
-        result.plan, result.terrain, out_dir, overwrite=overwrite, figures=result.figures
+    from geocage.report.outputs import (
+        check_output_usable,
+        check_outputs_free,
+        claim_output,
+        missions_summary,
+        write_plan_files,
+        write_unplanned_files,
     )
+
+    check_output_usable(out_dir)
+    cfg = load_config(config, overrides=list(overrides))
+    with _ends_cleanly(), claim_output(out_dir):
+        check_outputs_free(out_dir, overwrite=overwrite)
+        try:
+            with _progress("cage search", unit="design time") as step:
+                result = plan_scenario(cfg, on_evaluated=lambda entry: step(entry))
+        except InfeasibleError as exc:  # no plan at all: still say why, in summary.json and report.html
+            write_unplanned_files(cfg, str(exc), out_dir, overwrite=overwrite)
+            click.echo(f"wrote summary.json and report.html to {out_dir} (no plan, nothing to fly)")
+            raise
+        paths = write_plan_files(
+            result.plan, result.terrain, out_dir, overwrite=overwrite, figures=result.figures,
+            hold_s=cfg.missions.hold_s,
+        )  # fmt: skip
     summary = result.plan.summary
     capture = summary.get("capture") or {}
     if summary.get("cage_type") == "capturing":
@@ -175,8 +227,21 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
     )
     click.echo(f"wrote {len(paths)} files to {out_dir}")
     if not summary.get("reachable", False):
-        click.echo("geocage: the fleet cannot close this cage in time (see summary.json)", err=True)
+        click.echo(
+            "geocage: the fleet cannot close this cage in time; no missions written (see summary.json)",
+            err=True,
+        )
         sys.exit(1)
+    for m in missions_summary(result.plan, hold_s=cfg.missions.hold_s):
+        where = f"{m['folder']}/" if m["folder"] != "." else "mission-auv<K>.plan"
+        click.echo(
+            f"phase {m['phase']} ({m['cage_type']}): {where} for AUVs {_ids(m['auv_ids'])}: start at "
+            f"{m['start_at']}, {m['fly_from']}; on station by {m['on_station_by']}; hold {m['hold']}"
+        )
+
+
+def _ids(ids: list[int]) -> str:
+    return ", ".join(map(str, ids)) if len(ids) <= 12 else f"{ids[0]}, {ids[1]}, … {ids[-1]} ({len(ids)})"
 
 
 @cli.command()
@@ -189,12 +254,15 @@ def plan(config: Path, out_dir: Path, overwrite: bool, overrides: tuple[str, ...
 def simulate(config: Path, out_dir: Path, seed: int, overwrite: bool, overrides: tuple[str, ...]) -> None:
     """Run the cage-and-capture loop over time on CONFIG's terrain."""
     from geocage.config import load_config
+    from geocage.report.outputs import check_output_usable, claim_output
     from geocage.simulate.simulation import check_output_free, run_simulation, write_simulation
 
+    check_output_usable(out_dir)
     cfg = load_config(config, overrides=list(overrides))
-    check_output_free(out_dir, overwrite=overwrite)
-    result = run_simulation(cfg, seed=seed)
-    write_simulation(result, out_dir, overwrite=overwrite)
+    with _ends_cleanly(), claim_output(out_dir):
+        check_output_free(out_dir, overwrite=overwrite)
+        result = run_simulation(cfg, seed=seed)
+        write_simulation(result, out_dir, overwrite=overwrite)
     click.echo(f"outcome: {result.outcome}; wrote {out_dir / 'timeline.json'}")
     if result.outcome == "not_containable":  # no plan could hold the entity: an infeasible plan
         click.echo(f"geocage: {result.message}", err=True)

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 from geocage.export.common import (
     DEGREE_DECIMALS,
+    MissionSet,
+    briefing_plan,
     json_ready,
     lonlat_geometry,
+    mission_sets,
     write_atomic,
 )
 from geocage.export.geojson import (
@@ -31,10 +34,13 @@ from geocage.export.qgc import (
 
 __all__ = [
     "DEGREE_DECIMALS",
+    "MissionSet",
+    "briefing_plan",
     "gpx_tree",
     "hold_headings",
     "json_ready",
     "lonlat_geometry",
+    "mission_sets",
     "plan_feature_collection",
     "qgc_plan",
     "qgc_plan_name",

@@ -7,10 +7,12 @@ this module imports none of them, so the imports go one way.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import secrets
-from datetime import UTC, datetime
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +25,16 @@ from shapely.geometry.polygon import orient
 from geocage.errors import InputError
 from geocage.model import Plan, Station, Transit
 
-__all__ = ["DEGREE_DECIMALS", "DEPTH_DECIMALS", "json_ready", "lonlat_geometry", "write_atomic"]
+__all__ = [
+    "DEGREE_DECIMALS",
+    "DEPTH_DECIMALS",
+    "MissionSet",
+    "briefing_plan",
+    "json_ready",
+    "lonlat_geometry",
+    "mission_sets",
+    "write_atomic",
+]
 
 
 DEGREE_DECIMALS = 6  # 1e-6 degree is about 0.1 m
@@ -141,6 +152,90 @@ def _heading_deg(tf: Transformer, station: Station) -> float | None:
     lon, lat = tf.transform(np.array([vx, station.x_m]), np.array([vy, station.y_m]))  # unrounded
     azimuth, _, _ = Geod(ellps="WGS84").inv(float(lon[0]), float(lat[0]), float(lon[1]), float(lat[1]))
     return float(azimuth) % 360.0
+
+
+# ---------------------------------------------------------------- mission sets
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MissionSet:
+    """The missions of one phase of a plan: which folder, which vehicles, and when they are flown.
+
+    Algorithm 1 builds a plan phase by phase: the containing cage is flown
+    from the deployment, and the capturing cage at the later sighting it is
+    built around, from where the vehicles then are. Each phase is therefore a
+    mission set of its own, started at its own time.
+
+    Attributes
+    ----------
+    number : int
+        1 for the first phase.
+    folder : str
+        Where its missions go inside the output folder: ``""`` for a
+        single-phase plan (``mission-auv<K>.plan`` at the top), else
+        ``phase<N>-contain`` or ``phase<N>-capture``.
+    cage_type : str
+    plan : Plan
+        That phase alone (no earlier phases; the whole plan's summary).
+    start_time : datetime
+        When the set is started (all its vehicles together): the phase closes
+        at ``contaminated_at_time``, when its last vehicle arrives, so it
+        starts that long before, the bottleneck ETA: the deployment (or the
+        first sighting, if the fleet deploys before it) for a containing
+        cage, the capture's sighting for a capturing one.
+    close_time : datetime
+        When its last vehicle is on station.
+    auv_ids : tuple of int
+    """
+
+    number: int
+    folder: str
+    cage_type: str
+    plan: Plan
+    start_time: datetime
+    close_time: datetime
+    auv_ids: tuple[int, ...]
+
+    @property
+    def label(self) -> str:
+        """``phase<N>-contain`` / ``phase<N>-capture`` (also for a single phase)."""
+        return f"phase{self.number}-{'contain' if self.cage_type == 'containing' else 'capture'}"
+
+
+def mission_sets(plan: Plan) -> list[MissionSet]:
+    """One :class:`MissionSet` per phase of ``plan`` that has stations, in order."""
+    multi = len([p for p in plan.phases if p.stations]) > 1
+    out: list[MissionSet] = []
+    for phase in plan.phases:
+        if not phase.stations:
+            continue
+        alone = dataclasses.replace(phase, earlier=(), summary=plan.summary)
+        etas = [s.eta_s for s in phase.stations if s.eta_s is not None and math.isfinite(s.eta_s)]
+        close = phase.contaminated_at_time
+        number = len(out) + 1
+        kind = "contain" if phase.cage_type == "containing" else "capture"
+        out.append(
+            MissionSet(
+                number=number,
+                folder=f"phase{number}-{kind}" if multi else "",
+                cage_type=phase.cage_type,
+                plan=alone,
+                start_time=close - timedelta(seconds=max(etas, default=0.0)),
+                close_time=close,
+                auv_ids=tuple(_auv_ids(phase)),
+            )
+        )
+    return out
+
+
+def briefing_plan(plan: Plan) -> Plan:
+    """``plan`` without stations or transits: what a plan that cannot close may show.
+
+    Its sightings, contaminated areas and cages stay (for the briefing); no
+    phase keeps a station or a route a vehicle could be sent along.
+    """
+    earlier = tuple(dataclasses.replace(p, stations=(), transits=()) for p in plan.earlier)
+    return dataclasses.replace(plan, stations=(), transits=(), earlier=earlier)
 
 
 # ---------------------------------------------------------------- GeoJSON

@@ -46,6 +46,7 @@ from geocage.export.common import (
     _lonlat,
     _position,
     _transformer,
+    mission_sets,
     write_atomic,
 )
 from geocage.model import Plan
@@ -138,8 +139,12 @@ def _bbox(features: Iterable[dict]) -> list[float] | None:
     return [min(lons), min(lats), min(zs), max(lons), max(lats), max(zs)]
 
 
-def _phase_features(tf: Transformer, phase: Plan) -> list[dict]:
-    """Contaminated area, cage, stations and transits of one phase."""
+def _phase_features(tf: Transformer, phase: Plan, flown: dict[str, Any] | None = None) -> list[dict]:
+    """Contaminated area, cage, stations and transits of one phase.
+
+    ``flown`` (the phase's mission set: ``phase``, ``mission_folder``,
+    ``fly_from``, ``on_station_by``) goes into every station and transit.
+    """
     features = [
         _feature(
             _geometry_dict(tf, phase.contaminated_area),
@@ -159,9 +164,10 @@ def _phase_features(tf: Transformer, phase: Plan) -> list[dict]:
             },
         ),
     ]
-    features.extend(_station_features(tf, phase))
-    features.extend(_transit_features(tf, phase))
-    return features
+    moving = _station_features(tf, phase) + _transit_features(tf, phase)
+    for f in moving if flown else ():
+        f["properties"].update(flown)
+    return features + moving
 
 
 def plan_feature_collection(plan: Plan) -> dict[str, Any]:
@@ -184,6 +190,11 @@ def plan_feature_collection(plan: Plan) -> dict[str, Any]:
     keep their properties with ``"geometry": null``. A plan with earlier
     phases (a containing cage before a capturing one) writes the area, cage,
     stations and transits of every phase, each tagged by its ``cage_type``.
+    Stations and transits also say which mission set flies them and when
+    (:func:`geocage.export.common.mission_sets`): ``phase`` (1, 2, …),
+    ``mission_folder`` (``"."``: the output folder itself, else ``phase<N>-contain`` /
+    ``phase<N>-capture``), ``fly_from`` (when the set is started: the
+    deployment, or the capture's sighting) and ``on_station_by`` (ISO 8601 UTC).
     """
     tf = _transformer(plan)
     features = []
@@ -197,8 +208,18 @@ def plan_feature_collection(plan: Plan) -> dict[str, Any]:
             "depth_m": _depth(s.depth_m, what),
         }
         features.append(_feature(point, props))
+    sets = {id(m.plan.stations): m for m in mission_sets(plan)}
     for phase in plan.phases:
-        features.extend(_phase_features(tf, phase))
+        m = sets.get(id(phase.stations))
+        flown = None
+        if m is not None:
+            flown = {
+                "phase": m.number,
+                "mission_folder": m.folder or ".",
+                "fly_from": _iso_z(m.start_time),
+                "on_station_by": _iso_z(m.close_time),
+            }
+        features.extend(_phase_features(tf, phase, flown))
     collection: dict[str, Any] = {"type": "FeatureCollection"}
     bbox = _bbox(features)
     if bbox is not None:

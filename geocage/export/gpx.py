@@ -30,6 +30,7 @@ from geocage.export.common import (
     _transformer,
     _transit_of,
     _vehicle_xyz,
+    mission_sets,
     write_atomic,
 )
 from geocage.model import Plan
@@ -152,9 +153,12 @@ def route_xyz_m(plan: Plan, auv_id: int, *, tolerance_m: float = 5.0) -> np.ndar
 def gpx_tree(plan: Plan, *, created: datetime | None = None, tolerance_m: float = 5.0) -> etree._ElementTree:
     """The plan's routes as a GPX 1.1 document (an lxml ElementTree).
 
-    One ``<rte>`` per vehicle (``auv<K>``) whose ``<rtept>`` are the
-    waypoints of :func:`route_xyz_m`, each with ``<ele>`` = -depth_m, a
-    ``<name>`` and ``<desc>depth … m</desc>``. ``<metadata>`` holds the
+    One ``<rte>`` per vehicle and phase (``auv<K>``, or ``auv<K>-phase<N>-contain``
+    / ``-capture`` in a plan with several phases, as the mission sets of
+    :func:`geocage.export.common.mission_sets`; its ``<desc>`` says the phase
+    and when it is flown) whose ``<rtept>`` are the waypoints of
+    :func:`route_xyz_m`, each with ``<ele>`` = -depth_m, a ``<name>`` and
+    ``<desc>depth … m</desc>``. ``<metadata>`` holds the
     creation time (``created``, default now) and the bounds of all points.
     """
     tf = _transformer(plan)
@@ -168,11 +172,18 @@ def gpx_tree(plan: Plan, *, created: datetime | None = None, tolerance_m: float 
     etree.SubElement(meta, f"{{{GPX_NS}}}time").text = _iso_z(stamp)
     bounds = etree.SubElement(meta, f"{{{GPX_NS}}}bounds")
     all_lon, all_lat = [], []
-    for k in _fleet_ids(plan):
-        route, holds = vehicle_route(plan, k, tolerance_m=tolerance_m)
+    sets = mission_sets(plan)
+    for mset, k in ((m, k) for m in sets for k in m.auv_ids):
+        route, holds = vehicle_route(mset.plan, k, tolerance_m=tolerance_m)
         lon, lat = _lonlat(tf, route[:, 0], route[:, 1])
         rte = etree.SubElement(gpx, f"{{{GPX_NS}}}rte")
-        etree.SubElement(rte, f"{{{GPX_NS}}}name").text = f"auv{k}"
+        etree.SubElement(rte, f"{{{GPX_NS}}}name").text = (
+            f"auv{k}-{mset.label}" if len(sets) > 1 else f"auv{k}"
+        )
+        etree.SubElement(rte, f"{{{GPX_NS}}}desc").text = (
+            f"{mset.cage_type} phase {mset.number}: fly from {_iso_z(mset.start_time)}, "
+            f"on station by {_iso_z(mset.close_time)}"
+        )
         etree.SubElement(rte, f"{{{GPX_NS}}}number").text = str(k)
         for i, (x, y, d) in enumerate(zip(lon, lat, route[:, 2], strict=True)):
             depth = _depth(d, f"route of vehicle {k}")

@@ -289,8 +289,9 @@ def write_simulation(
     written: list[Path] = []
     try:
         for k, (plan, terrain) in enumerate(result.phases, start=1):
-            files = write_plan_files(plan, terrain, staging / f"phase-{k}", figures=result.figures or None)
-            written += [out / f"phase-{k}" / Path(f).name for f in files]
+            folder = staging / f"phase-{k}"
+            files = write_plan_files(plan, terrain, folder, figures=result.figures or None)
+            written += [out / f"phase-{k}" / Path(f).relative_to(folder) for f in files]
         timeline = {
             "outcome": result.outcome,
             "seed": result.seed,
