@@ -57,16 +57,23 @@ def test_qgc_plans_match_the_ardusub_schema(plans, name):
     check = jsonschema.Draft202012Validator(
         json.loads((SCHEMAS / "qgc-plan-ardusub.schema.json").read_text())
     )
-    missions = sorted(plans[name].glob("mission-auv*.plan"))
+    missions = sorted(plans[name].rglob("mission-auv*.plan"))
     stations = [
         f
         for f in json.loads((plans[name] / "plan.geojson").read_text())["features"]
         if f["properties"]["kind"] == "station"
     ]
-    assert len(missions) == len({f["properties"]["auv_id"] for f in stations}) > 0
+    # one mission per vehicle and phase, in the folder its station names
+    wanted = {(f["properties"]["mission_folder"], f["properties"]["auv_id"]) for f in stations}
+    assert {(str(p.parent.relative_to(plans[name])), int(p.stem[11:])) for p in missions} == wanted
+    assert missions
+    speed = json.loads((plans[name] / "summary.json").read_text())["fleet_speed_m_s"]
     for path in missions:
         doc = json.loads(path.read_text())
         assert sorted(check.iter_errors(doc), key=str) == []
+        first, *_, last = doc["mission"]["items"]  # the fleet speed first, the hold until released last
+        assert (first["command"], first["params"][1]) == (178, pytest.approx(speed, abs=0.005))
+        assert last["command"] == 17
 
 
 @pytest.mark.parametrize("name", REGIONS)

@@ -788,6 +788,10 @@ def test_real_capture_stations_end_their_shrink_at_the_capture_radius(name, tmp_
         assert f["properties"]["capture_position"][2] == pytest.approx(
             f["geometry"]["coordinates"][2], abs=0.01
         )
-        mission = json.loads((folder / f"mission-auv{f['properties']['auv_id']}.plan").read_text())
+        mission = json.loads(  # the capture's mission set (phase folder of a two-phase plan)
+            (
+                folder / f["properties"]["mission_folder"] / f"mission-auv{f['properties']['auv_id']}.plan"
+            ).read_text()
+        )
         lat, lon = mission["mission"]["items"][-1]["params"][4:6]
         assert math.hypot(*np.subtract(to_work.transform(lon, lat), (ex, ey))) < 0.5
