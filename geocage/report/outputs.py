@@ -237,8 +237,8 @@ def missions_summary(plan: Plan, *, hold_s: float | None = None) -> list[dict[st
     for m in mission_sets(plan):
         start = "the deployment" if m.cage_type == "containing" else "the capture's sighting"
         out.append({
-            "phase": m.number, "cage_type": m.cage_type, "folder": m.folder or ".", "auv_ids": list(m.auv_ids),
-            "fly_from": _iso_z(m.start_time), "start_at": start,
+            "phase": m.number, "cage_type": m.cage_type, "folder": m.folder or ".",
+            "auv_ids": list(m.auv_ids), "fly_from": _iso_z(m.start_time), "start_at": start,
             "on_station_by": _iso_z(m.close_time), "hold": hold,
         })  # fmt: skip
     return out
@@ -255,13 +255,16 @@ _BANNER_ID = "geocage-not-flyable"
 
 
 def _banner(summary: Mapping[str, Any]) -> str:
-    why = summary.get("advice") or summary.get("search_stop") or "the fleet cannot close this cage in time"
+    why = str(
+        summary.get("advice") or summary.get("search_stop") or "the fleet cannot close this cage in time"
+    )
+    why = why[:1].upper() + why[1:]
     margin = summary.get("containment_margin_s")
     late = f" (it closes {-margin:,.0f} s too late)" if isinstance(margin, int | float) and margin < 0 else ""
     return (
         f"<div id='{_BANNER_ID}' style='background:#b00020;color:#fff;padding:12px 20px;"
         "font:600 1rem system-ui,sans-serif'>NOT FLYABLE: this plan cannot close"
-        f"{html.escape(late)}. No missions were written. {html.escape(str(why))}</div>"
+        f"{html.escape(late)}. No missions were written. {html.escape(why)}</div>"
     )
 
 
