@@ -146,12 +146,13 @@ class MissionsConfig:
     operator starts the next mission set); a number of seconds (0 to 65535,
     ArduSub's limit) holds that long and then ends the mission.
     ``min_water_m``: the water a holding vehicle keeps above and below it
-    (default 2 m): no station holds shallower than this under the surface or
-    nearer than this to the seabed.
+    (default 1 m): no station of a containing cage holds shallower than this
+    under the surface or nearer than this to the seabed (so none holds in
+    water shallower than twice it).
     """
 
     hold_s: float | None = None
-    min_water_m: float = 2.0
+    min_water_m: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -475,11 +476,11 @@ def _missions(r: _Reader, m: dict) -> MissionsConfig:
                 f"= {hold:g} is not in [0, 65535]",
                 "give the seconds ArduSub holds (it stores 16 bits), or leave it out to hold until released",
             )
-    water = r.number(m, "min_water_m", "missions", default=2.0, positive=False)
+    water = r.number(m, "min_water_m", "missions", default=1.0, positive=False)
     if not 0.0 <= water < 1000.0:
         raise r.fail(
             "missions.min_water_m",
             f"= {water:g} is not in [0, 1000)",
-            "give the metres of water a holding vehicle keeps above and below it (default 2)",
+            "give the metres of water a holding vehicle keeps above and below it (default 1)",
         )
     return MissionsConfig(hold_s=hold, min_water_m=water)

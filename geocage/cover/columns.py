@@ -71,7 +71,7 @@ def _column_geom(line: PartLine, metric: Metric, a: float, bs: np.ndarray, radiu
         u = 0.5 * (bs - a)
     half = np.sqrt(np.maximum(radius * radius - u * u, 0.0))
     eps = clearance(c_lim, radius)
-    ok = (u < radius) & (c_lim - eps >= m - half) & (half >= eps) & (c_lim > 0)
+    ok = (u < radius) & (c_lim - eps >= m - half) & (half >= eps) & (c_lim >= 2 * eps) & (c_lim > 0)
     return s_c, m, half, c_lim, ok
 
 

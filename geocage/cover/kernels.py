@@ -15,6 +15,7 @@ coverage certificate in :func:`certify` rests on.
 
 from __future__ import annotations
 
+import contextvars
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -471,9 +472,18 @@ class PartLine:
         )
 
 
+MIN_WATER_M: contextvars.ContextVar[float] = contextvars.ContextVar("geocage_cover_min_water_m", default=0.0)
+
+
 def clearance(depth_m: np.ndarray | float, radius: float) -> np.ndarray:
-    """Margin kept between a station and the surface or the seabed."""
-    return np.minimum(np.minimum(0.5, 0.25 * np.asarray(depth_m, float)), 0.05 * radius)
+    """Margin kept between a station and the surface or the seabed.
+
+    At least :data:`MIN_WATER_M` (the water a holding vehicle needs above and
+    below it; :func:`geocage.cover.wall.cover_wall` sets it for its call), so
+    no station holds in water shallower than twice that.
+    """
+    eps = np.minimum(np.minimum(0.5, 0.25 * np.asarray(depth_m, float)), 0.05 * radius)
+    return np.maximum(eps, MIN_WATER_M.get())
 
 
 # ---------------------------------------------------------------- set cover

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import shapely
 
 import geocage.cover.kernels as ck
 from geocage.cover.cone import ConeSpec
@@ -71,6 +72,9 @@ def build_problem(
         vlim = np.full(p.s_m.size, np.inf)
         if shape == "cone":
             vlim = vehicle_depths(terrain, p.xy_m, normals(p.xy_m, p.closed), cone.reach_m).max(axis=1)
+        land = getattr(terrain, "land_polygons", None)
+        if land is not None:  # no station where the coastline has land, though the coarse cell is water
+            vlim = np.where(shapely.contains_xy(land, p.xy_m[:, 0], p.xy_m[:, 1]), 0.0, vlim)
         lines.append(ck.PartLine(i, p.s_m, p.xy_m, p.depth_m, p.depth_mid_m, vlim, p.closed))
     geom = ck.Geom(
         "3d" if shape == "sphere" else "wall",

@@ -23,7 +23,7 @@ from geocage.cover.columns import dp_columns
 from geocage.cover.cone import ConeSpec, flat_cone, wall_offsets
 from geocage.cover.problem import EMPTY, R_OPT, Problem, build_problem, candidate_grid, near, sample_grid
 from geocage.cover.stagger import dp_stagger
-from geocage.errors import InputError
+from geocage.errors import InfeasibleError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from geocage.cover.profile import WallProfile
@@ -57,9 +57,11 @@ def dp_stations(prob: Problem) -> ck.Pts:
                     f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
                 )
-            else:
-                msg = f"no station fits in the water near {where}; move the cage"
-            raise InputError(msg)
+                raise InputError(msg)
+            # the water there is too shallow (or the coast's land) for any station: this cage cannot be
+            # manned, an infeasible cover (the planner tries another design time), not bad input
+            msg = f"no station fits in the water near {where}; a cage elsewhere or a smaller missions.min_water_m"
+            raise InfeasibleError(msg)
         for col in cols:
             out.append(line.pts(np.full(col.depths.size, col.s_c), col.depths))
     return ck.Pts.concat(out) if out else EMPTY
@@ -105,6 +107,9 @@ def stations_at(prob: Problem, holes: ck.Pts) -> ck.Pts:
         w = holes.take(np.flatnonzero(holes.part == part))
         _, _, dl = prob.lines[part].at(w.s)
         eps = ck.clearance(dl, prob.radius)
+        fits = dl >= 2 * eps  # no station where the water is too shallow to hold in (or on the coast's land)
+        w = w.take(np.flatnonzero(fits)) if not fits.all() else w
+        dl, eps = dl[fits], eps[fits]
         add.append(prob.lines[part].pts(w.s, np.clip(w.z, eps, np.maximum(dl - eps, eps))))
     return ck.Pts.concat(add)
 

@@ -315,6 +315,7 @@ def cover_wall(
     method: str = "auto",
     time_limit_s: float = 3.0,
     compute_bound: bool = True,
+    min_water_m: float = 0.0,
 ) -> WallCover:
     """Place sensor stations so that every point of the cage wall is within range.
 
@@ -361,6 +362,12 @@ def cover_wall(
     compute_bound : bool
         Compute the lower bound (one LP round at least); False leaves
         ``lower_bound`` and ``gap`` NaN.
+    min_water_m : float
+        Water a holding vehicle keeps above and below it, metres (>= 0;
+        config ``[missions] min_water_m``): stations sit at least this deep
+        and this far above the seabed (the bound, on its own thread, keeps
+        the looser default, so it stays a lower bound). Where the terrain
+        carries the coastline's polygons, no station sits inside them.
 
     Returns
     -------
@@ -399,6 +406,24 @@ def cover_wall(
     if not (isinstance(time_limit_s, int | float) and time_limit_s >= 0):
         msg = f"time_limit_s = {time_limit_s!r}; must be a number of seconds >= 0"
         raise InputError(msg)
+    if not (isinstance(min_water_m, int | float) and 0 <= min_water_m < math.inf):
+        msg = f"min_water_m = {min_water_m!r}; must be a finite number of metres >= 0"
+        raise InputError(msg)
+    token = ck.MIN_WATER_M.set(float(min_water_m))
+    try:
+        return _cover_wall(
+            terrain, cage_lines, shape, range_m, cone_height_m, station_keeping_m, max_stations, method,
+            time_limit_s, compute_bound,
+        )  # fmt: skip
+    finally:
+        ck.MIN_WATER_M.reset(token)
+
+
+def _cover_wall(
+    terrain, cage_lines, shape, range_m, cone_height_m, station_keeping_m, max_stations, method,
+    time_limit_s, compute_bound,
+) -> WallCover:  # fmt: skip
+    """:func:`cover_wall` after its checks, with the station clearance set."""
     started = time.monotonic()
     cone = cone_model(shape, float(range_m), cone_height_m, station_keeping_m)
     r = float(range_m) - float(station_keeping_m) if cone is None else cone.radius_m

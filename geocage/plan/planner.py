@@ -192,7 +192,7 @@ def evaluate_containing(scn: Scenario, arrival_s: np.ndarray, design_s: float, c
     cover: WallCover = cover_wall(
         terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
         cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
-        max_stations=len(cfg.fleet.starts),
+        max_stations=len(cfg.fleet.starts), min_water_m=cfg.missions.min_water_m,
     )  # fmt: skip
     routes = transit_routes(
         terrain,

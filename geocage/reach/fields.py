@@ -30,7 +30,13 @@ from shapely.geometry import MultiPolygon, Polygon, shape
 import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Transit
-from geocage.reach.routes import TransitRoutes, _depth_profiles, _grid_paths, _horizontal_route
+from geocage.reach.routes import (
+    TransitRoutes,
+    _depth_profiles,
+    _grid_paths,
+    _horizontal_route,
+    off_land_graph,
+)
 from geocage.reach.routes import seabed_clearance_m as seabed_clearance_m
 from geocage.terrain.read import Terrain
 
@@ -389,7 +395,7 @@ def transit_routes(
         )
         for j, p in enumerate(target_rc)
     ]
-    grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
+    grid_paths = _grid_paths(off_land_graph(terrain, graph), terrain.shape[1], start_cells, target_cells)
     n_v, n_t = len(starts), len(targets)
     pairs = []
     for i, j in itertools.product(range(n_v), range(n_t)):

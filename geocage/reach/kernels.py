@@ -216,28 +216,37 @@ def segment_clear(water: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray, eps: fl
     return bool(water[r, c].all())
 
 
-def simplify_path(water: np.ndarray, path_rc: np.ndarray) -> np.ndarray:
+def simplify_path(water: np.ndarray, path_rc: np.ndarray, also_clear=None) -> np.ndarray:
     """Shorten a polyline by keeping straight segments that touch only water.
 
     Greedy string pulling: from each kept vertex, jump to the farthest later
     vertex in direct line of sight, found by doubling then bisection (line of
     sight along a grid path is nearly monotone; every kept segment is checked
     exactly with :func:`segment_clear`, so the result is always valid).
+    ``also_clear(a_rc, b_rc)``, if given, must hold too for a shortcut (the
+    coastline polygons: a water cell may hold a shore); a step between
+    consecutive vertices is always kept.
     """
+    clear = segment_clear
+    if also_clear is not None:
+
+        def clear(w: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+            return segment_clear(w, a, b) and also_clear(a, b)
+
     n = len(path_rc)
     keep = [0]
     i = 0
     while i < n - 1:
-        if segment_clear(water, path_rc[i], path_rc[-1]):
+        if clear(water, path_rc[i], path_rc[-1]):
             keep.append(n - 1)
             break
         step = 1  # i -> i + step is clear, i -> n - 1 is not
-        while i + 2 * step < n - 1 and segment_clear(water, path_rc[i], path_rc[i + 2 * step]):
+        while i + 2 * step < n - 1 and clear(water, path_rc[i], path_rc[i + 2 * step]):
             step *= 2
         lo, hi = i + step, min(i + 2 * step, n - 1)  # lo clear, hi blocked
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            if segment_clear(water, path_rc[i], path_rc[mid]):
+            if clear(water, path_rc[i], path_rc[mid]):
                 lo = mid
             else:
                 hi = mid

@@ -23,7 +23,7 @@ import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain.read import Terrain
 
-__all__ = ["TransitRoutes", "seabed_clearance_m"]
+__all__ = ["TransitRoutes", "off_land_graph", "seabed_clearance_m"]
 
 _SOURCE_BYTES = 400e6  # memory for one batch of Dijkstra sources (distances + predecessors)
 
@@ -114,9 +114,25 @@ def _horizontal_route(terrain: Terrain, start_rc: np.ndarray, cells: np.ndarray,
     """(n, 2) x, y of the string-pulled grid path start -> cell centres -> target."""
     n_cols = terrain.shape[1]
     centres = np.column_stack([cells // n_cols + 0.5, cells % n_cols + 0.5])
-    rc = kernels.simplify_path(terrain.water, np.vstack([start_rc, centres, target_rc]))
+    rc = kernels.simplify_path(
+        terrain.water, np.vstack([start_rc, centres, target_rc]), also_clear=_off_land(terrain)
+    )
     x, y = terrain.transform @ (rc[:, 1], rc[:, 0])
     return np.column_stack([x, y])
+
+
+def _off_land(terrain: Terrain):
+    """A shortcut test against the coastline's land polygons (None without them): no shortcut over land."""
+    land = getattr(terrain, "land_polygons", None)
+    if land is None:
+        return None
+    import shapely
+
+    def clear(a_rc: np.ndarray, b_rc: np.ndarray) -> bool:
+        x, y = terrain.transform @ (np.array([a_rc[1], b_rc[1]]), np.array([a_rc[0], b_rc[0]]))
+        return not shapely.intersects(land, shapely.linestrings(np.column_stack([x, y])))
+
+    return clear
 
 
 def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.ndarray) -> list[np.ndarray]:
@@ -143,4 +159,51 @@ def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.nda
         z = np.where(clipped, ceiling, z)
         keep = vertex | clipped | np.r_[clipped[1:], False] | np.r_[False, clipped[:-1]]
         out.append(np.column_stack([pts[keep], z[keep]]))
+    return out
+
+
+_OFF_LAND: dict[tuple[int, int], tuple[object, object, object]] = {}
+_HOP_CELLS = 3  # a 16-neighbour hop spans at most this many cells: edges farther from land are clear
+
+
+def off_land_graph(terrain: Terrain, graph):
+    """``graph`` without the edges whose segment crosses the coastline's land polygons.
+
+    A coarse water cell can hold a shore, so a hop between two water cell
+    centres may cut across land the raster does not show. Only the edges
+    with an end within a few cells of land are tested (shapely, vectorized);
+    the result is kept per terrain. Without polygons, ``graph`` itself.
+    """
+    land = getattr(terrain, "land_polygons", None)
+    if land is None:
+        return graph
+    key = (id(terrain.water), id(land))
+    hit = _OFF_LAND.get(key)
+    if hit is not None and hit[0] is graph and hit[1] is land:
+        return hit[2]
+    import shapely
+    from rasterio import features
+    from scipy import ndimage
+    from scipy import sparse as sp
+
+    rows, cols = terrain.shape
+    near = features.rasterize([land], out_shape=terrain.shape, transform=terrain.transform, all_touched=True)
+    near = ndimage.binary_dilation(near.astype(bool), iterations=_HOP_CELLS).ravel()
+    csr = sp.csr_array(graph)
+    src = np.repeat(np.arange(rows * cols), np.diff(csr.indptr))
+    dst = csr.indices
+    test = np.flatnonzero(near[src] | near[dst])
+    keep = np.ones(dst.size, dtype=bool)
+    if test.size:
+
+        def centres(flat: np.ndarray) -> np.ndarray:
+            x, y = terrain.transform @ (flat % cols + 0.5, flat // cols + 0.5)
+            return np.column_stack([x, y])
+
+        a, b = centres(src[test]), centres(dst[test])
+        segments = shapely.linestrings(np.stack([a, b], axis=1))
+        keep[test[shapely.intersects(land, segments)]] = False
+    out = sp.csr_array((csr.data[keep], (src[keep], dst[keep])), shape=csr.shape)
+    _OFF_LAND.clear()  # one terrain at a time: the search plans on one
+    _OFF_LAND[key] = (graph, land, out)
     return out

@@ -68,6 +68,10 @@ class Terrain:
         Side of a cell in metres.
     source : str
         Where the terrain came from (file names), for messages and summaries.
+    land_polygons : shapely geometry or None
+        The coastline's land polygons in the work CRS (None without a
+        coastline): stations and transits are kept out of them, not only out
+        of the land cells (a coarse cell hides a shore that cuts it).
     """
 
     depth_m: np.ndarray
@@ -79,6 +83,7 @@ class Terrain:
     cell_size_m: float
     source: str = "terrain"
     checksums: dict[str, str] = field(default_factory=dict)
+    land_polygons: object | None = None
     _seabed_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -358,7 +363,24 @@ def read_terrain(
         cell_size_m=cell,
         source=source,
         checksums=checksums,
+        land_polygons=None if coastline is None else _land_polygons(coastline, target),
     )
+
+
+def _land_polygons(coastline, crs: CRS):
+    """The coastline's land (polygons, and closed lines polygonized) in the work CRS, as one geometry."""
+    import geopandas as gpd
+    import shapely
+
+    geoms = gpd.read_file(coastline).to_crs(crs).geometry
+    geoms = [g for g in geoms if g is not None and not g.is_empty]
+    lines = [g for g in geoms if g.geom_type in ("LineString", "MultiLineString", "LinearRing")]
+    polys = [g for g in geoms if g.geom_type in ("Polygon", "MultiPolygon")]
+    polys += list(shapely.get_parts(shapely.polygonize(lines))) if lines else []
+    land = shapely.union_all(shapely.make_valid(np.array(polys, dtype=object))) if polys else None
+    if land is not None:
+        shapely.prepare(land)
+    return land
 
 
 def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:
