@@ -31,6 +31,7 @@ import dataclasses
 import errno
 import fcntl
 import html
+import itertools
 import json
 import logging
 import os
@@ -244,6 +245,19 @@ def missions_summary(plan: Plan, *, hold_s: float | None = None) -> list[dict[st
     return out
 
 
+def _warn_short_hold(plan: Plan, hold_s: float | None) -> None:
+    """Warn when a configured hold ends before the next mission set starts (the wall would open)."""
+    sets = mission_sets(plan)
+    for early, late in itertools.pairwise(sets):
+        needed_s = (late.start_time - early.close_time).total_seconds()
+        if hold_s is not None and hold_s < needed_s:
+            logger.warning(
+                "missions.hold_s = %g s: the %s cage's vehicles leave %.0f s before the next set starts; "
+                "leave hold_s out to hold until released",
+                hold_s, early.cage_type, needed_s - hold_s,
+            )  # fmt: skip
+
+
 def _pause() -> None:
     """Tests only: sleep ``$GEOCAGE_TEST_WRITE_DELAY_S`` seconds (to send a signal mid-write)."""
     delay = os.environ.get(WRITE_DELAY_ENV)
@@ -286,6 +300,7 @@ def _write_set(
     summary = {**plan.summary, "flyable": flyable}
     if flyable:
         summary["missions"] = missions_summary(plan, hold_s=hold_s)
+        _warn_short_hold(plan, hold_s)
     plan = dataclasses.replace(plan, summary=summary)
     shown = plan if flyable else briefing_plan(plan)  # no stations or routes for a plan that cannot close
     names = []
