@@ -60,7 +60,7 @@ def dp_stations(prob: Problem) -> ck.Pts:
                 raise InputError(msg)
             # the water there is too shallow (or the coast's land) for any station: this cage cannot be
             # manned, an infeasible cover (the planner tries another design time), not bad input
-            msg = f"no station fits in the water near {where}; a cage elsewhere or a smaller missions.min_water_m"
+            msg = f"no station fits in the water near {where}; a cage elsewhere or less missions.min_water_m"
             raise InfeasibleError(msg)
         for col in cols:
             out.append(line.pts(np.full(col.depths.size, col.s_c), col.depths))
