@@ -52,7 +52,7 @@ def dp_stations(prob: Problem) -> ck.Pts:
         if not math.isnan(stuck):
             xy, d, _ = line.at(np.array([stuck]))
             where = f"({xy[0, 0]:.1f}, {xy[0, 1]:.1f}) (seabed {d[0]:.1f} m)"
-            if prob.cone is not None:
+            if prob.cone is not None and d[0] >= 2 * ck.MIN_WATER_M.get():
                 msg = (
                     f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
@@ -341,6 +341,13 @@ def cone_repair(prob: Problem, st: ck.Pts) -> tuple[ck.Pts, np.ndarray]:
         st = ck.Pts.concat([st, add])
         vehicles = np.vstack([vehicles, place_vehicles(prob, add)])
     c, (x, y), z = prob.cone, holes.xy[0], holes.z[0]
+    seabed = float(np.nan_to_num(prob.depth_at(np.array([x]), np.array([y])), nan=0.0)[0])
+    if seabed < 2 * ck.MIN_WATER_M.get():  # too shallow to hold in: an infeasible cover, not bad input
+        msg = (
+            f"no station fits in the water near ({x:.1f}, {y:.1f}) (seabed {seabed:.1f} m); "
+            "a cage elsewhere or less missions.min_water_m"
+        )
+        raise InfeasibleError(msg)
     msg = (
         f"cone sensors (cone_height_m = {c.height_m:g}, range_m = {c.range_m:g}) cannot cover the wall near "
         f"({x:.1f}, {y:.1f}) at depth {z:.1f} m: the wall bends or the water shoals too sharply there for "
