@@ -23,7 +23,7 @@ from geocage.cover.columns import dp_columns
 from geocage.cover.cone import ConeSpec, flat_cone, wall_offsets
 from geocage.cover.problem import EMPTY, R_OPT, Problem, build_problem, candidate_grid, near, sample_grid
 from geocage.cover.stagger import dp_stagger
-from geocage.errors import InputError
+from geocage.errors import InfeasibleError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from geocage.cover.profile import WallProfile
@@ -52,14 +52,16 @@ def dp_stations(prob: Problem) -> ck.Pts:
         if not math.isnan(stuck):
             xy, d, _ = line.at(np.array([stuck]))
             where = f"({xy[0, 0]:.1f}, {xy[0, 1]:.1f}) (seabed {d[0]:.1f} m)"
-            if prob.cone is not None:
+            if prob.cone is not None and d[0] >= 2 * ck.MIN_WATER_M.get():
                 msg = (
                     f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
                 )
-            else:
-                msg = f"no station fits in the water near {where}; move the cage"
-            raise InputError(msg)
+                raise InputError(msg)
+            # the water there is too shallow (or the coast's land) for any station: this cage cannot be
+            # manned, an infeasible cover (the planner tries another design time), not bad input
+            msg = f"no station fits in the water near {where}; a cage elsewhere or less missions.min_water_m"
+            raise InfeasibleError(msg)
         for col in cols:
             out.append(line.pts(np.full(col.depths.size, col.s_c), col.depths))
     return ck.Pts.concat(out) if out else EMPTY
@@ -105,6 +107,9 @@ def stations_at(prob: Problem, holes: ck.Pts) -> ck.Pts:
         w = holes.take(np.flatnonzero(holes.part == part))
         _, _, dl = prob.lines[part].at(w.s)
         eps = ck.clearance(dl, prob.radius)
+        fits = dl >= 2 * eps  # no station where the water is too shallow to hold in (or on the coast's land)
+        w = w.take(np.flatnonzero(fits)) if not fits.all() else w
+        dl, eps = dl[fits], eps[fits]
         add.append(prob.lines[part].pts(w.s, np.clip(w.z, eps, np.maximum(dl - eps, eps))))
     return ck.Pts.concat(add)
 
@@ -336,6 +341,13 @@ def cone_repair(prob: Problem, st: ck.Pts) -> tuple[ck.Pts, np.ndarray]:
         st = ck.Pts.concat([st, add])
         vehicles = np.vstack([vehicles, place_vehicles(prob, add)])
     c, (x, y), z = prob.cone, holes.xy[0], holes.z[0]
+    seabed = float(np.nan_to_num(prob.depth_at(np.array([x]), np.array([y])), nan=0.0)[0])
+    if seabed < 2 * ck.MIN_WATER_M.get():  # too shallow to hold in: an infeasible cover, not bad input
+        msg = (
+            f"no station fits in the water near ({x:.1f}, {y:.1f}) (seabed {seabed:.1f} m); "
+            "a cage elsewhere or less missions.min_water_m"
+        )
+        raise InfeasibleError(msg)
     msg = (
         f"cone sensors (cone_height_m = {c.height_m:g}, range_m = {c.range_m:g}) cannot cover the wall near "
         f"({x:.1f}, {y:.1f}) at depth {z:.1f} m: the wall bends or the water shoals too sharply there for "

@@ -224,7 +224,7 @@ def cover_cage(
     return cover_wall(
         scn.terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
         cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
-        max_stations=max_stations, compute_bound=compute_bound,
+        max_stations=max_stations, compute_bound=compute_bound, min_water_m=cfg.missions.min_water_m,
     )  # fmt: skip
 
 

@@ -88,6 +88,10 @@ class Terrain:
         ``{"lon", "lat", "area_km2"}`` of the largest patches.
     lonlat_bounds : (west, south, east, north) or None
         The source raster's frame in degrees (WGS 84), for messages.
+    land_polygons : shapely geometry or None
+        The coastline's land polygons in the work CRS (None without a
+        coastline): stations and transits are kept out of them, not only out
+        of the land cells (a coarse cell hides a shore that cuts it).
     """
 
     depth_m: np.ndarray
@@ -101,6 +105,7 @@ class Terrain:
     checksums: dict[str, str] = field(default_factory=dict)
     conflicts: dict = field(default_factory=dict)
     lonlat_bounds: tuple[float, float, float, float] | None = None
+    land_polygons: object | None = None
     _seabed_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -396,6 +401,7 @@ def read_terrain(
         checksums=checksums,
         conflicts=conflicts,
         lonlat_bounds=extent,
+        land_polygons=None if coastline is None else _land_polygons(coastline, target),
     )
 
 
@@ -416,6 +422,22 @@ def outside_hint(terrain: Terrain, x_m: float, y_m: float) -> str:
     if west <= lat <= east and south <= lon <= north:
         text += f"; lon and lat look swapped: try lon = {lat:.5f}, lat = {lon:.5f}"
     return text
+
+
+def _land_polygons(coastline, crs: CRS):
+    """The coastline's land (polygons, and closed lines polygonized) in the work CRS, as one geometry."""
+    import geopandas as gpd
+    import shapely
+
+    geoms = gpd.read_file(coastline).to_crs(crs).geometry
+    geoms = [g for g in geoms if g is not None and not g.is_empty]
+    lines = [g for g in geoms if g.geom_type in ("LineString", "MultiLineString", "LinearRing")]
+    polys = [g for g in geoms if g.geom_type in ("Polygon", "MultiPolygon")]
+    polys += list(shapely.get_parts(shapely.polygonize(lines))) if lines else []
+    land = shapely.union_all(shapely.make_valid(np.array(polys, dtype=object))) if polys else None
+    if land is not None:
+        shapely.prepare(land)
+    return land
 
 
 def _work_crs(work_crs, src_crs: CRS, transform, shape, path: Path) -> CRS:
