@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -164,6 +165,22 @@ _SECTIONS: dict[str, set[str]] = {
 _REQUIRED = ("terrain", "entity", "fleet")
 _TOP_LEVEL = {"name", "description"}
 
+# Upper bounds of the numbers a config may give (inclusive), with why: far past any real survey,
+# so that a typo (an extra three zeros, 1e30) is refused here, before any raster is read, rather
+# than overflowing a search or a time loop later.
+_MAX: dict[str, tuple[float, str]] = {
+    "speed_m_s": (100.0, "m/s is faster than anything that swims"),
+    "range_m": (100_000.0, "m is past any underwater sensor"),
+    "cone_height_m": (100_000.0, "m is past any underwater sensor"),
+    "station_keeping_m": (100_000.0, "m is past any underwater sensor"),
+    "depth_m": (11_000.0, "m is deeper than any ocean"),
+    "margin_s": (30 * 86_400.0, "s is over 30 days"),
+    "duration_s": (30 * 86_400.0, "s is over 30 days"),
+    "step_s": (30 * 86_400.0, "s is over 30 days"),
+}
+_MAX_SIM_STEPS = 1_000_000  # simulate.duration_s / simulate.step_s
+_MAX_RUNS = 100_000  # simulate.runs
+
 
 class _Reader:
     """Typed access to a parsed TOML table with key paths in every error."""
@@ -177,6 +194,7 @@ class _Reader:
     def number(
         self, table: dict, key: str, path: str, *, default: Any = None, positive: bool = True
     ) -> float:
+        """``table[key]`` as a finite float (> 0 if ``positive``, at most ``_MAX[key]``)."""
         if key not in table:
             if default is None:
                 raise self.fail(f"{path}.{key}", "is missing", "add it")
@@ -184,8 +202,15 @@ class _Reader:
         value = table[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(f"{path}.{key}", f"= {value!r} is not a number", "give a number")
+        if not math.isfinite(value):
+            raise self.fail(f"{path}.{key}", f"= {value} is not a finite number", "give a finite number")
         if positive and not value > 0:
             raise self.fail(f"{path}.{key}", f"= {value} must be > 0", "give a positive value")
+        limit, why = _MAX.get(key, (math.inf, ""))
+        if abs(value) > limit:
+            raise self.fail(
+                f"{path}.{key}", f"= {value:g} is out of range ({limit:g} {why})", f"give at most {limit:g}"
+            )
         return float(value)
 
     def text(
@@ -309,6 +334,8 @@ def _parse(raw: dict[str, Any], source: Path) -> ScenarioConfig:
     r = _Reader(source)
     r.no_unknown(raw, set(_SECTIONS) | _TOP_LEVEL, "")
     for name in _REQUIRED:
+        if name in raw and not isinstance(raw[name], dict):
+            raise r.fail(name, f"= {raw[name]!r} is not a table", f"write a [{name}] table")
         if not isinstance(raw.get(name), dict):
             raise r.fail(f"[{name}]", "is missing", f"add a [{name}] table (see pipelines/sample.toml)")
     for name, keys in _SECTIONS.items():
@@ -316,57 +343,96 @@ def _parse(raw: dict[str, Any], source: Path) -> ScenarioConfig:
         if not isinstance(section, dict):
             raise r.fail(name, "is not a table", f"write [{name}]")
         r.no_unknown(section, keys, name)
+    # Every value first, the files last: a bad number is named even where the rasters are absent,
+    # and nothing here reads a raster (paths are only checked to exist).
+    entity = _entity(r, raw["entity"])
+    fleet = _fleet(r, raw["fleet"])
+    sensor = _sensor(r, raw.get("sensor", {}))
+    cage = _cage(r, raw.get("cage", {}))
+    capture = CaptureConfig(
+        points=r.text(
+            raw.get("capture", {}), "points", "capture", choices=("thomson", "covering"), default="thomson"
+        ),
+        rule=r.text(raw.get("capture", {}), "rule", "capture", choices=("exact", "paper"), default="exact"),
+    )
+    simulate = _simulate(r, raw.get("simulate", {}))
     return ScenarioConfig(
         path=source,
         name=str(raw.get("name", source.stem)),
         terrain=_terrain(r, raw["terrain"], source),
-        entity=_entity(r, raw["entity"]),
-        fleet=_fleet(r, raw["fleet"]),
-        sensor=_sensor(r, raw.get("sensor", {})),
-        cage=_cage(r, raw.get("cage", {})),
-        capture=CaptureConfig(
-            points=r.text(
-                raw.get("capture", {}),
-                "points",
-                "capture",
-                choices=("thomson", "covering"),
-                default="thomson",
-            ),
-            rule=r.text(
-                raw.get("capture", {}), "rule", "capture", choices=("exact", "paper"), default="exact"
-            ),
-        ),
-        simulate=_simulate(r, raw.get("simulate", {})),
+        entity=entity,
+        fleet=fleet,
+        sensor=sensor,
+        cage=cage,
+        capture=capture,
+        simulate=simulate,
     )
 
 
 def _resolve(r: _Reader, table: dict, key: str, base: Path) -> Path:
     text = r.text(table, key, "terrain")
+    if not text.strip() or "\0" in text:
+        raise r.fail(f"terrain.{key}", f"= {text!r} is not a file path", "give the path of the file")
     p = Path(text).expanduser()
-    p = p if p.is_absolute() else (base / p)
-    if not p.exists():
+    given_absolute = p.is_absolute()
+    p = p if given_absolute else (base / p)
+    try:
+        exists = p.exists()
+    except OSError as exc:  # e.g. a name too long for the file system
         raise r.fail(
-            f"terrain.{key}", f"= {text!r}: {p} does not exist", "give a path relative to the config"
+            f"terrain.{key}", f"= {text!r} cannot be read ({exc.strerror})", "check the path"
+        ) from exc
+    if not exists:
+        fix = (
+            "check the path (it is absolute)"
+            if given_absolute
+            else f"give a path relative to the config's folder {base}, or an absolute path"
         )
+        raise r.fail(f"terrain.{key}", f"= {text!r}: {p} does not exist", fix)
+    if p.is_dir():
+        raise r.fail(f"terrain.{key}", f"= {text!r}: {p} is a folder", "give the file inside it")
     return p.resolve()
+
+
+def _work_crs(r: _Reader, t: dict) -> str | None:
+    """``terrain.work_crs`` if it is a CRS pyproj knows, projected in metres (checked without any raster)."""
+    if "work_crs" not in t:
+        return None
+    text = r.text(t, "work_crs", "terrain")
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError as ProjCRSError
+
+    fix = "give a projected CRS in metres, e.g. 'EPSG:32632' (UTM 32N), or leave it out for the UTM zone"
+    try:
+        crs = CRS.from_user_input(text)
+    except ProjCRSError as exc:
+        raise r.fail("terrain.work_crs", f"= {text!r} is not a CRS pyproj knows", fix) from exc
+    if not crs.is_projected or crs.axis_info[0].unit_name not in ("metre", "meter"):
+        raise r.fail("terrain.work_crs", f"= {text!r} is not projected in metres", fix)
+    return text
 
 
 def _terrain(r: _Reader, t: dict, source: Path) -> TerrainConfig:
     base = source.parent
+    values = r.text(t, "values", "terrain", choices=("auto", "elevation", "depth"), default="auto")
+    nodata = r.text(t, "nodata", "terrain", choices=("auto", "land", "unknown", "coastline"), default="auto")
+    work_crs = _work_crs(r, t)
     return TerrainConfig(
         bathymetry=_resolve(r, t, "bathymetry", base),
         coastline=_resolve(r, t, "coastline", base) if "coastline" in t else None,
-        values=r.text(t, "values", "terrain", choices=("auto", "elevation", "depth"), default="auto"),
-        nodata=r.text(
-            t, "nodata", "terrain", choices=("auto", "land", "unknown", "coastline"), default="auto"
-        ),
-        work_crs=r.text(t, "work_crs", "terrain") if "work_crs" in t else None,
+        values=values,
+        nodata=nodata,
+        work_crs=work_crs,
     )
 
 
 def _entity(r: _Reader, e: dict) -> EntityConfig:
     items = e.get("sightings")
-    if not isinstance(items, list) or not items:
+    if items is not None and not isinstance(items, list):
+        raise r.fail(
+            "entity.sightings", f"= {items!r} is not a list", "write [ { lon, lat, depth_m, time }, ... ]"
+        )
+    if not items:
         raise r.fail(
             "entity.sightings", "is missing or empty", "give at least one { lon, lat, depth_m, time }"
         )
@@ -385,7 +451,9 @@ def _entity(r: _Reader, e: dict) -> EntityConfig:
 
 def _fleet(r: _Reader, f: dict) -> FleetConfig:
     items = f.get("starts")
-    if not isinstance(items, list) or not items:
+    if items is not None and not isinstance(items, list):
+        raise r.fail("fleet.starts", f"= {items!r} is not a list", "write [ { lon, lat, depth_m }, ... ]")
+    if not items:
         raise r.fail("fleet.starts", "is missing or empty", "give one { lon, lat, depth_m } per vehicle")
     starts = tuple(Point(**r.point(s, f"fleet.starts[{i}]")) for i, s in enumerate(items))
     return FleetConfig(
@@ -429,9 +497,23 @@ def _simulate(r: _Reader, s: dict) -> SimulationConfig:
     runs = s.get("runs", 1)
     if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
         raise r.fail("simulate.runs", f"= {runs!r} is not a positive integer", "give e.g. 100")
+    if runs > _MAX_RUNS:
+        raise r.fail("simulate.runs", f"= {runs} is out of range", f"give at most {_MAX_RUNS}")
+    duration = r.number(s, "duration_s", "simulate", default=6 * 3600.0)
+    step = r.number(s, "step_s", "simulate", default=30.0)
+    if step > duration:
+        raise r.fail(
+            "simulate.step_s", f"= {step:g} is longer than duration_s = {duration:g}", "give a shorter step"
+        )
+    if duration / step > _MAX_SIM_STEPS:
+        raise r.fail(
+            "simulate.step_s",
+            f"= {step:g} makes {duration / step:.3g} steps of duration_s = {duration:g}",
+            f"give at most {_MAX_SIM_STEPS:,} steps (a longer step_s or a shorter duration_s)",
+        )
     return SimulationConfig(
-        duration_s=r.number(s, "duration_s", "simulate", default=6 * 3600.0),
-        step_s=r.number(s, "step_s", "simulate", default=30.0),
+        duration_s=duration,
+        step_s=step,
         entity_model=r.text(
             s,
             "entity_model",

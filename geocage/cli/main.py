@@ -3,8 +3,9 @@
 Each command parses its options, loads the config, calls one library
 function and writes outputs atomically. Errors map to exit codes as
 ../shared/CONTRACT.md fixes: 2 for bad input (:class:`InputError` and click's
-usage errors), 1 for an infeasible plan or any other failure; no traceback
-unless ``-v``.
+usage errors), 1 for an infeasible plan or any other failure (an unexpected
+exception is reported on one line as an internal error); no traceback unless
+``-v``.
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ def _configure_logging(verbosity: int) -> None:
     root.propagate = False
 
 
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (a message is one line by contract; library text may not be)."""
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
     """Add -v/-q to a command and map geocage errors to exit codes."""
 
@@ -66,17 +72,28 @@ def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
         except InputError as exc:
             if verbose:
                 logger.exception("bad input")
-            click.echo(f"geocage: error: {exc}", err=True)
+            click.echo(f"geocage: error: {_one_line(exc)}", err=True)
             sys.exit(2)
         except GeocageError as exc:
             if verbose:
                 logger.exception("failed")
-            click.echo(f"geocage: {exc}", err=True)
+            click.echo(f"geocage: {_one_line(exc)}", err=True)
             sys.exit(1)
         except OSError as exc:
             if verbose:
                 logger.exception("I/O error")
-            click.echo(f"geocage: error: {exc}", err=True)
+            click.echo(f"geocage: error: {_one_line(exc)}", err=True)
+            sys.exit(1)
+        except click.ClickException:
+            raise  # click prints its own usage errors (exit 2)
+        except Exception as exc:  # a bug, not the user's input: still no traceback without -v
+            if verbose:
+                logger.exception("internal error")
+            click.echo(
+                f"geocage: internal error: {type(exc).__name__}: {_one_line(exc)}; "
+                "run again with -v for the traceback and report it",
+                err=True,
+            )
             sys.exit(1)
 
     return wrapper

@@ -33,6 +33,7 @@ from geocage.errors import InputError
 __all__ = ["convergence_figure", "format_table1", "radius_figure", "sphere", "table1"]
 
 FIGURE_AUVS = range(4, 61)
+MAX_SENSOR_RANGE_M = 1e6  # 1000 km: far past any sensor, and the sphere's figures stay finite
 
 
 def _format_sphere(result: CaptureSphere) -> str:
@@ -63,6 +64,12 @@ def _format_sphere(result: CaptureSphere) -> str:
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of random starts.")
 def sphere(auv_count: int, sensor_range_m: float, points: str, rule: str, as_json: bool, seed: int) -> None:
     """The capturing cage for N vehicles in open water."""
+    if math.isfinite(sensor_range_m) and sensor_range_m > MAX_SENSOR_RANGE_M:  # else capture_sphere says
+        msg = (
+            f"--sensor-range-m {sensor_range_m:g} is out of range (over {MAX_SENSOR_RANGE_M:g} m); "
+            "give the sensor's range in metres"
+        )
+        raise InputError(msg)
     result = capture_sphere(auv_count, sensor_range_m, points=points, rule=rule, seed=seed)
     click.echo(json.dumps(result.to_dict()) if as_json else _format_sphere(result))
 
