@@ -23,7 +23,7 @@ from geocage.cover.columns import dp_columns
 from geocage.cover.cone import ConeSpec, flat_cone, wall_offsets
 from geocage.cover.problem import EMPTY, R_OPT, Problem, build_problem, candidate_grid, near, sample_grid
 from geocage.cover.stagger import dp_stagger
-from geocage.errors import InputError
+from geocage.errors import InfeasibleError, InputError
 
 if TYPE_CHECKING:  # pragma: no cover
     from geocage.cover.profile import WallProfile
@@ -57,9 +57,13 @@ def dp_stations(prob: Problem) -> ck.Pts:
                     f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
                 )
-            else:
-                msg = f"no station fits in the water near {where}; move the cage"
-            raise InputError(msg)
+                raise InputError(msg)
+            # The inputs are fine; this sensor cannot hold a station in such shallow water (exit 1).
+            msg = (
+                f"no station fits in the water near {where} for sensors planned at {prob.radius:.3g} m: "
+                "the wall runs through water too shallow for them; use a longer sensor range_m"
+            )
+            raise InfeasibleError(msg)
         for col in cols:
             out.append(line.pts(np.full(col.depths.size, col.s_c), col.depths))
     return ck.Pts.concat(out) if out else EMPTY
@@ -409,7 +413,7 @@ def sweep_bands(
         narrow = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, cone.band_m * factor)
         try:
             got = place(build_problem(terrain, wall, "cone", narrow.radius_m, narrow), method, search_end)
-        except InputError:  # the narrower band leaves a hole its stations cannot cover
+        except (InputError, InfeasibleError):  # the narrower band leaves a hole its stations cannot cover
             continue
         if len(got[0]) < len(st):
             st, used, vehicles = got
