@@ -363,10 +363,10 @@ def plan_scenario(
     scn = prepare_scenario(cfg)
     containing, trace, why = search_containing_cage(scn, on_evaluated=on_evaluated)
     if containing is None:
-        last = next((e["note"] for e in reversed(trace) if e.get("note")), None)
+        last = next((e for e in reversed(trace) if e.get("note") and e["note"] != why), None)
         msg = f"no containing cage can be designed: {why}"
-        if last and last != why:  # what the last design time lacked, e.g. a longer sensor range
-            msg += f" (at the last design time tried: {last})"
+        if last is not None:  # what the last other design time lacked, e.g. a longer sensor range
+            msg += f"; before that, at design time {last['design_s']:.0f} s: {last['note']}"
         raise InfeasibleError(msg)
     phases = [containing]
     decision = "contain" if containing.reachable else "wait"
