@@ -50,6 +50,7 @@ def test_plan_with_missing_config_exits_2_with_one_line(tmp_path):
 
 
 def test_plan_with_bad_override_names_the_key(tmp_path):
+    """The value is named before the files are looked for: this passes without ../shared too."""
     code, out = _run(
         "plan",
         str(ROOT / "pipelines" / "kattegat.toml"),
@@ -59,7 +60,23 @@ def test_plan_with_bad_override_names_the_key(tmp_path):
         "entity.speed_m_s=-1",
     )
     assert code == 2
-    assert "entity.speed_m_s = -1" in out
+    assert "entity.speed_m_s = -1 must be > 0" in out and "bathymetry" not in out
+    assert out.strip().count("\n") == 0 and not (tmp_path / "o").exists()
+
+
+def test_unknown_work_crs_is_exit_2_naming_the_key(tmp_path):
+    """Issue #16 item 4: was a pyproj CRSError traceback, exit 1."""
+    code, out = _run(
+        "plan",
+        str(ROOT / "pipelines" / "kattegat.toml"),
+        "--out",
+        str(tmp_path / "o"),
+        "--set",
+        'terrain.work_crs="EPSG:999999"',
+    )
+    assert code == 2 and "Traceback" not in out
+    assert "kattegat.toml: terrain.work_crs = 'EPSG:999999' is not a CRS pyproj knows" in out
+    assert not (tmp_path / "o").exists()
 
 
 def test_sighting_on_land_is_exit_2(tmp_path):

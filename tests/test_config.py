@@ -84,6 +84,26 @@ def test_set_override_parses_toml_values(tmp_path):
             r"station_keeping_m = -2 must be >= 0",
         ),
         (("depth_m = 20.0", "depth_m = -3.0"), r"depth_m = -3.0 is negative"),
+        (("depth_m = 20.0", "depth_m = nan"), r"sightings\[0\].depth_m = nan is not a finite number"),
+        (("[sensor]", "[cage]\nmargin_s = nan\n[sensor]"), r"cage.margin_s = nan is not a finite number"),
+        (("[sensor]", "[cage]\nmargin_s = -inf\n[sensor]"), r"cage.margin_s = -inf is not a finite number"),
+        (("range_m = 150.0", "range_m = inf"), r"sensor.range_m = inf is not a finite number"),
+        (("speed_m_s = 2.0", "speed_m_s = inf"), r"fleet.speed_m_s = inf is not a finite number"),
+        (("speed_m_s = 1.5", "speed_m_s = 1e12"), r"entity.speed_m_s = 1e\+12 is out of range"),
+        (("depth_m = 20.0", "depth_m = 12000.0"), r"depth_m = 12000 is out of range"),
+        (
+            ('values = "elevation"', 'values = "elevation"\nwork_crs = "EPSG:999999"'),
+            r"terrain.work_crs = 'EPSG:999999' is not a CRS pyproj knows; give a projected CRS in metres",
+        ),
+        (
+            ('values = "elevation"', 'values = "elevation"\nwork_crs = "EPSG:4326"'),
+            r"terrain.work_crs = 'EPSG:4326' is not projected in metres",
+        ),
+        (
+            ("[sensor]", "[simulate]\nstep_s = 0.001\n[sensor]"),
+            r"simulate.step_s = 0.001 makes 2.16e\+07 steps",
+        ),
+        (("[sensor]", "[simulate]\nruns = 10000000\n[sensor]"), r"simulate.runs = 10000000 is out of range"),
     ],
 )
 def test_bad_values_name_file_key_and_fix(tmp_path, edit, match):
@@ -97,7 +117,25 @@ def test_bad_values_name_file_key_and_fix(tmp_path, edit, match):
 def test_missing_bathymetry_file_names_the_key(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(GOOD.format(bathy="missing.tif"))
-    with pytest.raises(InputError, match=r"terrain.bathymetry = 'missing.tif'.*does not exist"):
+    with pytest.raises(
+        InputError, match=r"terrain.bathymetry = 'missing.tif'.*does not exist; give a path relative"
+    ):
+        load_config(path)
+
+
+def test_missing_absolute_path_is_not_told_to_give_a_relative_one(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD.format(bathy="/nonexistent/missing.tif"))
+    with pytest.raises(InputError, match=r"/nonexistent/missing.tif does not exist; check the path") as info:
+        load_config(path)
+    assert "relative" not in str(info.value)
+
+
+def test_values_are_checked_before_the_files(tmp_path):
+    """A bad number is named even where the rasters are absent (a clone without ../shared)."""
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD.format(bathy="missing.tif").replace("speed_m_s = 1.5", "speed_m_s = nan"))
+    with pytest.raises(InputError, match=r"entity.speed_m_s = nan is not a finite number"):
         load_config(path)
 
 
