@@ -26,7 +26,10 @@ def region_paths(name: str) -> tuple[Path, Path]:
     if not (base / "bathymetry.tif").is_file():
         if os.environ.get("CI"):
             pytest.fail(f"{base} missing: CI must have ../shared beside the checkout")
-        pytest.skip(f"{base} not available")
+        pytest.skip(
+            f"{base} not available: the real {name} region ({base.name}/bathymetry.tif and {coast}) of "
+            "../shared/data beside the checkout, or GEOCAGE_SHARED_DATA"
+        )
     return base / "bathymetry.tif", base / coast
 
 
@@ -59,7 +62,8 @@ def shared_path(*parts: str) -> Path:
     """A path under ../shared; skips the test (fails under CI) if it is not there.
 
     A clone without ../shared passes ``make test``: what needs the real
-    regions or the schemas skips with the path it looked for.
+    regions or the schemas skips with the path it looked for (for the tests
+    that build such paths themselves; :func:`region_paths` for the regions).
     """
     path = SHARED.joinpath(*parts)
     if not path.exists():
@@ -67,12 +71,6 @@ def shared_path(*parts: str) -> Path:
             pytest.fail(f"{path} missing: CI must have ../shared beside the checkout")
         pytest.skip(f"{path} not available (../shared is not beside the checkout)")
     return path
-
-
-requires_shared_data = pytest.mark.skipif(
-    not SHARED_DATA.is_dir() and not os.environ.get("CI"),
-    reason=f"{SHARED_DATA} not available (the real regions of ../shared/data)",
-)
 
 
 # --- the command line in-process, and what a refusal must look like ------------------------
