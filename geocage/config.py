@@ -178,6 +178,11 @@ _MAX: dict[str, tuple[float, str]] = {
     "duration_s": (30 * 86_400.0, "s is over 30 days"),
     "step_s": (30 * 86_400.0, "s is over 30 days"),
 }
+# Lower bounds (inclusive) of numbers that must be > 0, where less makes the planner's work grow
+# without bound (a range of 1 mm on a 3 km wall is billions of candidate stations).
+_MIN: dict[str, tuple[float, str]] = {
+    "range_m": (1.0, "m is shorter than any sensor that cages an entity"),
+}
 _MAX_SIM_STEPS = 1_000_000  # simulate.duration_s / simulate.step_s
 _MAX_RUNS = 100_000  # simulate.runs
 
@@ -194,7 +199,7 @@ class _Reader:
     def number(
         self, table: dict, key: str, path: str, *, default: Any = None, positive: bool = True
     ) -> float:
-        """``table[key]`` as a finite float (> 0 if ``positive``, at most ``_MAX[key]``)."""
+        """``table[key]`` as a finite float: > 0 and >= ``_MIN[key]`` if ``positive``, <= ``_MAX[key]``."""
         if key not in table:
             if default is None:
                 raise self.fail(f"{path}.{key}", "is missing", "add it")
@@ -206,6 +211,11 @@ class _Reader:
             raise self.fail(f"{path}.{key}", f"= {value} is not a finite number", "give a finite number")
         if positive and not value > 0:
             raise self.fail(f"{path}.{key}", f"= {value} must be > 0", "give a positive value")
+        floor, why = _MIN.get(key, (-math.inf, ""))
+        if positive and value < floor:
+            raise self.fail(
+                f"{path}.{key}", f"= {value:g} is out of range ({floor:g} {why})", f"give at least {floor:g}"
+            )
         limit, why = _MAX.get(key, (math.inf, ""))
         if abs(value) > limit:
             raise self.fail(

@@ -48,6 +48,7 @@ BAD_SETS = [
     ("fleet.speed_m_s=-2", "fleet.speed_m_s = -2 must be > 0"),
     ("sensor.range_m=0", "sensor.range_m = 0 must be > 0"),
     ("sensor.range_m=1e9", "sensor.range_m = 1e+09 is out of range"),
+    ("sensor.range_m=1e-3", "sensor.range_m = 0.001 is out of range (1 m is shorter"),
     (f"entity.sightings=[{SIGHTING % '20000.0'}]", "entity.sightings[0].depth_m = 20000 is out of range"),
     (f"entity.sightings=[{SIGHTING % '-1.0'}]", "entity.sightings[0].depth_m = -1.0 is negative"),
     ("fleet.starts=[{lon=200.0, lat=95.0}]", "fleet.starts[0] (200.0, 95.0) is not a lon/lat"),
