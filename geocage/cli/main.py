@@ -84,8 +84,8 @@ def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
                 logger.exception("I/O error")
             click.echo(f"geocage: error: {_one_line(exc)}", err=True)
             sys.exit(1)
-        except click.ClickException:
-            raise  # click prints its own usage errors (exit 2)
+        except (click.ClickException, click.exceptions.Exit, click.Abort):
+            raise  # click's own: usage errors (exit 2), ctx.exit(), Ctrl-C at a prompt
         except Exception as exc:  # a bug, not the user's input: still no traceback without -v
             if verbose:
                 logger.exception("internal error")
