@@ -17,7 +17,7 @@ import string
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from geocage.config import load_config
@@ -229,6 +229,7 @@ def _toml(value) -> str:
 
 
 VALUES = st.one_of(
+    st.sampled_from([math.nan, math.inf, -math.inf]),
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-(10**20), max_value=10**20),
     st.booleans(),
@@ -241,6 +242,8 @@ _FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCh
 
 @_FUZZ
 @given(key=st.sampled_from(NUMERIC_KEYS), value=VALUES)
+@example(key="cage.margin_s", value=math.nan).via("issue #16 item 8")
+@example(key="entity.speed_m_s", value=math.inf).via("issue #16 item 8")
 def test_any_value_loads_finite_or_names_the_key(synthetic_survey, key, value):
     try:
         cfg = load_config(synthetic_survey, overrides=[f"{key}={_toml(value)}"])
