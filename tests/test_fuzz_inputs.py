@@ -127,13 +127,13 @@ def test_swapped_lon_lat_is_told_the_extent_and_the_swap(tmp_path, runs):
 
 def _rotated(degrees: float) -> Affine:
     x0, y0 = SYN_ORIGIN_XY_M
-    return Affine.translation(x0, y0) * Affine.rotation(degrees) * Affine.scale(SYN_CELL_M, -SYN_CELL_M)
+    return Affine.translation(x0, y0) @ Affine.rotation(degrees) @ Affine.scale(SYN_CELL_M, -SYN_CELL_M)
 
 
 @_owned(TERRAIN)
 @pytest.mark.parametrize(
     "transform",
-    [_rotated(20.0), Affine.translation(*SYN_ORIGIN_XY_M) * Affine.shear(15.0, 0.0) * Affine.scale(50, -50)],
+    [_rotated(20.0), Affine.translation(*SYN_ORIGIN_XY_M) @ Affine.shear(15.0, 0.0) @ Affine.scale(50, -50)],
     ids=["rotated 20 degrees", "sheared 15 degrees"],
 )
 def test_rotated_or_sheared_raster_is_not_read_as_north_up(tmp_path, transform):
@@ -150,8 +150,8 @@ def test_rotated_or_sheared_raster_is_not_read_as_north_up(tmp_path, transform):
     assert terrain.cell_size_m == pytest.approx(SYN_CELL_M, rel=0.02)
     assert terrain.transform.b == 0 and terrain.transform.d == 0  # the grid it plans on is north-up
     for (col, row), land in (((2.5, 20.5), True), ((30.5, 20.5), False)):  # the land strip, the water
-        x, y = transform * (col, row)  # where that raster cell truly is
-        c, r = (int(v) for v in ~terrain.transform * (x, y))
+        x, y = transform @ (col, row)  # where that raster cell truly is
+        c, r = (int(v) for v in ~terrain.transform @ (x, y))
         assert bool(terrain.land[r, c]) is land, (col, row)
 
 
