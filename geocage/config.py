@@ -311,6 +311,9 @@ def load_config(path: str | Path, *, overrides: list[str] | tuple[str, ...] = ()
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         msg = f"{source}: not valid TOML ({exc}); fix the syntax"
         raise InputError(msg) from exc
+    except OSError as exc:
+        msg = f"config file {source} cannot be read ({exc.strerror}); check its permissions"
+        raise InputError(msg) from exc
     raw = apply_overrides(raw, overrides, source)
     return dataclasses.replace(_parse(raw, source), overrides=tuple(overrides))
 

@@ -197,6 +197,25 @@ def test_config_that_is_not_a_file_is_refused(tmp_path, what):
     assert not any(parent.iterdir())
 
 
+def test_unreadable_config_is_exit_2(survey, monkeypatch):
+    """A config that cannot be read (permissions; root reads anything, so the read is made to fail)."""
+    config, parent = survey
+    real = Path.read_text
+
+    def denied(self, *args, **kwargs):
+        if self == config:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", denied)
+    assert_refused(
+        run_cli("plan", config, "--out", parent / "o"),
+        2,
+        f"{config} cannot be read (Permission denied)",
+        parent=parent,
+    )
+
+
 # --- hypothesis: config values and --set strings --------------------------------------------
 NUMERIC_KEYS = (
     "entity.speed_m_s",
