@@ -58,9 +58,13 @@ def dp_stations(prob: Problem) -> ck.Pts:
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
                 )
                 raise InputError(msg)
-            # the water there is too shallow (or the coast's land) for any station: this cage cannot be
-            # manned, an infeasible cover (the planner tries another design time), not bad input
-            msg = f"no station fits in the water near {where}; a cage elsewhere or less missions.min_water_m"
+            # The inputs are fine; no station holds in water this shallow (or on the coast's land) for
+            # this sensor: an infeasible cover (the planner tries another design time; exit 1 at the end).
+            msg = (
+                f"no station fits in the water near {where} for sensors planned at {prob.radius:.3g} m: "
+                "the wall runs through water too shallow for them; use a longer sensor range_m, a smaller "
+                "missions.min_water_m, or a cage elsewhere"
+            )
             raise InfeasibleError(msg)
         for col in cols:
             out.append(line.pts(np.full(col.depths.size, col.s_c), col.depths))
@@ -421,7 +425,7 @@ def sweep_bands(
         narrow = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, cone.band_m * factor)
         try:
             got = place(build_problem(terrain, wall, "cone", narrow.radius_m, narrow), method, search_end)
-        except InputError:  # the narrower band leaves a hole its stations cannot cover
+        except (InputError, InfeasibleError):  # the narrower band leaves a hole its stations cannot cover
             continue
         if len(got[0]) < len(st):
             st, used, vehicles = got

@@ -364,7 +364,12 @@ def plan_scenario(
         sizing = size_fleet(scn, cache=cache, searched=found)
         logger.info("fleet sizing: %s", sizing.advice)
     if containing is None:
-        raise InfeasibleError(sizing.advice)
+        # the advice, and what the last other design time lacked (e.g. a longer sensor range)
+        last = next((e for e in reversed(found.trace) if e.get("note") and e["note"] != found.why), None)
+        msg = sizing.advice
+        if last is not None:
+            msg += f"; at design time {last['design_s']:.0f} s: {last['note']}"
+        raise InfeasibleError(msg)
     phases = [containing]
     decision = "contain" if containing.reachable else "wait"
     if len(scn.sightings) > 1 and containing.reachable:
