@@ -38,9 +38,7 @@ def _owned(reason: str):
     )
 
 
-TERRAIN = "the terrain contributor (issue #16 items 5-7, 9)"
 VERIFY = "the verify contributor (issue #16 item 4)"
-MISSIONS = "the missions contributor (issue #16 items 1-3)"
 
 
 @pytest.fixture
@@ -117,7 +115,6 @@ def test_sighting_outside_the_raster_is_refused(tmp_path, runs):
     )
 
 
-@_owned(TERRAIN)
 def test_swapped_lon_lat_is_told_the_extent_and_the_swap(tmp_path, runs):
     config = _survey(tmp_path)
     swapped = "entity.sightings=[{lon=55.92556, lat=10.6168, depth_m=10.0, time=2026-06-01T08:00:00Z}]"
@@ -130,7 +127,6 @@ def _rotated(degrees: float) -> Affine:
     return Affine.translation(x0, y0) @ Affine.rotation(degrees) @ Affine.scale(SYN_CELL_M, -SYN_CELL_M)
 
 
-@_owned(TERRAIN)
 @pytest.mark.parametrize(
     "transform",
     [_rotated(20.0), Affine.translation(*SYN_ORIGIN_XY_M) @ Affine.shear(15.0, 0.0) @ Affine.scale(50, -50)],
@@ -155,7 +151,6 @@ def test_rotated_or_sheared_raster_is_not_read_as_north_up(tmp_path, transform):
         assert bool(terrain.land[r, c]) is land, (col, row)
 
 
-@_owned(TERRAIN)
 def test_whole_world_raster_is_refused_or_warned(tmp_path, runs):
     from rasterio.transform import from_origin
 
@@ -242,16 +237,15 @@ def test_coastline_without_sidecars_is_refused_or_read(tmp_path, runs):
         assert_refused(outcome, 2, "land.shp", parent=runs)
 
 
-@_owned(TERRAIN)
 def test_empty_coastline_says_it_has_no_features(tmp_path, runs):
     config = _with_coastline(tmp_path, _empty)
     line = assert_refused(run_cli("plan", config, "--out", runs / "o"), 2, "land.shp", parent=runs)
     assert "no features" in line
 
 
-@_owned(TERRAIN)
-def test_open_coastline_lines_are_closed_or_warned(tmp_path, runs):
-    """An open line across the frame (a clipped coast) makes land west of it, or a loud warning."""
+def test_open_coastline_lines_never_turn_the_rasters_water_into_land(tmp_path, runs, caplog):
+    """An open line across the frame (a clipped coast) over valid water: the face it would make land is
+    water in the raster, so it stays water (the conversion errs towards water) and a warning says so."""
     from shapely.geometry import LineString
 
     x0, y0 = SYN_ORIGIN_XY_M
@@ -261,8 +255,12 @@ def test_open_coastline_lines_are_closed_or_warned(tmp_path, runs):
     from geocage.terrain import read_terrain
 
     cfg = load_config(config)
-    terrain = read_terrain(cfg.terrain.bathymetry, cfg.terrain.coastline, values="depth", nodata="coastline")
-    assert terrain.land[:, :4].all()
+    with caplog.at_level("WARNING"):
+        terrain = read_terrain(
+            cfg.terrain.bathymetry, cfg.terrain.coastline, values="depth", nodata="coastline"
+        )
+    assert terrain.water[:, :4].all()  # the raster's water west of the line
+    assert "open lines closed against the raster frame" in caplog.text
 
 
 # --- no plan possible: exit 1 ---------------------------------------------------------------
@@ -281,9 +279,11 @@ def test_no_cage_possible_is_exit_1_with_what_would_make_one(tmp_path, runs):
             "fleet.speed_m_s=2",
         ),
         1,
-        "no containing cage can be designed",
-        parent=runs,
+        "no containing cage closes in time",
     )
+    # a plan that cannot close says why in the report and summary, and leaves nothing to fly (#15)
+    assert sorted(p.name for p in (runs / "o").iterdir()) == ["report.html", "summary.json"]
+    assert [p.name for p in runs.iterdir()] == ["o"]
     assert "use a larger raster" in line or "add vehicles" in line
 
 
@@ -300,9 +300,11 @@ def test_no_station_fits_is_exit_1_asking_for_a_longer_range(tmp_path, runs, mon
     line = assert_refused(
         run_cli("plan", config, "--out", runs / "o", "-q"),
         1,
-        "no containing cage can be designed",
-        parent=runs,
+        "no containing cage closes in time",
     )
+    # a plan that cannot close says why in the report and summary, and leaves nothing to fly (#15)
+    assert sorted(p.name for p in (runs / "o").iterdir()) == ["report.html", "summary.json"]
+    assert [p.name for p in runs.iterdir()] == ["o"]
     assert "no station fits in the water near" in line and "use a longer sensor range_m" in line
     assert "move the cage" not in line
 
@@ -374,21 +376,13 @@ TAMPERED = {
         "plan.geojson",
     ),
 }
-# Plain JSON errors the verifier already turns into exit 2 on main; the others are item 4's.
-VERIFY_ON_MAIN = {
-    "summary not JSON",
-    "summary empty",
-    "summary a list",
-    "inputs a string",
-    "plan not JSON",
-    "plan missing",
-}
+# The first '[' of plan.geojson is its bbox, which verify does not read: NaN there is harmless.
 
 
 @pytest.mark.parametrize(
     "case",
     [
-        name if name in VERIFY_ON_MAIN else pytest.param(name, marks=_owned(VERIFY))
+        name if name != "NaN coordinates" else pytest.param(name, marks=_owned(VERIFY))
         for name in sorted(TAMPERED)
     ],
 )
@@ -409,7 +403,6 @@ def test_untampered_plan_verifies(written_plan):
 
 
 # --- outputs (owned by the missions contributor) --------------------------------------------
-@_owned(MISSIONS)
 def test_out_under_a_file_is_refused_before_any_work(tmp_path, runs, monkeypatch):
     import geocage.plan.planner as planner
 

@@ -18,10 +18,6 @@ import pytest
 
 from tests.conftest import ROOT, write_synthetic_survey
 
-MISSIONS = pytest.mark.xfail(
-    strict=False, reason="owned by the missions contributor (issue #16 items 1-2); the lead removes the mark"
-)
-
 
 def _plan(config: Path, out: Path) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1"}
@@ -34,7 +30,6 @@ def _plan(config: Path, out: Path) -> subprocess.Popen:
     )
 
 
-@MISSIONS
 def test_two_plans_into_one_out_one_wins_the_other_exits_2(tmp_path):
     config = write_synthetic_survey(tmp_path / "survey")
     parent = tmp_path / "runs"
@@ -48,7 +43,6 @@ def test_two_plans_into_one_out_one_wins_the_other_exits_2(tmp_path):
     assert sorted(p.name for p in parent.iterdir()) == ["o"]  # no temp folder left
 
 
-@MISSIONS
 def test_sigterm_while_writing_leaves_nothing_and_exits_143(tmp_path):
     config = write_synthetic_survey(tmp_path / "survey")
     parent = tmp_path / "runs"

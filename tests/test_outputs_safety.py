@@ -94,7 +94,7 @@ def test_a_plan_that_cannot_close_leaves_no_mission(scenarios, tmp_path):
     ]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["flyable"] is False and summary["reachable"] is False
-    assert "fleet speed of at least" in summary["advice"] and "missions" not in summary
+    assert "would close" in summary["advice"] and "missions" not in summary  # what would make one
     kinds = {f["properties"]["kind"] for f in json.loads((out / "plan.geojson").read_text())["features"]}
     assert kinds == {"sighting", "contaminated_area", "cage"}  # the briefing, no station or route
     assert "<Placemark" in (out / "plan.kml").read_text() and "AUV" not in (out / "plan.kml").read_text()
@@ -109,7 +109,7 @@ def test_no_cage_at_all_still_says_why_and_leaves_no_mission(scenarios, tmp_path
     proc = _plan(scenarios["no_cage"], out)
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 1, err
-    assert err.strip().splitlines()[-1].startswith("geocage: no containing cage can be designed")
+    assert err.strip().splitlines()[-1].startswith("geocage: no containing cage")
     assert sorted(p.name for p in out.iterdir()) == ["report.html", "summary.json"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["flyable"] is False and summary["decision"] == "none"

@@ -162,15 +162,16 @@ def _close_open_lines(lines, box, depth, transform, cpath: Path) -> list:
         valid = mask & np.isfinite(depth)
         wet = int((valid & (depth > 0)).sum())
         dry = int((valid & (depth <= 0)).sum())
-        if (side and wet > max(dry, mask.sum() // 2)) or (not side and dry > max(wet, mask.sum() // 2)):
+        says_water = wet > max(dry, mask.sum() // 2)
+        if (side and says_water) or (not side and dry > max(wet, mask.sum() // 2)):
             disagree += 1
-        if side:
+        if side and not says_water:  # never burn as land a face the raster's own cells call water
             land.append(face)
     logger.warning(
         "coastline %s: %d open lines closed against the raster frame into %d land faces "
         "(land on the right of each line, as in shapefile/GSHHG rings)%s; give land polygons to be sure",
         cpath.name, len(reach), len(land),
-        f"; {disagree} faces disagree with the raster's valid cells, check them" if disagree else "",
+        f"; {disagree} disagree with the raster (its water stays water)" if disagree else "",
     )  # fmt: skip
     return land
 
