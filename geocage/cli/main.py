@@ -245,6 +245,7 @@ def _register_sphere_commands() -> None:
 
 
 _register_sphere_commands()
+cli.add_command(_adopt(__import__("geocage.cli.sweep", fromlist=["sweep"]).sweep))
 
 
 def main() -> None:
