@@ -123,7 +123,7 @@ def _check_out(out_dir: Path, checksum: str, *, overwrite: bool) -> None:
     "max_per_base",
     type=int,
     default=None,
-    help="Most vehicles one base may send (default 32).",
+    help="Most vehicles one base may send (default 8).",
 )
 @click.option("--overwrite", is_flag=True, help="Start afresh: replace a previous sweep's files and journal.")
 @click.option(

@@ -51,7 +51,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_MAX_VEHICLES_PER_BASE = 32
+DEFAULT_MAX_VEHICLES_PER_BASE = 8
 FIGURES = ("auvs_needed", "wall_area_m2", "margin_s")
 
 
