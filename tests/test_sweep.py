@@ -180,7 +180,9 @@ def test_candidates_on_land_are_skipped(ctx, survey):
     grid = grid_candidates(ctx.terrain, spacing_m=500.0)
     cells = [ctx.terrain.rowcol(x, y) for x, y in zip(grid.x_m, grid.y_m, strict=True)]
     assert all(ctx.terrain.water[r, c] for r, c in cells)
-    assert grid.shape == (6, 10) and len(grid) == 60 - 6 - 5  # the coast column and the headland
+    centres = _depth()[5::10, 5::10]  # the 500 m cells' centres on the 50 m grid
+    assert grid.shape == centres.shape == (6, 10)
+    assert len(grid) == int(np.sum(centres > 0)) == 60 - 4  # four centres on the headland
     points = file_candidates(ctx.terrain, survey / "points.geojson", spacing_m=500.0)
     assert points.skip == ("", "on land", "", "")
 
@@ -270,7 +272,9 @@ def test_a_killed_worker_loses_and_duplicates_nothing(ctx, points, tmp_path):
 
 
 def test_sweep_tif_opens_with_crs_transform_band_names_and_nodata(ctx, points, full_run):
-    records = {r["id"]: r for r in json.loads((full_run / "sweep.geojson").read_text())["features"]}
+    records = {
+        r["properties"]["id"]: r for r in json.loads((full_run / "sweep.geojson").read_text())["features"]
+    }
     with rasterio.open(full_run / "sweep.tif") as src:
         assert src.crs == ctx.terrain.crs
         assert src.transform == points.transform

@@ -106,12 +106,11 @@ def open_client(*, workers: int | None = None, scheduler: str | None = None) -> 
     if n < 1:
         msg = f"--workers {n} must be >= 1; give the number of worker processes"
         raise InputError(msg)
-    dashboard = ":0" if importlib.util.find_spec("bokeh") else None
     cluster = LocalCluster(
         n_workers=n,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=dashboard,
+        dashboard_address=":0",
         silence_logs=logging.ERROR,
     )
     client = Client(cluster)
@@ -123,7 +122,14 @@ def open_client(*, workers: int | None = None, scheduler: str | None = None) -> 
 
 
 def dashboard_link(client: Any) -> str | None:
-    """The Dask dashboard's address, or None when the cluster has none (no bokeh)."""
+    """The Dask dashboard's address, or None when there is none.
+
+    A LocalCluster serves the dashboard only where bokeh is installed (its
+    HTTP service runs anyway, on a free port); a remote scheduler's
+    dashboard is taken from what the scheduler reports.
+    """
+    if client.cluster is not None and importlib.util.find_spec("bokeh") is None:
+        return None
     try:
         info = client.scheduler_info()
     except Exception:  # a scheduler that cannot say; not worth failing the sweep for
