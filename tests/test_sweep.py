@@ -321,3 +321,13 @@ def test_cli_refuses_bad_input_with_exit_2(survey, tmp_path):
         ],
     )
     assert result.exit_code == 2 and "not both" in result.output
+
+
+def test_an_existing_cluster_by_its_scheduler_address_gives_identical_records(
+    ctx, points, client, full_run, tmp_path
+):
+    with open_client(scheduler=client.scheduler.address) as remote:
+        assert remote.cluster is None
+        records = run_sweep(ctx, points, tmp_path / JOURNAL_NAME, remote)
+    _, expected = read_journal(full_run / JOURNAL_NAME)
+    assert records == expected
