@@ -6,8 +6,8 @@ Prints, in one process:
   (:func:`geocage.sweep.evaluate_candidate` on the shared context) against a
   standalone plan of the same sighting with the same fleet
   (:func:`geocage.plan.planner.plan_scenario`: terrain read, fleet field,
-  search), for the ``--candidates`` grid candidates nearest the first base,
-  and the ratio;
+  search), for ``--candidates`` grid candidates from the nearest to the first base
+  to one at the median distance, and the ratio;
 * throughput of a LocalCluster with 2 workers against 1 on ``--scaling``
   candidates (wall seconds of :func:`geocage.sweep.run_sweep`, cluster start
   excluded), and the ratio;
@@ -155,8 +155,25 @@ def main() -> None:
     cands = grid_candidates(ctx.terrain, spacing_m=args.spacing_m)
     base = ctx.bases_xyz_m[0]
     near = nearest(cands, base[0], base[1], max(args.candidates, args.scaling))
-    if args.candidates:
-        per_candidate(cfg, ctx, nearest(near, base[0], base[1], args.candidates))
+    if args.candidates:  # the nearest to the first base and, spread out, ever farther ones
+        order = np.argsort(np.hypot(cands.x_m - base[0], cands.y_m - base[1]))
+        picks = order[np.linspace(0, len(order) // 2, args.candidates).astype(int)]
+        per_candidate(
+            cfg,
+            ctx,
+            Candidates(
+                cands.id[picks],
+                cands.x_m[picks],
+                cands.y_m[picks],
+                cands.row[picks],
+                cands.col[picks],
+                tuple(cands.skip[i] for i in picks),
+                cands.transform,
+                cands.shape,
+                cands.crs,
+                cands.spacing_m,
+            ),
+        )
     if args.scaling:
         subset = nearest(near, base[0], base[1], args.scaling)
         one = throughput(ctx, subset, 1, args.out)
