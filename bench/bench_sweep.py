@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from geocage.config import SightingConfig, load_config
+from geocage.errors import InfeasibleError
 from geocage.plan.planner import plan_scenario
 from geocage.sweep import (
     JOURNAL_NAME,
@@ -76,13 +77,15 @@ def per_candidate(cfg, ctx, cands: Candidates) -> None:
             entity=replace(one.entity, sightings=(SightingConfig(float(lon[i]), float(lat[i]), 0.0, time0),)),
         )
         t0 = time.process_time()
-        phase = plan_scenario(one).phases[0]
+        try:
+            phase = plan_scenario(one).phases[0]
+        except InfeasibleError:  # no cage can be designed at all: the sweep says no_cage
+            phase = None
         plan_s = time.process_time() - t0
-        same = (
-            len(phase.stations_xyz_m) == record["auvs_needed"]
-            if phase.reachable
-            else record["auvs_needed"] is None
-        )
+        if phase is not None and phase.reachable:
+            same = len(phase.stations_xyz_m) == record["auvs_needed"]
+        else:
+            same = record["auvs_needed"] is None
         ratios.append(sweep_s / plan_s)
         print(
             f"  candidate {int(cands.id[i])}: sweep {sweep_s:6.1f} s CPU, standalone plan {plan_s:6.1f} s "
