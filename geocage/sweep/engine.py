@@ -106,13 +106,17 @@ def open_client(*, workers: int | None = None, scheduler: str | None = None) -> 
     if n < 1:
         msg = f"--workers {n} must be >= 1; give the number of worker processes"
         raise InputError(msg)
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
+    try:
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        )
+    except (RuntimeError, OSError) as exc:  # distributed: "Nanny failed to start."
+        msg = f"the LocalCluster of {n} workers could not start ({exc}); try fewer --workers or --scheduler"
+        raise SweepFailedError(msg) from exc
     client = Client(cluster)
     try:
         yield client
