@@ -15,13 +15,14 @@ SHARED := ../shared/data
 REGIONS := kattegat firth_of_lorn medes sandy_strait
 CONFIGS := sample $(REGIONS)
 
-.PHONY: help venv demo test lint all survey bench clean $(CONFIGS)
+.PHONY: help venv demo test lint all survey sweep bench clean $(CONFIGS)
 
 help:
 	@echo "make demo    - plan and simulate on the embedded Salish Sea sample (out/sample/)"
 	@echo "make test    - lint and run the whole test suite"
 	@echo "make all     - plan every pipelines/*.toml scenario into out/<name>/"
 	@echo "make survey BATHY=x.tif COAST=land.shp CONFIG=pipelines/x.toml [NAME=x]"
+	@echo "make sweep CONFIG=pipelines/sweep_kattegat.toml [SPACING=2000] - AUVs needed for a sighting anywhere"
 	@echo "make bench   - run the benchmarks in bench/"
 
 $(STAMP): pyproject.toml
@@ -79,6 +80,12 @@ survey: $(STAMP)
 	$(GEOCAGE) plan $(CONFIG) --out $(OUT)/$(NAME) --overwrite \
 	  --set terrain.bathymetry='"$(abspath $(BATHY))"' \
 	  $(if $(COAST),--set terrain.coastline='"$(abspath $(COAST))"')
+
+# The AUVs needed for a sighting anywhere in a survey (Dask); re-running continues an interrupted sweep.
+SPACING ?= 2000
+sweep: $(STAMP)
+	@test -n "$(CONFIG)" || { echo "usage: make sweep CONFIG=pipelines/x.toml [SPACING=2000]"; exit 2; }
+	$(GEOCAGE) sweep $(CONFIG) --out $(OUT)/$(basename $(notdir $(CONFIG)))-$(SPACING)m --spacing-m $(SPACING)
 
 bench: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[bench]'

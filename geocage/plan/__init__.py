@@ -17,7 +17,7 @@ from geocage.plan.replan import (
     plan_containing_in_run,
     replan_window,
 )
-from geocage.plan.search import SearchResult, run_search
+from geocage.plan.search import SearchCache, SearchResult, run_search
 from geocage.plan.sizing import FleetSizing, size_fleet
 from geocage.plan.summary import (
     scenario_inputs,
@@ -28,6 +28,7 @@ __all__ = [
     "FleetSizing",
     "PlanResult",
     "Scenario",
+    "SearchCache",
     "SearchResult",
     "cage_of",
     "explain_no_cage",

@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from geocage.cover.wall import WallCover
     from geocage.plan.planner import CagePhase, Scenario
 
-__all__ = ["SearchResult", "run_search", "station_area_bound_m2"]
+__all__ = ["SearchCache", "SearchResult", "run_search", "station_area_bound_m2"]
 
 logger = logging.getLogger(__name__)
 
@@ -89,16 +89,26 @@ def _key(*masks: np.ndarray) -> bytes:
 class _Cache:
     """Arrival fields, min cuts and evaluated cages of one scenario, shared by its searches."""
 
-    def __init__(self, scn: Scenario) -> None:
+    def __init__(
+        self, scn: Scenario, *, arrival_s: np.ndarray | None = None, fleet_s: np.ndarray | None = None
+    ) -> None:
+        """``arrival_s`` / ``fleet_s``: the entity's and the fleet's arrival fields (s after the sighting,
+        deployment included) when the caller has them already (the sweep shares the fleet's across
+        candidates); computed from ``scn`` otherwise."""
         from geocage.plan.planner import entity_first_region
 
         cfg, s0 = scn.config, scn.sightings[0]
         self.scn = scn
-        self.arrival = entity_arrival_s(
-            scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
-        )
-        fleet = fleet_arrival_s(scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s)
-        self.fleet_s = scn.deploy_s + fleet
+        if arrival_s is None:
+            arrival_s = entity_arrival_s(
+                scn.terrain, (s0.x_m, s0.y_m), speed_m_s=cfg.entity.speed_m_s, method=cfg.cage.spread
+            )
+        self.arrival = arrival_s
+        if fleet_s is None:
+            fleet_s = scn.deploy_s + fleet_arrival_s(
+                scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s
+            )
+        self.fleet_s = fleet_s
         self.first = entity_first_region(scn, self.arrival, self.fleet_s)
         water = scn.terrain.water
         depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
@@ -470,3 +480,6 @@ def run_search(
     one more cover), as the summary reports it; the candidates never get it.
     """
     return _Search(cache or _Cache(scn), bound=bound, on_evaluated=on_evaluated).run()
+
+
+SearchCache = _Cache  # the public name: callers that run many searches share fields through it

@@ -8,8 +8,9 @@ design-time search remain (:func:`evaluate_candidate`).
 
 :func:`fewest_auvs` is the fleet sizing: every base holds as many vehicles as
 a cage could need (a cap per base), so each station is manned from the base
-that reaches it first. It is the one place to swap in the planner's own
-fleet sizing when it lands.
+that reaches it first. It runs the planner's own search
+(:func:`geocage.plan.run_search`), sharing the fleet's arrival field
+through a :class:`geocage.plan.SearchCache`.
 """
 
 from __future__ import annotations
@@ -22,24 +23,12 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-import shapely
 
-from geocage.cage.cut import solve_cage
 from geocage.config import ScenarioConfig
-from geocage.errors import GeocageError, InfeasibleError, InputError
-from geocage.model import Sighting
-from geocage.plan.planner import (
-    _SCAN_FACTOR,
-    _SCAN_STEPS,
-    _STEPS_PAST_FIRST,
-    CagePhase,
-    Scenario,
-    _Search,
-    entity_first_region,
-    evaluate_containing,
-    prepare_scenario,
-)
-from geocage.reach.fields import contaminated_mask, entity_arrival_s, fleet_arrival_s
+from geocage.errors import GeocageError, InputError
+from geocage.model import CagePhase, Scenario, Sighting
+from geocage.plan import SearchCache, prepare_scenario, run_search
+from geocage.reach.fields import entity_arrival_s, fleet_arrival_s
 from geocage.terrain.read import Terrain
 
 __all__ = [
@@ -148,108 +137,6 @@ def prepare_sweep(
     return SweepContext(scn, scn.starts_xyz_m.copy(), fleet_s, int(max_vehicles_per_base), digest)
 
 
-def _wall_points_xy(terrain: Terrain, lines: Any) -> np.ndarray:
-    """Points every quarter cell along the cage lines (as the planner samples the wall's arrival)."""
-    return shapely.get_coordinates(shapely.segmentize(lines, terrain.cell_size_m / 4))
-
-
-def _close_lower_bound_s(scn: Scenario, xy: np.ndarray) -> float:
-    """A time before which no fleet from the bases can have closed a wall through the points ``xy``.
-
-    Every wall point needs a vehicle within its reach (a sphere's range, or
-    the slant range of a cone's rim, plus the station-keeping drift and two
-    cell diagonals for a station snapped to water); a vehicle is no faster
-    than the straight line from its base. So the wall closes no earlier
-    than the deployment plus the largest, over the wall, of the least
-    straight-line time from a base to within that reach.
-    """
-    cfg = scn.config
-    reach_m = math.hypot(cfg.sensor.range_m, cfg.sensor.cone_height_m or 0.0) + cfg.sensor.keeping_m
-    reach_m += 2.0 * math.sqrt(2.0) * scn.terrain.cell_size_m
-    bases = np.unique(scn.starts_xyz_m[:, :2], axis=0)
-    d = np.min(np.hypot(xy[:, None, 0] - bases[None, :, 0], xy[:, None, 1] - bases[None, :, 1]), axis=1)
-    return scn.deploy_s + max(0.0, float(d.max()) - reach_m) / cfg.fleet.speed_m_s
-
-
-class _PrunedSearch(_Search):
-    """The planner's design-time search, skipping the cover of walls that cannot hold.
-
-    A wall whose earliest entity arrival comes before the earliest time any
-    fleet from the bases could close it (:func:`_close_lower_bound_s`), less
-    the config's margin, is unreachable whatever its cover: it is noted like
-    an unreachable cage (``last_bad``) without covering, assigning and
-    routing it, which is most of a plan's time. A reachable cage is never
-    skipped, so the cage found is the unpruned search's.
-    """
-
-    def evaluate(self, t: float) -> CagePhase | None:
-        sources = contaminated_mask(self.arrival, t) | self.dominance
-        unmanned = self.scn.terrain.water & (self.fleet_s > t) & ~sources
-        try:
-            cage = solve_cage(
-                self.scn.terrain, sources, neighbourhood=self.scn.config.cage.neighbourhood, outside=unmanned
-            )
-        except InfeasibleError as exc:
-            self._note(t, str(exc))
-            self.stopped, self.why = True, str(exc)
-            return None
-        if not (cage.closed_basin or cage.lines.is_empty):
-            terrain = self.scn.terrain
-            xy = _wall_points_xy(terrain, cage.lines)
-            col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
-            r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
-            c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
-            best_margin_s = float(np.min(self.arrival[r, c])) - _close_lower_bound_s(self.scn, xy)
-            if best_margin_s < self.scn.config.cage.margin_s:
-                self._note(t, f"cannot close in time (margin at most {best_margin_s:,.0f} s)",
-                           wall_area_m2=float(cage.wall_area_m2))  # fmt: skip
-                self.last_bad = t
-                return None
-        return self._cover(t, cage)
-
-    def _cover(self, t: float, cage: Any) -> CagePhase | None:
-        """The rest of :meth:`_Search.evaluate` for a cut already made."""
-        try:
-            phase = evaluate_containing(self.scn, self.arrival, t, cage)
-        except InfeasibleError as exc:
-            self._note(t, str(exc), wall_area_m2=float(cage.wall_area_m2))
-            self.last_bad = t
-            return None
-        self._record(t, phase)
-        if not phase.reachable:
-            self.last_bad = t
-            if self.best_bad is None or phase.margin_s > self.best_bad.margin_s:
-                self.best_bad = phase
-        return phase
-
-
-def _search(
-    scn: Scenario, arrival: np.ndarray, fleet_s: np.ndarray
-) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
-    """:func:`geocage.plan.planner.search_containing_cage` with the fields given, not recomputed.
-
-    The same scan, stop rule and bisection, so a candidate's cage is the one
-    ``geocage plan`` finds for that sighting and fleet; walls that provably
-    cannot close in time are not covered (:class:`_PrunedSearch`).
-    """
-    search = _PrunedSearch(scn, arrival, entity_first_region(scn, arrival, fleet_s), fleet_s)
-    t = max(scn.deploy_s, 60.0)
-    found: list[CagePhase] = []
-    for _ in range(_SCAN_STEPS):
-        phase = search.evaluate(t)
-        if phase is not None and phase.reachable:
-            found.append(phase)
-        if search.stopped or len(found) > _STEPS_PAST_FIRST:
-            break
-        t *= _SCAN_FACTOR
-    if not found:
-        return search.best_bad, search.trace, search.why
-    best = min(found, key=lambda p: p.wall_area_m2)
-    if best is found[0]:
-        best = search.bisect(best)
-    return best, search.trace, "found"
-
-
 def fewest_auvs(ctx: SweepContext, x_m: float, y_m: float) -> tuple[CagePhase | None, int, str]:
     """The cage a sighting at (x_m, y_m) needs, with as many vehicles per base as needed.
 
@@ -279,8 +166,7 @@ def fewest_auvs(ctx: SweepContext, x_m: float, y_m: float) -> tuple[CagePhase | 
     min cut at a design time does not depend on the fleet's size (its sources
     and sinks come from the entity's and the fleet's arrival fields), so
     growing the fleet step by step (1, 2, 4, ... per base) would only repeat
-    the same cuts and covers. This is the one function to replace with the
-    planner's own fleet sizing when it lands.
+    the same cuts and covers.
     """
     scn0 = ctx.scenario
     cfg = scn0.config
@@ -296,7 +182,8 @@ def fewest_auvs(ctx: SweepContext, x_m: float, y_m: float) -> tuple[CagePhase | 
         np.repeat(ctx.bases_xyz_m, per_base, axis=0),
         scn0.deploy_s,
     )
-    phase, _trace, why = _search(scn, arrival, ctx.fleet_s)
+    found = run_search(scn, cache=SearchCache(scn, arrival_s=arrival, fleet_s=ctx.fleet_s), bound=False)
+    phase, why = found.best, found.why
     used = 0
     if phase is not None and len(phase.station_vehicle):
         used = int(np.bincount(np.asarray(phase.station_vehicle, int) // per_base).max())
