@@ -91,7 +91,9 @@ is 27 % over (4/π, the L1 length).
 
 from __future__ import annotations
 
+import hashlib
 import logging
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,7 +102,14 @@ from pyproj import CRS
 from scipy import ndimage
 from shapely.geometry import MultiLineString, MultiPolygon, Polygon
 
-from geocage.cage.grid import UNKNOWN_CLEARANCE_CELLS, GridGraph, family_lengths_m, iter_grid_edges, sink_mask
+from geocage.cage.grid import (
+    UNKNOWN_CLEARANCE_CELLS,
+    GridGraph,
+    family_lengths_m,
+    iter_grid_edges,
+    problem_window,
+    sink_mask,
+)
 from geocage.cage.lines import _filled_region, measure_wall, trace_cage
 from geocage.cage.maxflow import (
     BACKENDS,
@@ -290,22 +299,66 @@ def _cut_terrain(
 ) -> tuple[np.ndarray, float, float, str]:
     """Min cut streamed from the terrain, never holding the whole graph (large grids).
 
+    The problem is solved on :func:`~geocage.cage.grid.problem_window` of the
+    sources and inner cells: every cell outside it is a sink, so no edge
+    outside it can be cut and the windowed cut is the cut of the whole raster
+    (the same max-flow problem, the same terminals and capacities; only the
+    sink-sink edges the reduction drops anyway are never built). Time and
+    memory follow the cells a design time can touch, not the raster.
+
     Returns the inside mask, the cut value (m²), the rounding bound (m²) and the back end.
     """
-    src = source.ravel()
-    reducer = Reducer(src, inner.ravel() & ~src)
-    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
+    active = source | inner
+    window = problem_window(active, neighbourhood)
+    r0, r1, c0, c1 = window
+    src = np.ascontiguousarray(source[r0:r1, c0:c1]).ravel()
+    reducer = Reducer(src, inner[r0:r1, c0:c1].ravel() & ~src)
+    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
         reducer.add(tail, head, capacity)
     problem = reducer.problem
     del reducer
-    inside, _, scale, name = _solve(problem, src, backend)
+    inside_w, _, scale, name = _solve(problem, src, backend)
     value, count = 0.0, 0
-    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood):
-        crossing = crossing_edges(inside, tail, head)
+    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
+        crossing = crossing_edges(inside_w, tail, head)
         value += float(capacity[crossing].sum())
         count += crossing.size
     bound = _rounding_bound(value, count, problem, scale)
-    return inside.reshape(terrain.shape), value, bound, name
+    inside = np.zeros(terrain.shape, dtype=bool)
+    inside[r0:r1, c0:c1] = inside_w.reshape(r1 - r0, c1 - c0)
+    return inside, value, bound, name
+
+
+@dataclass(slots=True, eq=False)
+class _TerrainMasks:
+    """What every cut on one terrain shares: its sinks and the labels of its water bodies."""
+
+    digest: bytes
+    sinks: np.ndarray
+    labels: np.ndarray
+
+
+_MASKS: dict[int, tuple[weakref.ref, _TerrainMasks]] = {}
+
+
+def terrain_masks(terrain: Terrain) -> _TerrainMasks:
+    """The sink mask (:func:`~geocage.cage.grid.sink_mask`) and water-body labels of a terrain, once.
+
+    A design-time search cuts the same terrain many times; both are whole-raster
+    computations (a dilation and a labelling), so they are kept as long as the
+    terrain's land mask lives (a weak reference to it) and recomputed if its land or
+    unknown cells change (a digest of their bits is checked on every use).
+    """
+    bits = np.packbits(terrain.land).tobytes() + np.packbits(terrain.unknown).tobytes()
+    digest = hashlib.blake2b(bits + repr(terrain.shape).encode(), digest_size=16).digest()
+    key = id(terrain.land)
+    entry = _MASKS.get(key)
+    if entry is not None and entry[0]() is terrain.land and entry[1].digest == digest:
+        return entry[1]
+    labels, _ = ndimage.label(~terrain.land)
+    built = _TerrainMasks(digest, sink_mask(terrain), labels)
+    _MASKS[key] = (weakref.ref(terrain.land, lambda _ref, key=key: _MASKS.pop(key, None)), built)
+    return built
 
 
 def solve_cage(
@@ -355,16 +408,16 @@ def solve_cage(
     family_lengths_m(neighbourhood, terrain.cell_size_m)  # validates the neighbourhood
     _check_backend(backend)
     source = _check_contaminated(terrain, contaminated)
-    sinks = sink_mask(terrain)
+    masks = terrain_masks(terrain)
+    sinks = masks.sinks
     if outside is not None:
         if np.any(source & outside):
             msg = f"{int((source & outside).sum())} contaminated cells are in the given outside cells"
             raise InfeasibleError(msg)
         sinks = sinks | (np.asarray(outside, bool) & ~terrain.land)
     _check_feasible(terrain, source, sinks)
-    labels, _ = ndimage.label(~terrain.land)
+    labels = masks.labels
     basins = np.isin(labels, np.unique(labels[source]))
-    del labels
     if not np.any(basins & sinks):
         return _closed_basin(terrain, basins, neighbourhood)
     inside, value, bound, name = _cut_terrain(terrain, source, basins & ~sinks, neighbourhood, backend)

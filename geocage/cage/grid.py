@@ -68,6 +68,7 @@ __all__ = [
     "build_grid_graph",
     "family_lengths_m",
     "iter_grid_edges",
+    "problem_window",
     "sink_mask",
     "to_networkx",
 ]
@@ -249,8 +250,11 @@ def _blocked(land: np.ndarray, dr: int, dc: int) -> np.ndarray | None:
     return cell(1, 0) | cell(1, dc)  # (2, ±1): crosses (1, 0) and (1, ±1)
 
 
+Window = tuple[int, int, int, int]  # (row0, row1, col0, col1): rows row0..row1-1, cols col0..col1-1
+
+
 def iter_grid_edges(
-    terrain: Terrain, *, neighbourhood: int = 16
+    terrain: Terrain, *, neighbourhood: int = 16, window: Window | None = None
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
     """Yield the edges of the grid graph one family at a time.
 
@@ -261,23 +265,41 @@ def iter_grid_edges(
     ----------
     terrain : Terrain
     neighbourhood : {4, 8, 16}
+    window : (row0, row1, col0, col1), optional
+        Only the edges with both ends in these rows and columns, numbered in
+        the window (cell (r, c) of the terrain is ``(r - row0) * (col1 - col0)
+        + c - col0``). They are exactly the terrain's edges between those
+        cells, with the same capacities: every cell an edge's segment crosses
+        lies between its two ends. Memory and time follow the window, not
+        the raster.
 
     Yields
     ------
     family : int
         Row of the family in the offsets of :func:`family_lengths_m`.
     tail, head : ndarray of int32 (int64 on grids over 2**31 cells)
-        Flat cell indices.
+        Flat cell indices (of the terrain, or of the window).
     capacity_m2 : ndarray of float64
         Wall area (m²) charged when a cut crosses the edge; always > 0.
     """
     offsets, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
-    rows, cols = terrain.shape
+    r0, r1, c0, c1 = (0, terrain.shape[0], 0, terrain.shape[1]) if window is None else window
+    if not (0 <= r0 <= r1 <= terrain.shape[0] and 0 <= c0 <= c1 <= terrain.shape[1]):
+        msg = f"grid window {window} is not inside the grid {terrain.shape}"
+        raise InputError(msg)
+    land = terrain.land[r0:r1, c0:c1]
+    unknown = terrain.unknown[r0:r1, c0:c1]
+    depth = np.where(land | unknown, 0.0, np.nan_to_num(terrain.depth_m[r0:r1, c0:c1], nan=0.0))
+    yield from _family_edges(land, unknown, depth, offsets, lengths)
+
+
+def _family_edges(
+    land: np.ndarray, unknown: np.ndarray, depth: np.ndarray, offsets: np.ndarray, lengths: np.ndarray
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """The edges of :func:`iter_grid_edges` on one grid of cells (land, unknown, depth with 0 there)."""
+    rows, cols = land.shape
     n = rows * cols
     itype = np.int32 if n < 2**31 - 1 else np.int64
-    land = terrain.land
-    unknown = terrain.unknown
-    depth = np.where(land | unknown, 0.0, np.nan_to_num(terrain.depth_m, nan=0.0))
     index = np.arange(n, dtype=itype).reshape(rows, cols)
     for k, (dr, dc) in enumerate(offsets):
         rt, rh = _slices(rows, int(dr))
@@ -291,6 +313,30 @@ def iter_grid_edges(
         if blocked is not None:
             keep &= ~blocked
         yield k, index[rt, ct][keep], index[rh, ch][keep], lengths[k] * mean[keep]
+
+
+def problem_window(active: np.ndarray, neighbourhood: int) -> Window | None:
+    """The smallest window holding every edge that touches an ``active`` cell.
+
+    ``active`` marks the cells that are not sinks of a cut (sources and inner
+    cells); an edge between two other cells joins two sinks and cannot be
+    cut, so a cut computed on this window (the bounding box of ``active``
+    grown by the longest edge offset, 1 or 2 cells, clipped to the grid) is
+    the cut of the whole raster: every cell outside it is a sink. None if
+    nothing is active.
+    """
+    rows = np.flatnonzero(active.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(active[rows[0] : rows[-1] + 1].any(axis=0))
+    pad = 1 if neighbourhood in (4, 8) else 2
+    n_rows, n_cols = active.shape
+    return (
+        max(int(rows[0]) - pad, 0),
+        min(int(rows[-1]) + pad + 1, n_rows),
+        max(int(cols[0]) - pad, 0),
+        min(int(cols[-1]) + pad + 1, n_cols),
+    )
 
 
 def build_grid_graph(terrain: Terrain, *, neighbourhood: int = 16) -> GridGraph:

@@ -30,8 +30,9 @@ from shapely.geometry import MultiPolygon, Polygon, shape
 import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Transit
-from geocage.reach.routes import TransitRoutes, _depth_profiles, _grid_paths, _horizontal_route
+from geocage.reach.routes import TransitRoutes, _depth_profiles, _horizontal_route
 from geocage.reach.routes import seabed_clearance_m as seabed_clearance_m
+from geocage.reach.transit import FIELD_MAX_STARTS, field_for, target_paths
 from geocage.terrain.read import Terrain
 
 __all__ = [
@@ -374,7 +375,7 @@ def transit_routes(
     fix = _KNOWN_WATER_FIX
     start_cells = _start_cells(terrain, start_rc)
     water_graph = kernels.water_graph(terrain.water)
-    graph, label = water_graph.graph, water_graph.labels
+    label = water_graph.labels
     start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
     reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
     target_cells = [
@@ -389,7 +390,7 @@ def transit_routes(
         )
         for j, p in enumerate(target_rc)
     ]
-    grid_paths = _grid_paths(graph, terrain.shape[1], start_cells, target_cells)
+    grid_paths = _fleet_paths(water_graph, terrain.shape[1], start_cells, target_cells)
     n_v, n_t = len(starts), len(targets)
     pairs = []
     for i, j in itertools.product(range(n_v), range(n_t)):
@@ -415,6 +416,20 @@ def transit_routes(
         float(eta[np.isfinite(eta)].max()) if np.isfinite(eta).any() else math.nan,
     )
     return TransitRoutes(eta_s=eta, length_m=length, speed_m_s=speed, paths=tuple(rows))
+
+
+def _fleet_paths(water_graph, n_cols: int, start_cells, target_cells) -> list[list[np.ndarray | None]]:
+    """Cell paths ``[i][j]`` of :func:`transit_routes`: from the fleet's kept transit field, or from the targets.
+
+    A fleet of at most :data:`~geocage.reach.transit.FIELD_MAX_STARTS` distinct
+    start cells is routed on its :class:`~geocage.reach.transit.TransitField`,
+    built once per water mask and start set (a design-time search only walks
+    it back); a larger fleet by a bounded Dijkstra from each target.
+    """
+    n_starts = len({(int(r), int(c)) for r, c in start_cells})
+    if n_starts <= FIELD_MAX_STARTS:
+        return field_for(water_graph, n_cols, start_cells).grid_paths(target_cells)
+    return target_paths(water_graph, n_cols, start_cells, target_cells)
 
 
 def _raise_unreachable(terrain: Terrain, i: int, start: np.ndarray, j: int, target: np.ndarray) -> None:

@@ -156,6 +156,7 @@ class WaterGraph:
     digest: bytes
     graph: sparse.csr_array
     _labels: np.ndarray | None = field(default=None, repr=False)
+    cache: dict = field(default_factory=dict, repr=False)  # results that live as long as the graph
 
     @property
     def labels(self) -> np.ndarray:
