@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from geocage.cli.main import (
     cli,
     main,
 )
-from geocage.cli.sphere import (
-    convergence_figure,
-    format_table1,
-    radius_figure,
-    sphere,
-    table1,
-)
+
+_SPHERE_NAMES = ("convergence_figure", "format_table1", "radius_figure", "sphere", "table1")
 
 __all__ = [
     "cli",
@@ -23,3 +20,24 @@ __all__ = [
     "sphere",
     "table1",
 ]
+
+
+def bind_sphere_names() -> None:
+    """Import :mod:`geocage.cli.sphere` and bind its commands and figures here.
+
+    Importing the submodule binds the name ``sphere`` of this package to the module;
+    the command of that name must win, as with an eager import.
+    """
+    import geocage.cli.sphere as sphere_module
+
+    for name in _SPHERE_NAMES:
+        globals()[name] = getattr(sphere_module, name)
+
+
+def __getattr__(name: str) -> Any:
+    """The sphere commands and figures, imported on first use (they load the capture stage)."""
+    if name in _SPHERE_NAMES:
+        bind_sphere_names()
+        return globals()[name]
+    msg = f"module {__name__!r} has no attribute {name!r}"
+    raise AttributeError(msg)

@@ -82,7 +82,42 @@ def _verbosity_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+# Commands defined in geocage.cli.sphere, loaded when run: importing them pulls in the capture
+# and cover stages (numba kernels, several seconds), which `geocage --help` and `verify` never need.
+_LAZY_COMMANDS = {
+    "sphere": "The capturing cage for N vehicles in open water.",
+    "table1": "Re-compute the paper's Table I and the cage radius each rule gives.",
+}
+
+
+class _LazyGroup(click.Group):
+    """A click group whose sphere commands are imported only when one of them is run."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *_LAZY_COMMANDS})
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in _LAZY_COMMANDS and cmd_name not in self.commands:
+            _register_sphere_commands()
+        return super().get_command(ctx, cmd_name)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """As click's, with the lazy commands' help from :data:`_LAZY_COMMANDS` (nothing imported)."""
+        commands = []
+        for name in self.list_commands(ctx):
+            if name in _LAZY_COMMANDS and name not in self.commands:
+                commands.append((name, click.Command(name, help=_LAZY_COMMANDS[name])))
+                continue
+            command = self.get_command(ctx, name)
+            if command is not None and not command.hidden:
+                commands.append((name, command))
+        if commands:
+            limit = formatter.width - 6 - max(len(name) for name, _ in commands)
+            with formatter.section("Commands"):
+                formatter.write_dl([(name, command.get_short_help_str(limit)) for name, command in commands])
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="geocage")
 def cli() -> None:
     """Plan how a fleet of AUVs cages and captures an underwater entity.
@@ -238,13 +273,12 @@ def _adopt(command: click.Command) -> click.Command:
 
 
 def _register_sphere_commands() -> None:
+    from geocage.cli import bind_sphere_names
     from geocage.cli.sphere import sphere, table1
 
+    bind_sphere_names()
     cli.add_command(_adopt(sphere))
     cli.add_command(_adopt(table1))
-
-
-_register_sphere_commands()
 
 
 def main() -> None:
