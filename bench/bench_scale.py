@@ -18,7 +18,9 @@ the default is this one.) Prints one table and, with ``--json FILE``, writes the
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
+import math
 import os
 import re
 import resource
@@ -204,9 +206,7 @@ def main() -> None:
     print(f"Kattegat at {args.scales} x, planned with {args.repo}")
     rows = run(args.repo.resolve(), args.scales)
     ok = [r for r in rows if "error" not in r]
-    for a, b in zip(ok, ok[1:], strict=False):
-        import math
-
+    for a, b in itertools.pairwise(ok):
         growth = math.log(b["cpu_s"] / a["cpu_s"]) / math.log(b["cells"] / a["cells"])
         print(f"growth {a['factor']}x -> {b['factor']}x: CPU ~ cells^{growth:.2f}")
     if args.json:

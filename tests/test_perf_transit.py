@@ -58,7 +58,7 @@ def test_field_paths_equal_whole_grid_dijkstra_on_islands():
     terrain = islands()
     g = water_graph(terrain.water)
     n_cols = terrain.shape[1]
-    starts = _water_cells(terrain, 5, seed=1) + [(64, 14)]  # one start in the lagoon
+    starts = [*_water_cells(terrain, 5, seed=1), (64, 14)]  # one start in the lagoon
     field = TransitField(g, n_cols, starts)
     unreachable = 0
     for seed in range(4):  # several requests on one field: trees grow when targets move away

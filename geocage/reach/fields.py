@@ -419,7 +419,7 @@ def transit_routes(
 
 
 def _fleet_paths(water_graph, n_cols: int, start_cells, target_cells) -> list[list[np.ndarray | None]]:
-    """Cell paths ``[i][j]`` of :func:`transit_routes`: from the fleet's kept transit field, or from the targets.
+    """Cell paths ``[i][j]`` of :func:`transit_routes`: from the kept transit field, or the targets.
 
     A fleet of at most :data:`~geocage.reach.transit.FIELD_MAX_STARTS` distinct
     start cells is routed on its :class:`~geocage.reach.transit.TransitField`,
