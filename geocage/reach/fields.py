@@ -247,7 +247,7 @@ def _distance_to_cells(rc: np.ndarray, grid_shape: tuple[int, int]) -> np.ndarra
 def _water_lower_bound_cells(passable: np.ndarray, row: int, col: int) -> np.ndarray:
     """The corrected corner-lattice distance (cells) of :func:`entity_arrival_s`."""
     ringed = np.pad(passable, 1, constant_values=True)  # the sea goes on past the grid
-    graph = kernels.corner_lattice_graph(ringed)
+    graph = kernels.lattice_graph(ringed)
     n_cols = ringed.shape[1] + 1
     sources = [(row + 1 + i) * n_cols + (col + 1 + j) for i in (0, 1) for j in (0, 1)]
     dist = csgraph.dijkstra(graph, directed=True, indices=sources, min_only=True)

@@ -65,6 +65,7 @@ _CENTRE_MOVES: tuple[tuple[int, int, tuple[tuple[int, int], ...]], ...] = (
 )
 
 _PAD = 2
+_ASSEMBLE_BLOCK = 1 << 18  # nodes per block when the CSR arrays are written
 
 
 def _shifted(padded: np.ndarray, d_row: int, d_col: int, shape: tuple[int, int]) -> np.ndarray:
@@ -101,14 +102,22 @@ def _assemble(node_shape: tuple[int, int], edges: list[tuple[int, int, np.ndarra
         slots.append((-(d_row * n_cols + d_col), weight, rev.ravel()))
     slots.sort(key=lambda s: s[0])
     n = n_rows * n_cols
-    valid = np.stack([s[2] for s in slots], axis=1)
     offsets = np.array([s[0] for s in slots], dtype=np.int64)
     weights = np.array([s[1] for s in slots])
+    valid = np.stack([s[2] for s in slots], axis=1)
+    del slots
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(valid.sum(axis=1), out=indptr[1:])
-    node, slot = np.nonzero(valid)
-    indices = (node + offsets[slot]).astype(np.int32)
-    return sparse.csr_array((weights[slot], indices, indptr.astype(np.int32)), shape=(n, n))
+    indices = np.empty(int(indptr[-1]), dtype=np.int32)
+    data = np.empty(int(indptr[-1]), dtype=np.float64)
+    # a block of nodes at a time: np.nonzero of the whole table would make two int64 arrays
+    # of every edge (16 bytes an edge more than the graph itself)
+    for lo in range(0, n, _ASSEMBLE_BLOCK):
+        node, slot = np.nonzero(valid[lo : lo + _ASSEMBLE_BLOCK])
+        a, b = indptr[lo], indptr[min(lo + _ASSEMBLE_BLOCK, n)]
+        indices[a:b] = node + lo + offsets[slot]
+        data[a:b] = weights[slot]
+    return sparse.csr_array((data, indices, indptr.astype(np.int32)), shape=(n, n))
 
 
 def corner_lattice_graph(passable: np.ndarray) -> sparse.csr_array:
@@ -186,6 +195,31 @@ def water_graph(water: np.ndarray) -> WaterGraph:
     built = WaterGraph(digest, centre_graph(water))
     _GRAPHS[key] = (weakref.ref(water, lambda _ref, key=key: _GRAPHS.pop(key, None)), built)
     return built
+
+
+LATTICE_CACHE_BYTES = 256e6  # the corner lattice is kept for the next field if it is no larger
+_LATTICES: dict[bytes, sparse.csr_array] = {}
+
+
+def lattice_graph(passable: np.ndarray) -> sparse.csr_array:
+    """:func:`corner_lattice_graph` of ``passable``, kept for the next call on the same mask.
+
+    A plan computes the entity's arrival field from two sightings on the same
+    terrain (the search, then the capture); the lattice depends on the mask
+    only. The last graph is kept (keyed by a digest of the mask's bits) if it
+    holds at most :data:`LATTICE_CACHE_BYTES`; a larger one (a raster of
+    millions of cells) is rebuilt rather than held through the whole search.
+    """
+    bits = np.packbits(passable).tobytes() + repr(passable.shape).encode()
+    digest = hashlib.blake2b(bits, digest_size=16).digest()
+    found = _LATTICES.get(digest)
+    if found is not None:
+        return found
+    graph = corner_lattice_graph(passable)
+    _LATTICES.clear()
+    if graph.data.nbytes + graph.indices.nbytes + graph.indptr.nbytes <= LATTICE_CACHE_BYTES:
+        _LATTICES[digest] = graph
+    return graph
 
 
 def segment_clear(water: np.ndarray, a_rc: np.ndarray, b_rc: np.ndarray, eps: float = 1e-9) -> bool:
