@@ -5,7 +5,8 @@ r = 25 m), the same profile over 2000 m (about 100 stations), and rings around
 points in water in the real regions of ../shared/data. For each wall it prints the
 count of ``cover_wall`` (method "auto"), its proven lower bound and their ratio,
 the column DP alone, the greedy baseline (the paper's suggestion: greedy set cover
-of wall samples, holes found by the certificate added as rows), and the times.
+of wall samples, holes found by the certificate added as rows), and the times:
+CPU seconds of the process (the bound's thread included), median of 3 calls.
 
 With ``--plans`` it also covers the containing walls ``geocage plan`` cuts for
 the four real pipelines (``pipelines/*.toml``), with each pipeline's own
@@ -21,6 +22,7 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 from pathlib import Path
 
@@ -92,11 +94,22 @@ def plan_walls():
         )
 
 
+REPEAT = 3
+
+
 def timed(terrain, line, **options):
-    """(cover, seconds) of one cover_wall call."""
-    started = time.perf_counter()
-    cover = cover_wall(terrain, line, **options)
-    return cover, time.perf_counter() - started
+    """(cover, CPU seconds): the median of :data:`REPEAT` cover_wall calls.
+
+    CPU time of the whole process (``time.process_time``), so the lower bound's
+    thread is charged to the call that starts it, and the neighbours on a shared
+    machine are not.
+    """
+    times, cover = [], None
+    for _ in range(REPEAT):
+        started = time.process_time()
+        cover = cover_wall(terrain, line, **options)
+        times.append(time.process_time() - started)
+    return cover, statistics.median(times)
 
 
 def main() -> None:

@@ -69,7 +69,8 @@ def main() -> None:
             config = fleet_config(tmp, n)
             env = dict(os.environ, PYTHONPATH=str(args.repo.resolve()), OPENBLAS_NUM_THREADS="1")
             done = subprocess.run(
-                [sys.executable, str(ROOT / "bench" / "bench_scale.py"), "--child", str(config), str(tmp / f"out{n}")],
+                [sys.executable, str(ROOT / "bench" / "bench_scale.py"), "--child", str(config),
+                 str(tmp / f"out{n}")],
                 env=env, capture_output=True, text=True, check=False,
             )  # fmt: skip
             if done.returncode != 0:

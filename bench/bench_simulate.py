@@ -13,8 +13,10 @@ entity model cycling random_walk, straight, adversary. Printed per variant:
 * capture claims (a capture_planned event: the planner said the sphere is
   reachable) against captures;
 * every failure (guarantee violation or exception) with its seed;
-* time: setup, per run, and the ratio against planning every run afresh
-  (:func:`run_simulation` on one seed, the baseline).
+* time (CPU seconds): setup, per run, and, for the same work, the ratio of
+  :func:`run_simulation` (planning afresh, the baseline) against the prepared
+  runs with the full Algorithm 1, on the same seeds and entity models (the
+  first ``BASELINE_RUNS`` of them), setup shared over the replan runs.
 
 The 100-run sweeps try captures at later sightings but skip the (slow)
 search for a smaller containing cage; ``--replan-runs`` more runs per
@@ -42,6 +44,7 @@ from geocage.config import load_config  # noqa: E402
 from geocage.simulate import OUTCOMES, prepare_simulation, run_simulation, simulate_prepared  # noqa: E402
 
 MODELS = ("random_walk", "straight", "adversary")
+BASELINE_RUNS = 3
 DATA = ROOT.parent / "shared" / "data"
 
 # region -> (config, data folder, overrides of the containable variant)
@@ -70,12 +73,12 @@ def run_variant(region: str, label: str, overrides: list[str], args) -> dict:
     """Plan once, simulate ``args.runs`` seeds (+ replan runs); return the tallies."""
     name = REGIONS[region][0]
     cfg = load_config(ROOT / "pipelines" / name, overrides=[*overrides, *args.set])
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     try:
         setup = prepare_simulation(cfg)
     except Exception as exc:  # a stage failing on real data is a finding, not a crash
         return {"region": region, "label": label, "setup_error": f"{type(exc).__name__}: {exc}"}
-    setup_s = time.perf_counter() - t0
+    setup_s = time.process_time() - t0
     first = setup.first
     tally = {
         "region": region,
@@ -91,6 +94,8 @@ def run_variant(region: str, label: str, overrides: list[str], args) -> dict:
         "claims_pending": [],
         "captured_unclaimed": 0,
         "run_s": [],
+        "replan_runs": [],
+        "baseline_s": [],
         "replan": collections.Counter(),
     }
     sweeps = [(args.runs, False)]
@@ -101,7 +106,7 @@ def run_variant(region: str, label: str, overrides: list[str], args) -> dict:
         for _ in range(count):
             model = MODELS[seed % len(MODELS)]
             one = replace(setup, config=replace(cfg, simulate=replace(cfg.simulate, entity_model=model)))
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             try:
                 result = simulate_prepared(one, seed=seed, replan_containing=replan)
             except Exception as exc:  # the bench reports every failure with its seed
@@ -110,13 +115,19 @@ def run_variant(region: str, label: str, overrides: list[str], args) -> dict:
                     traceback.print_exc()
                 seed += 1
                 continue
-            tally["run_s"].append(time.perf_counter() - t1)
+            spent = time.process_time() - t1
+            tally["run_s"].append(spent)
+            if replan:
+                tally["replan_runs"].append((seed, model, spent))
             audit(tally, result, seed, model, replan)
             seed += 1
-    if args.baseline:
-        t2 = time.perf_counter()
-        run_simulation(cfg, seed=0)
-        tally["baseline_s"] = time.perf_counter() - t2
+    if args.baseline and tally["replan_runs"]:
+        # the same work as the full-Algorithm-1 runs: the same seeds and models, planned afresh
+        for seed, model, _ in tally["replan_runs"][:BASELINE_RUNS]:
+            one = replace(cfg, simulate=replace(cfg.simulate, entity_model=model))
+            t2 = time.process_time()
+            run_simulation(one, seed=seed)
+            tally["baseline_s"].append(time.process_time() - t2)
     return tally
 
 
@@ -151,10 +162,15 @@ def report(t: dict) -> None:
     mean = sum(t["run_s"]) / runs if runs else float("nan")
     line = f"{t['region']} [{t['label']}] first cage {t['first']}; setup {t['setup_s']:.1f} s; "
     line += f"{runs} runs, {mean:.3f} s/run"
-    if "baseline_s" in t:
-        n = runs or 1
-        ratio = (n * t["baseline_s"]) / (t["setup_s"] + n * mean)
-        line += f"; run_simulation {t['baseline_s']:.1f} s/run -> planning once is {ratio:.0f}x faster"
+    if t["baseline_s"]:
+        # same work: run_simulation on the seeds and models of the first full-Algorithm-1 runs
+        k = len(t["baseline_s"])
+        ours = t["setup_s"] / len(t["replan_runs"]) + sum(s for _, _, s in t["replan_runs"][:k]) / k
+        base = sum(t["baseline_s"]) / k
+        line += (
+            f"; full Algorithm 1 per run: run_simulation {base:.1f} s, prepared {ours:.1f} s "
+            f"(setup shared by {len(t['replan_runs'])} runs) -> {base / ours:.1f}x"
+        )
     print(line)
     print("  outcomes (captures only):", ", ".join(f"{k} {t['outcomes'][k]}" for k in OUTCOMES))
     if t["replan"]:
