@@ -1,16 +1,19 @@
-"""Benchmark the containing-cage min cut against networkx, PyMaxflow and OR-tools.
+"""Benchmark the containing-cage min cut against PyMaxflow and plain OR-tools (networkx a footnote).
 
 Every case runs in its own subprocess (so peak memory is the case's own) on the
 same grid graph for all solvers: a synthetic seabed (smooth random depth 2–60 m,
 islands, 100 m cells) with a contaminated disc in the middle and the frame as
 the sink, or the real Kattegat raster. "ours" is :func:`geocage.cage.cut.min_cut`
-(reduction + the default back end + cut extraction) on a prebuilt graph: the median
-of up to three calls while they total under 2 s (the first call is shown too);
+(reduction + the default back end + cut extraction) on a prebuilt graph;
 "cage" is the whole :func:`geocage.cage.cut.solve_cage` (graph, cut, lines, wall).
-The baselines get the same reduced problem (terminals merged); PyMaxflow and
-OR-tools are timed for building their graph and solving, networkx for
-``minimum_cut`` alone (building its Python graph is reported apart). No import
-is timed. The "big" case runs only ``solve_cage``, so its peak memory is the
+The headline baselines get the same reduced problem (terminals merged) and are
+timed for building their graph and solving: PyMaxflow (``GraphFloat``, every
+edge added once in both directions) and *plain* OR-tools (``SimpleMaxFlow`` with
+the arcs in the order the reduction gives them, without this package's
+renumbering and sorting). networkx (``minimum_cut`` alone; building its Python
+graph is reported apart) is a footnote. Every solver is called ``--repeat``
+times (default 3) and its median is shown, the first call too; no import is
+timed. The "big" case runs only ``solve_cage``, so its peak memory is the
 cage's own. Times are CPU seconds of the case's process (all solvers are
 single-threaded; on 2 shared cores the wall clock mostly measures the neighbours).
 
@@ -78,6 +81,50 @@ def clock() -> float:
     return time.process_time()
 
 
+REPEAT = 3
+
+
+def median_calls(func, repeat: int) -> tuple[float, float, object]:
+    """(first call s, median s, last result) of ``repeat`` calls of ``func``."""
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = clock()
+        out = func()
+        times.append(clock() - t0)
+    return times[0], float(np.median(times)), out
+
+
+def plain_ortools(graph, source) -> tuple[float, float]:
+    """OR-tools as a user would call it on the reduced problem; (solver s, flow m²).
+
+    Both arcs of every edge and the terminal arcs, in the reduction's order, integer
+    capacities scaled as :mod:`geocage.cage.maxflow` does (source total 2**50).
+    """
+    from ortools.graph.python import max_flow
+
+    p = problem_of(graph, source)
+    m, total = p.m, 2.0**50
+    scale = total / float(p.source_m2.sum())
+    tails, heads, caps = [], [], []
+    for tail, head, capacity in p.chunks:
+        cap = np.minimum(np.rint(capacity * scale), 2 * total).astype(np.int64)
+        tails += [tail, head]
+        heads += [head, tail]
+        caps += [cap, cap]
+    s_nodes = np.flatnonzero(p.source_m2 > 0)
+    t_nodes = np.flatnonzero(p.sink_m2 > 0)
+    tails += [np.full(s_nodes.size, m), t_nodes]
+    heads += [s_nodes, np.full(t_nodes.size, m + 1)]
+    caps += [np.minimum(np.rint(p.source_m2[s_nodes] * scale), 2 * total).astype(np.int64),
+             np.minimum(np.rint(p.sink_m2[t_nodes] * scale), 2 * total).astype(np.int64)]  # fmt: skip
+    tail, head, cap = (np.concatenate(x) for x in (tails, heads, caps))
+    t0 = clock()
+    solver = max_flow.SimpleMaxFlow()
+    solver.add_arcs_with_capacity(tail.astype(np.int32), head.astype(np.int32), cap)
+    solver.solve(m, m + 1)
+    return clock() - t0, solver.optimal_flow() / scale + p.direct_m2
+
+
 def time_networkx(graph, source) -> tuple[float, float, float]:
     """Build the networkx graph of the reduced problem, then time ``minimum_cut`` alone."""
     import networkx as nx
@@ -114,22 +161,20 @@ def import_solvers() -> None:
             importlib.import_module(module)
 
 
-def time_ours(graph, source) -> tuple[float, float, float]:
-    """``min_cut`` on the prebuilt graph: CPU s of the first call, median of up to three, value.
-
-    Short calls are repeated: on 2 shared cores a neighbour's burst can double one short
-    measurement, while the networkx run of half a minute averages such bursts out.
-    """
+def time_ours(graph, source, repeat: int) -> tuple[float, float, float]:
+    """``min_cut`` on the prebuilt graph: CPU s of the first call, median of ``repeat``, value."""
     import_solvers()
-    times = []
-    while len(times) < 3 and sum(times) < 2.0:
-        t0 = clock()
-        cut = min_cut(graph, source)
-        times.append(clock() - t0)
-    return times[0], float(np.median(times)), cut.cut_value_m2
+    first, median, cut = median_calls(lambda: min_cut(graph, source), repeat)
+    return first, median, cut.cut_value_m2
 
 
-def run_case(name: str) -> dict:
+def time_repeated(func, repeat: int) -> tuple[float, float, float]:
+    """(first s, median s, value) of a baseline that times itself and returns (s, value)."""
+    runs = [func() for _ in range(repeat)]
+    return runs[0][0], float(np.median([r[0] for r in runs])), runs[-1][1]
+
+
+def run_case(name: str, repeat: int = REPEAT) -> dict:
     """One case, in this process; returns timings (s), values (m²) and peak RSS (MB)."""
     kind, _, rest = name.partition(":")
     size_s, _, nb_s = rest.partition("/")
@@ -146,12 +191,21 @@ def run_case(name: str) -> dict:
     graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
     out["graph_s"] = clock() - t0
     out["edges"] = graph.edge_count
-    out["ours_first_s"], out["ours_s"], out["ours_m2"] = time_ours(graph, source)
+    out["ours_first_s"], out["ours_s"], out["ours_m2"] = time_ours(graph, source, repeat)
     if kind == "nx":
-        out["networkx_s"], out["networkx_m2"], out["networkx_build_s"] = time_networkx(graph, source)
-    if kind == "bk":
-        out["pymaxflow_s"], out["pymaxflow_m2"] = time_backend(graph, source, "pymaxflow")
-        out["ortools_s"], out["ortools_m2"] = time_backend(graph, source, "ortools")
+        runs = [time_networkx(graph, source) for _ in range(repeat)]
+        out["networkx_first_s"], out["networkx_m2"] = runs[0][0], runs[-1][1]
+        out["networkx_s"] = float(np.median([r[0] for r in runs]))
+        out["networkx_build_s"] = runs[0][2]
+    if kind in ("bk", "kattegat"):
+        first, out["pymaxflow_s"], out["pymaxflow_m2"] = time_repeated(
+            lambda: time_backend(graph, source, "pymaxflow"), repeat
+        )
+        out["pymaxflow_first_s"] = first
+        first, out["plain-ortools_s"], out["plain-ortools_m2"] = time_repeated(
+            lambda: plain_ortools(graph, source), repeat
+        )
+        out["plain-ortools_first_s"] = first
     if kind == "kattegat":
         del graph
         t0 = clock()
@@ -168,14 +222,16 @@ def report(r: dict) -> str:
     if "ours_s" in r:
         parts.append(
             f"graph {r['graph_s']:6.2f} s  ours {r['ours_s']:6.2f} s"
-            f" (median; first call {r['ours_first_s']:.2f} s)"
+            f" (median of the calls; first call {r['ours_first_s']:.2f} s)"
         )
-    for base in ("networkx", "pymaxflow", "ortools"):
+    for base in ("pymaxflow", "plain-ortools", "networkx"):
         if f"{base}_s" in r:
             same = abs(r[f"{base}_m2"] - r["ours_m2"]) <= 1e-6 * r["ours_m2"]
+            note = " (footnote)" if base == "networkx" else ""
             parts.append(
-                f"{base:<9} {r[f'{base}_s']:7.2f} s   {base}/ours = {r[f'{base}_s'] / r['ours_s']:5.1f}"
-                f" (first call {r[f'{base}_s'] / r['ours_first_s']:.1f})   same cut value: {same}"
+                f"{base:<13} {r[f'{base}_s']:7.2f} s   {base}/ours = {r[f'{base}_s'] / r['ours_s']:5.1f}"
+                f" (first calls {r[f'{base}_first_s'] / r['ours_first_s']:.1f})"
+                f"   same cut value: {same}{note}"
             )
     if "networkx_build_s" in r:
         parts.append(f"(networkx graph build {r['networkx_build_s']:.2f} s more, not counted)")
@@ -207,6 +263,7 @@ QUICK = ["nx:300/16", "bk:1000/16", "kattegat:/16"]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", help="run one case in this process and print JSON")
+    parser.add_argument("--repeat", type=int, default=REPEAT, help="calls of every solver (median)")
     parser.add_argument("--only", help="comma-separated cases to run")
     parser.add_argument("--quick", action="store_true", help="three small cases")
     parser.add_argument(
@@ -214,7 +271,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.case:
-        print(json.dumps(run_case(args.case)))
+        print(json.dumps(run_case(args.case, args.repeat)))
         return
     cases = args.only.split(",") if args.only else QUICK if args.quick else FULL if args.full else CASES
     print("containing-cage min cut; each case in its own process (2 shared cores)")
@@ -223,7 +280,10 @@ def main() -> None:
             print(f"{case}: skipped, {KATTEGAT} is missing")
             continue
         done = subprocess.run(
-            [sys.executable, __file__, "--case", case], capture_output=True, text=True, check=False
+            [sys.executable, __file__, "--case", case, "--repeat", str(args.repeat)],
+            capture_output=True,
+            text=True,
+            check=False,
         )
         if done.returncode != 0:
             print(f"{case}: failed\n{done.stderr[-2000:]}")

@@ -36,8 +36,10 @@ the sinks (:mod:`geocage.cage.maxflow`; 1.5–2× faster than in row-major
 order). But it needs about 130 bytes per edge (two arcs per undirected edge,
 each with a reverse arc, plus its input copy): 4.1 GB peak at 2000 x 2000
 with the 16-neighbourhood, against 2.1 GB for BK. So ``backend="auto"``
-takes OR-tools while its estimate stays under 3 GB, else PyMaxflow (a
-2000 x 2000 default cage: 3.1 GB peak, 102 s), else scipy. A hand-written
+takes OR-tools while its estimate stays under half the machine's memory (at
+least 3 GB; :func:`~geocage.cage.maxflow.ortools_budget_bytes`), else
+PyMaxflow, else scipy. (A fixed 3 GB sent a 4000 x 4000 4-neighbourhood cut
+to PyMaxflow, 1.85x slower than OR-tools: 188 s against 102 s.) A hand-written
 kernel was not needed.
 
 OR-tools and scipy need integer capacities: they are scaled so the source

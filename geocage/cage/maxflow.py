@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import importlib.util
 import itertools
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,7 +83,22 @@ LINE_CLAMP = 0.05  # inside cells >= 0.5 + clamp, outside <= 0.5 - clamp
 # Peak bytes per undirected inner edge, measured on 2000 x 2000 (bench/bench_cut.py): OR-tools
 # stores two arcs per edge, each with a reverse arc, and keeps its input arrays.
 ORTOOLS_BYTES_PER_EDGE = 130
-ORTOOLS_BUDGET_BYTES = 3.0e9
+ORTOOLS_BUDGET_BYTES = 3.0e9  # the least budget; half the machine's memory if that is more
+
+
+def ortools_budget_bytes() -> float:
+    """Memory OR-tools may take before ``auto`` falls back to PyMaxflow: half the RAM, at least 3 GB.
+
+    A fixed 3 GB sent a 4000 x 4000 4-neighbourhood cut (4.2 GB estimated) to
+    PyMaxflow on a 23 GB machine, 1.85x slower than OR-tools (188 s against
+    102 s): PyMaxflow is never faster by more than ~10 % on these graphs, so it
+    only takes over when OR-tools would not fit.
+    """
+    try:
+        physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        physical = 0
+    return max(ORTOOLS_BUDGET_BYTES, 0.5 * float(physical))
 
 
 @dataclass(slots=True)
@@ -194,14 +210,14 @@ def reduce_problem(
 def available_backend(name: str, edge_count: int = 0) -> str:
     """Resolve ``auto`` to the best installed back end for a problem size.
 
-    OR-tools is the fastest, but above ``ORTOOLS_BUDGET_BYTES`` of estimated
+    OR-tools is the fastest, but above :func:`ortools_budget_bytes` of estimated
     memory PyMaxflow (half the memory per edge) takes over when installed.
     """
     if name != "auto":
         return name
     has_ortools = importlib.util.find_spec("ortools") is not None
     has_bk = importlib.util.find_spec("maxflow") is not None
-    if has_ortools and (edge_count * ORTOOLS_BYTES_PER_EDGE <= ORTOOLS_BUDGET_BYTES or not has_bk):
+    if has_ortools and (edge_count * ORTOOLS_BYTES_PER_EDGE <= ortools_budget_bytes() or not has_bk):
         return "ortools"
     return "pymaxflow" if has_bk else "scipy"
 
