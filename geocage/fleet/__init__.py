@@ -1,4 +1,4 @@
-"""The fleet: bottleneck assignment of vehicles to stations."""
+"""The fleet: bottleneck assignment of vehicles to stations, and routing only the pairs it needs."""
 
 from __future__ import annotations
 
@@ -6,8 +6,12 @@ from geocage.fleet.assign import (
     Assignment,
     assign_vehicles,
 )
+from geocage.fleet.routing import (
+    assign_transits,
+)
 
 __all__ = [
     "Assignment",
+    "assign_transits",
     "assign_vehicles",
 ]

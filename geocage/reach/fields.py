@@ -18,7 +18,6 @@ graphs built in :mod:`geocage.reach.kernels`.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 
@@ -30,9 +29,8 @@ from shapely.geometry import MultiPolygon, Polygon, shape
 import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Transit
-from geocage.reach.routes import TransitRoutes, _depth_profiles, _horizontal_route
+from geocage.reach.routes import TransitRoutes
 from geocage.reach.routes import seabed_clearance_m as seabed_clearance_m
-from geocage.reach.transit import FIELD_MAX_STARTS, field_for, target_paths
 from geocage.terrain.read import Terrain
 
 __all__ = [
@@ -367,69 +365,12 @@ def transit_routes(
     vertices are added at most one cell apart where the clip is active. The
     length is the sum of the 3-D segment lengths; the ETA is length / speed.
     """
-    speed = _check_speed(speed_m_s, "vehicle")
-    starts = _check_points(starts_xyz_m, "start")
-    targets = _check_points(targets_xyz_m, "target")
-    start_rc = _fractional_rc(terrain, starts[:, 0], starts[:, 1])
-    target_rc = _fractional_rc(terrain, targets[:, 0], targets[:, 1])
-    fix = _KNOWN_WATER_FIX
-    start_cells = _start_cells(terrain, start_rc)
-    water_graph = kernels.water_graph(terrain.water)
-    label = water_graph.labels
-    start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
-    reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
-    target_cells = [
-        _locate(
-            terrain,
-            p,
-            terrain.water,
-            f"target {j}",
-            fix,
-            snap=True,
-            prefer=reachable if snap_targets else None,
-        )
-        for j, p in enumerate(target_rc)
-    ]
-    grid_paths = _fleet_paths(water_graph, terrain.shape[1], start_cells, target_cells)
-    n_v, n_t = len(starts), len(targets)
-    pairs = []
-    for i, j in itertools.product(range(n_v), range(n_t)):
-        if grid_paths[i][j] is None:
-            if not allow_unreachable:
-                _raise_unreachable(terrain, i, starts[i], j, targets[j])
-            continue
-        pairs.append((i, j, _horizontal_route(terrain, start_rc[i], grid_paths[i][j], target_rc[j])))
-    routes = _depth_profiles(terrain, pairs, starts, targets)
-    length = np.full((n_v, n_t), np.inf)
-    table: list[list[np.ndarray | None]] = [[None] * n_t for _ in range(n_v)]
-    for (i, j, _), path in zip(pairs, routes, strict=True):
-        length[i, j] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        table[i][j] = path
-    rows = [tuple(r) for r in table]
-    eta = length / speed
-    logger.info(
-        "transit: %d vehicles x %d targets at %.2f m/s, %d reachable pairs, longest %.0f s",
-        n_v,
-        n_t,
-        speed,
-        int(np.isfinite(eta).sum()),
-        float(eta[np.isfinite(eta)].max()) if np.isfinite(eta).any() else math.nan,
+    from geocage.reach.pairs import TransitProblem  # it builds on this module's checks
+
+    problem = TransitProblem(
+        terrain, starts_xyz_m, targets_xyz_m, speed_m_s=speed_m_s, snap_targets=snap_targets
     )
-    return TransitRoutes(eta_s=eta, length_m=length, speed_m_s=speed, paths=tuple(rows))
-
-
-def _fleet_paths(water_graph, n_cols: int, start_cells, target_cells) -> list[list[np.ndarray | None]]:
-    """Cell paths ``[i][j]`` of :func:`transit_routes`: from the kept transit field, or the targets.
-
-    A fleet of at most :data:`~geocage.reach.transit.FIELD_MAX_STARTS` distinct
-    start cells is routed on its :class:`~geocage.reach.transit.TransitField`,
-    built once per water mask and start set (a design-time search only walks
-    it back); a larger fleet by a bounded Dijkstra from each target.
-    """
-    n_starts = len({(int(r), int(c)) for r, c in start_cells})
-    if n_starts <= FIELD_MAX_STARTS:
-        return field_for(water_graph, n_cols, start_cells).grid_paths(target_cells)
-    return target_paths(water_graph, n_cols, start_cells, target_cells)
+    return problem.routes(allow_unreachable=allow_unreachable)
 
 
 def _raise_unreachable(terrain: Terrain, i: int, start: np.ndarray, j: int, target: np.ndarray) -> None:

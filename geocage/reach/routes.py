@@ -48,12 +48,21 @@ class TransitRoutes:
     paths : tuple of tuples of ndarray or None
         ``paths[i][j]`` is the (n, 3) route of vehicle i to target j; use
         :meth:`path_xyz_m`.
+    exact : ndarray of bool, shape (n_vehicles, n_targets), or None
+        None (the default, and what :func:`geocage.reach.fields.transit_routes`
+        gives): every pair was routed. Otherwise the pairs whose ``eta_s`` is
+        their route's (or inf: no route exists); for the others, which
+        :func:`geocage.fleet.routing.assign_transits` proves slower than the
+        assignment's bottleneck without routing them, ``eta_s`` is a lower
+        bound of the ETA, ``length_m`` that bound at
+        ``speed_m_s`` and the path None.
     """
 
     eta_s: np.ndarray
     length_m: np.ndarray
     speed_m_s: float
     paths: tuple[tuple[np.ndarray | None, ...], ...]
+    exact: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.eta_s.shape != self.length_m.shape or self.eta_s.ndim != 2:
@@ -72,6 +81,9 @@ class TransitRoutes:
             The vehicle cannot reach that target.
         """
         path = self.paths[vehicle][target]
+        if path is None and self.exact is not None and not self.exact[vehicle, target]:
+            msg = f"vehicle {vehicle} was not routed to target {target} (slower than the bottleneck)"
+            raise InfeasibleError(msg)
         if path is None:
             msg = f"vehicle {vehicle} cannot reach target {target} through known water"
             raise InfeasibleError(msg)

@@ -122,6 +122,24 @@ class TransitField:
         self._trees[source] = tree
         return tree
 
+    def walk(self, source: int, ends: np.ndarray) -> list[np.ndarray | None]:
+        """Cell paths from the tree of ``source`` (one of :attr:`sources`) to each of ``ends``, root first."""
+        ends = np.asarray(ends, dtype=np.int64)
+        tree = self._tree(int(source), ends)
+        return _walk(tree.cells, tree.pred, tree.find(ends))
+
+    def walk_from_starts(self, vehicles: np.ndarray, target: int) -> list[np.ndarray | None]:
+        """Cell paths start -> ``target`` (a node) of the given vehicles (indices into the starts)."""
+        vehicles = np.asarray(vehicles, dtype=np.int64)
+        out: list[np.ndarray | None] = [None] * vehicles.size
+        goal = np.array([target], dtype=np.int64)
+        cells = self.start_idx[vehicles]
+        for source in np.unique(cells).tolist():
+            path = self.walk(source, goal)[0]
+            for k in np.flatnonzero(cells == source).tolist():
+                out[k] = path
+        return out
+
     def grid_paths(self, target_cells) -> list[list[np.ndarray | None]]:
         """Cell-index paths ``[i][j]`` from vehicle i's start to target j (None if unreachable)."""
         t_idx = np.array([r * self.n_cols + c for r, c in target_cells], dtype=np.int64)
