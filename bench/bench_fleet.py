@@ -6,7 +6,11 @@ fleet size is planned in its own subprocess by :func:`bench_scale.child`
 (``plan_scenario`` and ``write_plan_files``), which prints the CPU time of
 every stage and the peak RSS.
 
-Run:  nice /work/main/.venv/bin/python bench/bench_fleet.py [--sizes 20 100 10000] [--repo PATH]
+With ``--wired`` the planner's ``transit_routes`` + ``assign_vehicles`` are
+replaced by :func:`geocage.fleet.routing.assign_transits` (the change proposed
+for ``geocage/plan/planner.py``; see :func:`bench_scale.wire_assign_transits`).
+
+Run:  nice /work/main/.venv/bin/python bench/bench_fleet.py [--sizes 20 100 10000] [--repo PATH] [--wired]
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_scale import CONFIG, KATTEGAT, ROOT
+from bench_scale import CONFIG, KATTEGAT, ROOT, WIRE_ENV
 
 RADIUS_M = 8000.0
 
@@ -61,6 +65,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[20, 100, 10000])
     parser.add_argument("--repo", type=Path, default=ROOT)
+    parser.add_argument(
+        "--wired",
+        action="store_true",
+        help="plan as if planner.py called fleet.assign_transits (bench_scale.wire_assign_transits)",
+    )
     args = parser.parse_args()
     sys.path.insert(0, str(args.repo))
     with tempfile.TemporaryDirectory(prefix="bench_fleet_") as tmp:
@@ -68,6 +77,8 @@ def main() -> None:
         for n in args.sizes:
             config = fleet_config(tmp, n)
             env = dict(os.environ, PYTHONPATH=str(args.repo.resolve()), OPENBLAS_NUM_THREADS="1")
+            if args.wired:
+                env[WIRE_ENV] = "1"
             done = subprocess.run(
                 [sys.executable, str(ROOT / "bench" / "bench_scale.py"), "--child", str(config),
                  str(tmp / f"out{n}")],

@@ -11,6 +11,7 @@ called inside another is charged to itself, not to its caller); "other" is the
 rest of the process's CPU after the imports.
 
 Run:  nice /work/main/.venv/bin/python bench/bench_scale.py [--scales 1 2 4] [--repo PATH]
+      nice /work/main/.venv/bin/python bench/bench_scale.py --pipelines [--repo PATH]  (the four real ones)
 (``--repo`` plans with another checkout, e.g. a clean copy of main, for the ratios;
 the default is this one.) Prints one table and, with ``--json FILE``, writes the figures.
 """
@@ -40,7 +41,7 @@ STAGES = {
     "arrival": [("geocage.reach.fields", "entity_arrival_s"), ("geocage.reach.fields", "fleet_arrival_s")],
     "cut": [("geocage.cage.cut", "solve_cage")],
     "cover": [("geocage.cover.wall", "cover_wall")],
-    "transit": [("geocage.reach.fields", "transit_routes")],
+    "transit": [("geocage.reach.fields", "transit_routes"), ("geocage.fleet.routing", "assign_transits")],
     "assign": [("geocage.fleet.assign", "assign_vehicles")],
     "contaminated": [("geocage.reach.fields", "contaminated_polygon")],
     "capture": [("geocage.capture.planning", "plan_capture")],
@@ -116,6 +117,41 @@ def _wrap_stages(totals: dict[str, float]) -> None:
                 setattr(module, attr, timed(hit[0], value))
 
 
+WIRE_ENV = "GEOCAGE_BENCH_ASSIGN_TRANSITS"
+
+
+def wire_assign_transits() -> None:
+    """Bench only: the planner's ``transit_routes`` + ``assign_vehicles`` pair as one ``assign_transits``.
+
+    This is the change proposed for ``geocage.plan.planner.evaluate_containing``
+    (``routes, assignment = assign_transits(terrain, starts, stations,
+    speed_m_s=..., snap_targets=True)``), made here by replacing the two names
+    in the planner's namespace: the routes' ETA array identifies its assignment.
+    """
+    from geocage.fleet import routing
+    from geocage.plan import planner
+
+    made: dict[int, object] = {}
+    plain_assign = planner.assign_vehicles
+
+    def routes_and_assignment(
+        terrain, starts, targets, *, speed_m_s, allow_unreachable=False, snap_targets=False
+    ):
+        routes, assignment = routing.assign_transits(
+            terrain, starts, targets, speed_m_s=speed_m_s, snap_targets=snap_targets
+        )
+        made.clear()
+        made[id(routes.eta_s)] = assignment
+        return routes
+
+    def assignment_of(eta_s):
+        found = made.pop(id(eta_s), None)
+        return found if found is not None else plain_assign(eta_s)
+
+    planner.transit_routes = routes_and_assignment
+    planner.assign_vehicles = assignment_of
+
+
 def child(config: Path, out_dir: Path) -> None:
     """Plan one size and print its figures as JSON (run in a subprocess)."""
     t0 = time.process_time()
@@ -125,6 +161,8 @@ def child(config: Path, out_dir: Path) -> None:
     from geocage.plan import planner
 
     imports_s = time.process_time() - t0
+    if os.environ.get(WIRE_ENV):
+        wire_assign_transits()
     totals: dict[str, float] = {}
     _wrap_stages(totals)
     from geocage.report import outputs
@@ -183,10 +221,35 @@ def run(repo: Path, scales: list[int]) -> list[dict]:
     return rows
 
 
+PIPELINES = ("kattegat", "firth_of_lorn", "medes", "sandy_strait")
+
+
+def run_pipelines(repo: Path) -> list[dict]:
+    """Plan each real pipeline as it is (pipelines/*.toml), one subprocess each, with ``repo``."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_pipelines_") as tmp:
+        for name in PIPELINES:
+            env = dict(os.environ, PYTHONPATH=str(repo), OPENBLAS_NUM_THREADS="1")
+            config = ROOT / "pipelines" / f"{name}.toml"
+            done = subprocess.run(
+                [sys.executable, __file__, "--child", str(config), str(Path(tmp) / name)],
+                env=env, capture_output=True, text=True, check=False,
+            )  # fmt: skip
+            if done.returncode != 0:
+                print(f"{name}: failed\n{done.stderr[-2000:]}", file=sys.stderr)
+                continue
+            row = json.loads(done.stdout.strip().splitlines()[-1])
+            row["factor"] = name
+            rows.append(row)
+            print(_line(row), flush=True)
+    return rows
+
+
 def _line(row: dict) -> str:
+    suffix = "x" if isinstance(row["factor"], int) else ""
     stages = ", ".join(f"{k} {v:.1f}" for k, v in sorted(row["stages_s"].items(), key=lambda kv: -kv[1]))
     return (
-        f"{row['factor']}x  {row['cells'] / 1e6:5.2f} M cells  CPU {row['cpu_s']:7.1f} s "
+        f"{row['factor']}{suffix}  {row['cells'] / 1e6:5.2f} M cells  CPU {row['cpu_s']:7.1f} s "
         f"(sys {row['sys_s']:.1f})  peak {row['peak_rss_gb']:.2f} GB  imports {row['imports_s']:.1f} s  "
         f"AUVs {row['auv_count']}  wall {row['wall_area_m2']:.4g} m2  [{stages}]"
     )
@@ -197,11 +260,17 @@ def main() -> None:
     parser.add_argument("--scales", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--repo", type=Path, default=ROOT, help="checkout to plan with (default: this one)")
     parser.add_argument("--json", type=Path, help="write the figures here")
+    parser.add_argument("--pipelines", action="store_true", help="plan the four real pipelines instead")
     parser.add_argument("--child", nargs=2, type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         sys.path.insert(0, os.environ.get("PYTHONPATH", str(ROOT)))
         child(*args.child)
+        return
+    if args.pipelines:
+        rows = run_pipelines(args.repo.resolve())
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=1), encoding="utf-8")
         return
     print(f"Kattegat at {args.scales} x, planned with {args.repo}")
     rows = run(args.repo.resolve(), args.scales)
