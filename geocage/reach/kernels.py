@@ -104,20 +104,25 @@ def _assemble(node_shape: tuple[int, int], edges: list[tuple[int, int, np.ndarra
     n = n_rows * n_cols
     offsets = np.array([s[0] for s in slots], dtype=np.int64)
     weights = np.array([s[1] for s in slots])
-    valid = np.stack([s[2] for s in slots], axis=1)
+    masks = [s[2] for s in slots]
     del slots
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(valid.sum(axis=1), out=indptr[1:])
-    indices = np.empty(int(indptr[-1]), dtype=np.int32)
+    counts = np.zeros(n, dtype=np.int32)
+    for mask in masks:
+        counts += mask
+    itype = np.int32 if int(counts.sum(dtype=np.int64)) < 2**31 else np.int64
+    indptr = np.zeros(n + 1, dtype=itype)
+    np.cumsum(counts, out=indptr[1:])
+    del counts
+    indices = np.empty(int(indptr[-1]), dtype=itype)
     data = np.empty(int(indptr[-1]), dtype=np.float64)
-    # a block of nodes at a time: np.nonzero of the whole table would make two int64 arrays
-    # of every edge (16 bytes an edge more than the graph itself)
+    # a block of nodes at a time: the (nodes, slots) table and np.nonzero of it (two int64
+    # arrays of every edge) are never made for the whole graph
     for lo in range(0, n, _ASSEMBLE_BLOCK):
-        node, slot = np.nonzero(valid[lo : lo + _ASSEMBLE_BLOCK])
-        a, b = indptr[lo], indptr[min(lo + _ASSEMBLE_BLOCK, n)]
-        indices[a:b] = node + lo + offsets[slot]
-        data[a:b] = weights[slot]
-    return sparse.csr_array((data, indices, indptr.astype(np.int32)), shape=(n, n))
+        hi = min(lo + _ASSEMBLE_BLOCK, n)
+        node, slot = np.nonzero(np.stack([m[lo:hi] for m in masks], axis=1))
+        indices[indptr[lo] : indptr[hi]] = node + lo + offsets[slot]
+        data[indptr[lo] : indptr[hi]] = weights[slot]
+    return sparse.csr_array((data, indices, indptr), shape=(n, n))
 
 
 def corner_lattice_graph(passable: np.ndarray) -> sparse.csr_array:
