@@ -108,7 +108,10 @@ def _wrap_stages(totals: dict[str, float]) -> None:
     originals = {}
     for name, refs in STAGES.items():
         for module, attr in refs:
-            func = getattr(importlib.import_module(module), attr)
+            try:  # another checkout (e.g. main, for the ratios) may not have every stage
+                func = getattr(importlib.import_module(module), attr)
+            except (ImportError, AttributeError):
+                continue
             originals[id(func)] = (name, func)
     for module in [m for n, m in list(sys.modules.items()) if n.startswith("geocage") and m is not None]:
         for attr, value in list(vars(module).items()):
