@@ -124,35 +124,40 @@ WIRE_ENV = "GEOCAGE_BENCH_ASSIGN_TRANSITS"
 
 
 def wire_assign_transits() -> None:
-    """Bench only: the planner's ``transit_routes`` + ``assign_vehicles`` pair as one ``assign_transits``.
+    """Bench only: every ``transit_routes`` + ``assign_vehicles`` pair as one ``assign_transits``.
 
     This is the change proposed for ``geocage.plan.planner.evaluate_containing``
-    (``routes, assignment = assign_transits(terrain, starts, stations,
-    speed_m_s=..., snap_targets=True)``), made here by replacing the two names
-    in the planner's namespace: the routes' ETA array identifies its assignment.
+    and ``geocage.capture.options`` (``_route``): ``routes, assignment =
+    assign_transits(terrain, starts, stations, speed_m_s=..., snap_targets=...)``,
+    made here by replacing the two names in those modules' namespaces (the routes'
+    ETA array identifies its assignment; an ETA matrix made otherwise, e.g. from
+    those routes' ETAs, is assigned as before, which gives the same assignment).
     """
+    import importlib
+
     from geocage.fleet import routing
-    from geocage.plan import planner
 
     made: dict[int, object] = {}
-    plain_assign = planner.assign_vehicles
+    for name in ("geocage.plan.planner", "geocage.capture.options"):
+        module = importlib.import_module(name)
+        plain_assign = module.assign_vehicles
 
-    def routes_and_assignment(
-        terrain, starts, targets, *, speed_m_s, allow_unreachable=False, snap_targets=False
-    ):
-        routes, assignment = routing.assign_transits(
-            terrain, starts, targets, speed_m_s=speed_m_s, snap_targets=snap_targets
-        )
-        made.clear()
-        made[id(routes.eta_s)] = assignment
-        return routes
+        def routes_and_assignment(
+            terrain, starts, targets, *, speed_m_s, allow_unreachable=False, snap_targets=False
+        ):
+            routes, assignment = routing.assign_transits(
+                terrain, starts, targets, speed_m_s=speed_m_s, snap_targets=snap_targets
+            )
+            made.clear()
+            made[id(routes.eta_s)] = assignment
+            return routes
 
-    def assignment_of(eta_s):
-        found = made.pop(id(eta_s), None)
-        return found if found is not None else plain_assign(eta_s)
+        def assignment_of(eta_s, plain_assign=plain_assign):
+            found = made.pop(id(eta_s), None)
+            return found if found is not None else plain_assign(eta_s)
 
-    planner.transit_routes = routes_and_assignment
-    planner.assign_vehicles = assignment_of
+        module.transit_routes = routes_and_assignment
+        module.assign_vehicles = assignment_of
 
 
 def child(config: Path, out_dir: Path) -> None:
