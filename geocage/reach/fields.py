@@ -18,7 +18,6 @@ graphs built in :mod:`geocage.reach.kernels`.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 
@@ -30,13 +29,7 @@ from shapely.geometry import MultiPolygon, Polygon, shape
 import geocage.reach.kernels as kernels
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import Transit
-from geocage.reach.routes import (
-    TransitRoutes,
-    _depth_profiles,
-    _grid_paths,
-    _horizontal_route,
-    off_land_graph,
-)
+from geocage.reach.routes import TransitRoutes
 from geocage.reach.routes import seabed_clearance_m as seabed_clearance_m
 from geocage.terrain.read import Terrain
 
@@ -252,7 +245,7 @@ def _distance_to_cells(rc: np.ndarray, grid_shape: tuple[int, int]) -> np.ndarra
 def _water_lower_bound_cells(passable: np.ndarray, row: int, col: int) -> np.ndarray:
     """The corrected corner-lattice distance (cells) of :func:`entity_arrival_s`."""
     ringed = np.pad(passable, 1, constant_values=True)  # the sea goes on past the grid
-    graph = kernels.corner_lattice_graph(ringed)
+    graph = kernels.lattice_graph(ringed)
     n_cols = ringed.shape[1] + 1
     sources = [(row + 1 + i) * n_cols + (col + 1 + j) for i in (0, 1) for j in (0, 1)]
     dist = csgraph.dijkstra(graph, directed=True, indices=sources, min_only=True)
@@ -372,55 +365,12 @@ def transit_routes(
     vertices are added at most one cell apart where the clip is active. The
     length is the sum of the 3-D segment lengths; the ETA is length / speed.
     """
-    speed = _check_speed(speed_m_s, "vehicle")
-    starts = _check_points(starts_xyz_m, "start")
-    targets = _check_points(targets_xyz_m, "target")
-    start_rc = _fractional_rc(terrain, starts[:, 0], starts[:, 1])
-    target_rc = _fractional_rc(terrain, targets[:, 0], targets[:, 1])
-    fix = _KNOWN_WATER_FIX
-    start_cells = _start_cells(terrain, start_rc)
-    water_graph = kernels.water_graph(terrain.water)
-    graph, label = water_graph.graph, water_graph.labels
-    start_labels = np.unique([label[r * terrain.shape[1] + c] for r, c in start_cells])
-    reachable = np.isin(label, start_labels).reshape(terrain.shape) & terrain.water
-    target_cells = [
-        _locate(
-            terrain,
-            p,
-            terrain.water,
-            f"target {j}",
-            fix,
-            snap=True,
-            prefer=reachable if snap_targets else None,
-        )
-        for j, p in enumerate(target_rc)
-    ]
-    grid_paths = _grid_paths(off_land_graph(terrain, graph), terrain.shape[1], start_cells, target_cells)
-    n_v, n_t = len(starts), len(targets)
-    pairs = []
-    for i, j in itertools.product(range(n_v), range(n_t)):
-        if grid_paths[i][j] is None:
-            if not allow_unreachable:
-                _raise_unreachable(terrain, i, starts[i], j, targets[j])
-            continue
-        pairs.append((i, j, _horizontal_route(terrain, start_rc[i], grid_paths[i][j], target_rc[j])))
-    routes = _depth_profiles(terrain, pairs, starts, targets)
-    length = np.full((n_v, n_t), np.inf)
-    table: list[list[np.ndarray | None]] = [[None] * n_t for _ in range(n_v)]
-    for (i, j, _), path in zip(pairs, routes, strict=True):
-        length[i, j] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        table[i][j] = path
-    rows = [tuple(r) for r in table]
-    eta = length / speed
-    logger.debug(
-        "transit: %d vehicles x %d targets at %.2f m/s, %d reachable pairs, longest %.0f s",
-        n_v,
-        n_t,
-        speed,
-        int(np.isfinite(eta).sum()),
-        float(eta[np.isfinite(eta)].max()) if np.isfinite(eta).any() else math.nan,
+    from geocage.reach.pairs import TransitProblem  # it builds on this module's checks
+
+    problem = TransitProblem(
+        terrain, starts_xyz_m, targets_xyz_m, speed_m_s=speed_m_s, snap_targets=snap_targets
     )
-    return TransitRoutes(eta_s=eta, length_m=length, speed_m_s=speed, paths=tuple(rows))
+    return problem.routes(allow_unreachable=allow_unreachable)
 
 
 def _raise_unreachable(terrain: Terrain, i: int, start: np.ndarray, j: int, target: np.ndarray) -> None:
