@@ -27,11 +27,11 @@ def test_missions_keys_load_and_override(tmp_path):
     [
         ("missions.hold_s=70000", r"missions\.hold_s = 70000 is not in \[0, 65535\]; give the seconds"),
         ("missions.hold_s=-1", r"missions\.hold_s = -1 is not in \[0, 65535\]"),
-        ("missions.hold_s=nan", r"missions\.hold_s = nan is not in"),
-        ("missions.hold_s=inf", r"missions\.hold_s = inf is not in"),
+        ("missions.hold_s=nan", r"missions\.hold_s = nan is not a finite number"),
+        ("missions.hold_s=inf", r"missions\.hold_s = inf is not a finite number"),
         ('missions.hold_s="long"', r"missions\.hold_s = 'long' is not a number"),
         ("missions.min_water_m=-0.5", r"missions\.min_water_m = -0.5 is not in \[0, 1000\)"),
-        ("missions.min_water_m=inf", r"missions\.min_water_m = inf is not in"),
+        ("missions.min_water_m=inf", r"missions\.min_water_m = inf is not a finite number"),
         ("missions.depth_m=3", r"missions\.depth_m is not a known key; use one of hold_s, min_water_m"),
     ],
 )

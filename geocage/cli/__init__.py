@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 from geocage.cli.main import (
@@ -28,7 +29,9 @@ def bind_sphere_names() -> None:
     Importing the submodule binds the name ``sphere`` of this package to the module;
     the command of that name must win, as with an eager import.
     """
-    import geocage.cli.sphere as sphere_module
+    # by module name, not `import geocage.cli.sphere as ...`: that reads this package's attribute
+    # `sphere`, which is the command once bound
+    sphere_module = importlib.import_module("geocage.cli.sphere")
 
     for name in _SPHERE_NAMES:
         globals()[name] = getattr(sphere_module, name)
