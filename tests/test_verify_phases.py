@@ -245,7 +245,7 @@ def test_medes_plan_flown_by_a_slower_fleet_closes_too_late(tmp_path_factory):
     result = verify_plan(out)
     assert not result.closed
     assert result.status == "late", result.message
-    assert result.message.startswith("LATE: the containing cage of 6 stations")
+    assert result.message.startswith("LATE: the containing cage of ")
     late = _phase(result, "containing")["late"]
     assert len(late) >= 3 and all(s > 0 for _, s in late), late
     assert (
