@@ -412,13 +412,14 @@ def test_unknown_water_under_the_line_is_an_input_error():
         cover_wall(terrain, LineString([(500_050, 6_000_850), (500_250, 6_000_850)]), range_m=R)
 
 
-def test_cone_height_into_land_is_an_input_error():
+def test_cone_height_into_land_is_infeasible_for_that_wall():
+    """No station of these cones fits this wall: the search tries another design time (exit 1 at the end)."""
     depth = np.zeros((60, 60))
     depth[:, 28:32] = 15.0  # a 20 m wide channel between two shores
     terrain = make_terrain(depth, cell_size_m=5.0, origin_xy_m=ORIGIN)
     across = LineString([(500_150, 6_000_850), (500_150, 6_000_750)])
     with pytest.raises(
-        InputError, match=r"cone_height_m = 40.0 puts the vehicle .* on land or into the seabed"
+        InfeasibleError, match=r"cone_height_m = 40.0 puts the vehicle .* on land or into the seabed"
     ):
         cover_wall(terrain, across, shape="cone", range_m=10.0, cone_height_m=40.0)
 

@@ -135,7 +135,9 @@ def test_flat_too_few_vehicles_gives_the_fleet_size(tmp_path):
 @pytest.mark.parametrize("margin", ["-100000.0", "inf", "nan"])
 def test_margin_must_be_finite_and_not_negative(tmp_path, margin):
     path = _flat_config(tmp_path, size_m=1000.0, vehicles=1, extra=f"[cage]\nmargin_s = {margin}\n")
-    with pytest.raises(InputError, match=r"cage\.margin_s .*(must be finite and >= 0|is not a finite number)"):
+    with pytest.raises(
+        InputError, match=r"cage\.margin_s .*(must be finite and >= 0|is not a finite number)"
+    ):
         load_config(path)
 
 

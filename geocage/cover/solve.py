@@ -57,7 +57,7 @@ def dp_stations(prob: Problem) -> ck.Pts:
                     f"cone_height_m = {prob.cone.height_m} puts the vehicle of every station near {where} on "
                     "land or into the seabed on both sides of the wall; use a smaller cone_height_m"
                 )
-                raise InputError(msg)
+                raise InfeasibleError(msg)  # this wall, not the input: another design time may do
             # The inputs are fine; no station holds in water this shallow (or on the coast's land) for
             # this sensor: an infeasible cover (the planner tries another design time; exit 1 at the end).
             msg = (
@@ -318,7 +318,8 @@ def place_vehicles(prob: Problem, st: ck.Pts) -> np.ndarray:
                 f"{away[i][wet[i]].min():.1f} m over a disc, so the cone would cover nothing; use a taller "
                 "cone_height_m or sphere sensors"
             )
-        raise InputError(f"cone_height_m = {cone.height_m:g} {why}")
+        # this wall cannot be manned by these cones (another design time may be): infeasible, not bad input
+        raise InfeasibleError(f"cone_height_m = {cone.height_m:g} {why}")
     first = ok[:, 0] & (~ok[:, 1] | (away[:, 0] <= away[:, 1]))
     return np.column_stack([np.where(first[:, None], apex[0], apex[1]), st.z])
 
