@@ -175,9 +175,7 @@ def test_every_pipeline_config_is_valid(config, sample_survey):
     else:
         from tests.conftest import region_paths
 
-        region_paths(
-            {"firth_of_lorn": "firth_of_lorn", "sandy_strait": "sandy_strait"}.get(config.stem, config.stem)
-        )
+        region_paths({"sweep_kattegat": "kattegat"}.get(config.stem, config.stem))
     cfg = load_config(config, overrides=overrides)
     assert cfg.entity.sightings and cfg.fleet.starts
     assert len(cfg.fleet.starts) >= 3
