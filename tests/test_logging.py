@@ -160,14 +160,16 @@ def test_log_lines_go_through_tqdm_write_while_a_bar_is_shown(monkeypatch):
     assert written == ["cover: 5 stations"]
 
 
-def test_plan_logs_one_line_per_stage_with_its_figure(caplog):
+def test_plan_logs_one_line_per_stage_with_its_figure(caplog, monkeypatch):
     summary = {
         "search": [{"design_s": 60.0, "feasible": False}, {"design_s": 96.0, "feasible": True}],
         "design_time_s": 96.0, "auv_count": 5, "auvs_available": 8, "cage_length_m": 2100.4,
         "wall_area_m2": 48000.0, "cover_gap": 0.25, "bottleneck_eta_s": 777.3, "containment_margin_s": 466.0,
     }  # fmt: skip
     logger = logging.getLogger("geocage")
-    logger.propagate = True
+    # an earlier in-process CLI run leaves its own handlers on "geocage": only the root's capture counts
+    monkeypatch.setattr(logger, "handlers", [])
+    monkeypatch.setattr(logger, "propagate", True)
     with caplog.at_level(logging.INFO, logger="geocage"):
         cli_main._log_plan_stages(summary)
     lines = [r.getMessage() for r in caplog.records]
