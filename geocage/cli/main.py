@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import functools
+import importlib
 import json
 import logging
 import math
@@ -453,10 +454,10 @@ def _adopt(command: click.Command) -> click.Command:
 
 
 def _register_sphere_commands() -> None:
-    from geocage.cli import bind_sphere_names
     from geocage.cli.sphere import sphere, table1
 
-    bind_sphere_names()
+    # the package (loaded: it imported this module) binds the sphere names it re-exports
+    importlib.import_module("geocage.cli").bind_sphere_names()
     cli.add_command(_adopt(sphere))
     cli.add_command(_adopt(table1))
 

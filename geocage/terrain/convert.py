@@ -204,7 +204,7 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
     sheared grid) goes through :func:`geocage.terrain.warp.conservative_reproject`:
     water wherever source water overlaps a work cell, at the deepest depth.
     """
-    from geocage.terrain import warp
+    import geocage.terrain.warp as warp
 
     north_up = warp.is_north_up(transform)
     if src_crs == target and north_up and abs(abs(transform.a) - abs(transform.e)) < 1e-6 * abs(transform.a):

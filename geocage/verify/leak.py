@@ -16,7 +16,7 @@ import numpy as np
 from scipy import ndimage
 from shapely.geometry.base import BaseGeometry
 
-from geocage.verify import flood as fl
+import geocage.verify.flood as fl
 from geocage.verify.grid import KIND_UNKNOWN, VoxelGrid, unknown_voxels
 from geocage.verify.source import SourceGrid
 

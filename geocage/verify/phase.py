@@ -21,9 +21,9 @@ import numpy as np
 import shapely
 from shapely.geometry.base import BaseGeometry
 
+import geocage.verify.flood as fl
+import geocage.verify.sensors as sn
 from geocage.errors import InputError
-from geocage.verify import flood as fl
-from geocage.verify import sensors as sn
 from geocage.verify.grid import (
     KIND_SOLID,
     VoxelGrid,
