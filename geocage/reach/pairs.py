@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 import geocage.reach.kernels as kernels
-from geocage.reach.fields import (
+from geocage.reach.points import (
     _KNOWN_WATER_FIX,
     _check_points,
     _check_speed,
