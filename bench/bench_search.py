@@ -27,7 +27,8 @@ import numpy as np
 from geocage.cage.cut import solve_cage
 from geocage.config import load_config
 from geocage.errors import InfeasibleError
-from geocage.plan.planner import evaluate_containing, prepare_scenario
+from geocage.plan.evaluate import evaluate_containing
+from geocage.plan.planner import prepare_scenario
 from geocage.plan.search import _Cache, run_search
 from geocage.plan.sizing import size_fleet
 from geocage.reach.fields import contaminated_mask

@@ -17,7 +17,7 @@ the entity cannot reach any point of the wall before it closes:
 
 Two restrictions keep the cut on walls the fleet can man:
 
-- the *entity-first region* (:func:`entity_first_region`), the cells around
+- the *entity-first region* (:func:`geocage.plan.evaluate.entity_first_region`), the cells around
   the sighting the entity reaches before any vehicle could, joins the
   sources: no wall can stand there, so every holding cage encloses it;
 - the cells no vehicle can reach by ``T`` join the sinks (they must stay
@@ -82,28 +82,20 @@ built in :mod:`geocage.plan.summary`.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import shapely
 from pyproj import Transformer
 
-from geocage.cage.cut import Cage
 from geocage.config import ScenarioConfig
-from geocage.cover.wall import WallCover, cover_wall
 from geocage.errors import InfeasibleError, InputError
-from geocage.fleet.assign import Assignment, assign_vehicles
 from geocage.model import CagePhase, Plan, Scenario, Sighting
+from geocage.plan.search import SearchCache, run_search
+from geocage.plan.sizing import size_fleet
 from geocage.plan.summary import assemble_plan
 from geocage.plan.summary import phase_plan as phase_plan
-from geocage.reach.fields import (
-    assigned_transits,
-    contaminated_polygon,
-    transit_routes,
-)
 from geocage.terrain.read import Terrain, outside_hint, read_terrain
 
 __all__ = [
@@ -175,137 +167,6 @@ def _check_in_water(
         raise InputError(msg)
 
 
-def _wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> float:
-    """Earliest time the entity can reach any point of the cage lines (nearest-cell lower bound)."""
-    if lines is None or lines.is_empty:
-        return math.inf
-    xy = shapely.get_coordinates(shapely.segmentize(lines, terrain.cell_size_m / 4))
-    col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
-    r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
-    c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
-    return float(np.min(arrival_s[r, c]))
-
-
-def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
-    """Cells the entity can reach before any vehicle, connected to the sighting.
-
-    A wall point needs a vehicle there before the entity, so no wall can
-    cross a cell the entity reaches first. If such cells form a connected
-    region around the sighting, every cage must enclose all of it: the min
-    cut takes it as part of its source set, which keeps the cut away from
-    walls the fleet could never man in time.
-    """
-    from scipy import ndimage
-
-    first = np.isfinite(arrival_s) & (arrival_s < fleet_s)
-    labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
-    s0 = scn.sightings[0]
-    label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]
-    region = labels == label if label else np.zeros_like(first)
-    logger.info("entity-first region around the sighting: %d cells", int(region.sum()))
-    return region
-
-
-def cover_cage(
-    scn: Scenario, cage: Cage, *, max_stations: int | None = None, compute_bound: bool = True
-) -> WallCover:
-    """The set cover of ``cage``'s wall with the configured sensor.
-
-    ``compute_bound`` False skips the lower bound (``lower_bound`` NaN): the
-    stations do not depend on it (:func:`geocage.cover.wall.cover_wall`), so
-    the search covers its candidates without it and bounds the chosen cage.
-
-    Raises
-    ------
-    InfeasibleError
-        The wall needs more than ``max_stations`` stations (None: no limit).
-    """
-    cfg = scn.config
-    return cover_wall(
-        scn.terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
-        cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
-        max_stations=max_stations, compute_bound=compute_bound, min_water_m=cfg.missions.min_water_m,
-    )  # fmt: skip
-
-
-def evaluate_containing(
-    scn: Scenario,
-    arrival_s: np.ndarray,
-    design_s: float,
-    cage: Cage,
-    *,
-    cover: WallCover | None = None,
-    per_base: bool = False,
-) -> CagePhase:
-    """Cover, assign and time the containing cage ``cage`` designed for ``design_s``.
-
-    Parameters
-    ----------
-    cover : WallCover, optional
-        The cage's cover if already computed (:func:`cover_cage`).
-    per_base : bool
-        Fleet sizing: every vehicle start is a base with as many vehicles as
-        needed, so each station takes the nearest start's time and the
-        station count is not limited by the fleet.
-
-    Raises
-    ------
-    InfeasibleError
-        The fleet is too small for the wall or cannot reach a station.
-    """
-    cfg = scn.config
-    terrain = scn.terrain
-    n_fleet = len(scn.starts_xyz_m)
-    if cage.closed_basin or cage.lines.is_empty:
-        return CagePhase.empty(
-            "containing", design_s, cage.lines, reachable=True, close_s=scn.deploy_s,
-            contaminated=contaminated_polygon(terrain, arrival_s, design_s), auv_lower_bound=0.0,
-            extra={"closed_basin": True, "cage": cage},
-        )  # fmt: skip
-    if cover is None:
-        cover = cover_cage(scn, cage, max_stations=None if per_base else n_fleet)
-    if not per_base and cover.station_count > n_fleet:
-        bound = math.ceil(cover.lower_bound - 1e-6) if math.isfinite(cover.lower_bound) else None
-        proof = f" (no cover has fewer than {bound})" if bound is not None else ""
-        msg = (
-            f"the wall needs {cover.station_count} stations{proof}; the fleet has {n_fleet}: add vehicles, "
-            "use a longer sensor range or a shorter cage"
-        )
-        raise InfeasibleError(msg)
-    routes = transit_routes(
-        terrain,
-        scn.starts_xyz_m,
-        cover.vehicle_xyz_m,
-        speed_m_s=cfg.fleet.speed_m_s,
-        allow_unreachable=True,
-        snap_targets=True,
-    )
-    if per_base:  # each station from its nearest start (a base with as many vehicles as needed)
-        station_vehicle = np.argmin(routes.eta_s, axis=0)
-        bottleneck_s = float(np.max(np.min(routes.eta_s, axis=0), initial=0.0))
-    else:
-        assignment: Assignment = assign_vehicles(routes.eta_s)
-        station_vehicle, bottleneck_s = assignment.station_vehicle, assignment.bottleneck_eta_s
-    close_s = scn.deploy_s + bottleneck_s
-    wall_arrival = _wall_arrival_s(terrain, arrival_s, cage.lines)
-    margin = wall_arrival - close_s
-    reachable = bool(margin >= cfg.cage.margin_s)
-    # where the entity may be at closing; a holding cage keeps it inside the wall's region
-    polygon = contaminated_polygon(terrain, arrival_s, close_s)
-    if reachable:
-        polygon = polygon.intersection(cage.region)
-    transits, etas = assigned_transits(routes, station_vehicle)
-    return CagePhase(
-        cage_type="containing", design_s=design_s, cage_lines=cage.lines,
-        wall_area_m2=float(cage.wall_area_m2), cage_length_m=float(cage.length_m),
-        stations_xyz_m=np.asarray(cover.disc_centres_xyz_m),
-        vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(station_vehicle),
-        etas_s=etas, transits=transits, close_s=close_s, wall_arrival_s=wall_arrival, margin_s=margin,
-        reachable=reachable, contaminated=polygon, auv_lower_bound=float(cover.lower_bound),
-        extra={"cover_gap": float(cover.gap), "cover_method": cover.method, "cage": cage},
-    )  # fmt: skip
-
-
 def search_containing_cage(
     scn: Scenario, *, on_evaluated: Callable[[dict[str, Any]], None] | None = None
 ) -> tuple[CagePhase | None, list[dict[str, Any]], str]:
@@ -327,8 +188,6 @@ def search_containing_cage(
     returns the bracket and resolution as well. The cage's ``auv_lower_bound``
     is NaN here (the simulator does not report it; :func:`plan_scenario` does).
     """
-    from geocage.plan.search import run_search
-
     found = run_search(scn, on_evaluated=on_evaluated, bound=False)  # no lower bound: runs need none
     return found.best, found.trace, found.why
 
@@ -352,11 +211,9 @@ def plan_scenario(
         make one.
     """
     from geocage.capture.planning import plan_capture
-    from geocage.plan.search import _Cache, run_search
-    from geocage.plan.sizing import size_fleet
 
     scn = prepare_scenario(cfg)
-    cache = _Cache(scn)
+    cache = SearchCache(scn)
     found = run_search(scn, on_evaluated=on_evaluated, cache=cache)
     containing = found.best
     sizing = None

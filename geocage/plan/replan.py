@@ -11,7 +11,7 @@ routes have taken them. The simulator asks for
   :func:`geocage.plan.planner.search_containing_cage`, on a window of the
   terrain around the sighting with the vehicles as the fleet's starts).
 
-Both come back as :class:`~geocage.plan.planner.CagePhase` in run time (seconds
+Both come back as :class:`~geocage.model.CagePhase` in run time (seconds
 after the first sighting) with fleet-wide vehicle indices.
 """
 
@@ -35,8 +35,9 @@ from geocage.capture.planning import (
     shrink_end_xyz,
 )
 from geocage.errors import InfeasibleError, InputError
-from geocage.model import Sighting, Transit
-from geocage.plan.planner import CagePhase, Scenario, entity_first_region, search_containing_cage
+from geocage.model import CagePhase, Scenario, Sighting, Transit
+from geocage.plan.evaluate import entity_first_region
+from geocage.plan.planner import search_containing_cage
 from geocage.reach.fields import assigned_transits, contaminated_mask, entity_arrival_s, fleet_arrival_s
 from geocage.terrain.read import Terrain, crop_terrain
 

@@ -27,13 +27,14 @@ from scipy import ndimage
 
 from geocage.cage.cut import Cage, solve_cage
 from geocage.errors import InfeasibleError
+from geocage.plan.evaluate import cover_cage, entity_first_region, evaluate_containing, wall_arrival_s
 from geocage.reach.fields import contaminated_mask, entity_arrival_s, fleet_arrival_s
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
     from geocage.cover.wall import WallCover
-    from geocage.plan.planner import CagePhase, Scenario
+    from geocage.model import CagePhase, Scenario
 
 __all__ = ["SearchCache", "SearchResult", "run_search", "station_area_bound_m2"]
 
@@ -95,8 +96,6 @@ class _Cache:
         """``arrival_s`` / ``fleet_s``: the entity's and the fleet's arrival fields (s after the sighting,
         deployment included) when the caller has them already (the sweep shares the fleet's across
         candidates); computed from ``scn`` otherwise."""
-        from geocage.plan.planner import entity_first_region
-
         cfg, s0 = scn.config, scn.sightings[0]
         self.scn = scn
         if arrival_s is None:
@@ -133,8 +132,6 @@ class _Cache:
         ``deploy + max_p (min_i |p - start_i| - reach) / v_p``. The entity's
         earliest arrival at the wall is the planner's own figure.
         """
-        from geocage.plan.planner import _wall_arrival_s
-
         if cage.closed_basin or cage.lines.is_empty:
             return True
         cfg, terrain = self.scn.config, self.scn.terrain
@@ -146,7 +143,7 @@ class _Cache:
         cone_m = cfg.sensor.cone_height_m if cfg.sensor.shape == "cone" else 0.0
         reach_m = math.hypot(cfg.sensor.range_m, cone_m or 0.0)
         close_s = self.scn.deploy_s + max(0.0, float(near_m.max()) - reach_m) / cfg.fleet.speed_m_s
-        return _wall_arrival_s(terrain, self.arrival, cage.lines) - close_s >= cfg.cage.margin_s
+        return wall_arrival_s(terrain, self.arrival, cage.lines) - close_s >= cfg.cage.margin_s
 
     def stations_lower_bound(self, cage: Cage) -> float:
         """A cheap lower bound on the stations of ``cage``'s wall, before covering it.
@@ -202,8 +199,6 @@ class _Cache:
         needing more fails fast); a cover already known is reused whatever
         the limit, and one that failed is tried again only with a higher limit.
         """
-        from geocage.plan.planner import evaluate_containing
-
         ck = _key(cage.inside)
         cover = self._cover(ck, cage, limit)
         if isinstance(cover, str):
@@ -223,8 +218,6 @@ class _Cache:
 
     def bounded(self, phase: CagePhase, per_base: bool) -> CagePhase:
         """``phase`` with its cover's lower bound (the candidates are covered without it)."""
-        from geocage.plan.planner import cover_cage, evaluate_containing
-
         cage = phase.extra.get("cage")
         if cage is None or cage.closed_basin or cage.lines.is_empty or math.isfinite(phase.auv_lower_bound):
             return phase
@@ -240,8 +233,6 @@ class _Cache:
         )
 
     def _cover(self, ck: bytes, cage: Cage, limit: int | None) -> WallCover | str:
-        from geocage.plan.planner import cover_cage
-
         known = self.walls.get(ck)
         if known is not None:
             cover, failed_at, msg = known

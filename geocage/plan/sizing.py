@@ -21,7 +21,7 @@ import numpy as np
 from geocage.plan.search import SIZING_FACTOR, SearchResult, _Cache, _Search
 
 if TYPE_CHECKING:
-    from geocage.plan.planner import CagePhase, Scenario
+    from geocage.model import CagePhase, Scenario
 
 __all__ = ["FleetSizing", "size_fleet"]
 

@@ -7,8 +7,8 @@ stations, and the ``summary.json`` figures (the inputs and their checksums,
 the options, the design-time search (its bracket, resolution and stop), the capture, the fleet
 speed when no cage closes in time). It is apart from :mod:`geocage.plan.planner`
 so that the planner holds the decision itself: reading the scenario, the
-design-time search and Algorithm 1. :class:`~geocage.plan.planner.Scenario` and
-:class:`~geocage.plan.planner.CagePhase` are used here only as types, so imports
+design-time search and Algorithm 1. :class:`~geocage.model.Scenario` and
+:class:`~geocage.model.CagePhase` are used here only as types, so imports
 go one way.
 """
 
@@ -28,7 +28,8 @@ from geocage.terrain.read import sha256_file
 
 if TYPE_CHECKING:
     from geocage.model import CagePhase, Scenario
-    from geocage.plan.search import FleetSizing, SearchResult
+    from geocage.plan.search import SearchResult
+    from geocage.plan.sizing import FleetSizing
 
 logger = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ class SimulationSetup:
 
     Attributes
     ----------
-    scenario : geocage.plan.planner.Scenario
+    scenario : geocage.model.Scenario
     first : CagePhase or None
         The smallest reachable containing cage at the first sighting (or the
         best unreachable one, ``reachable`` False; None if none exists).

@@ -1,0 +1,160 @@
+"""Evaluating one containing cage: its entity-first region, cover, assignment and timing.
+
+The pieces the design-time search (:mod:`geocage.plan.search`) and the
+planner (:mod:`geocage.plan.planner`) both call, below both so that the
+search need not import the planner: :func:`entity_first_region` (the cells
+no wall can cross), :func:`cover_cage` (the set cover of a wall),
+:func:`evaluate_containing` (cover, assign and time one cage) and
+:func:`wall_arrival_s` (the entity's earliest arrival at a wall).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+import shapely
+from scipy import ndimage
+
+from geocage.cage.cut import Cage
+from geocage.cover.wall import WallCover, cover_wall
+from geocage.errors import InfeasibleError
+from geocage.fleet.assign import Assignment, assign_vehicles
+from geocage.model import CagePhase, Scenario
+from geocage.reach.fields import assigned_transits, contaminated_polygon, transit_routes
+from geocage.terrain.read import Terrain
+
+__all__ = ["cover_cage", "entity_first_region", "evaluate_containing", "wall_arrival_s"]
+
+logger = logging.getLogger(__name__)
+
+
+def wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> float:
+    """Earliest time the entity can reach any point of the cage lines (nearest-cell lower bound)."""
+    if lines is None or lines.is_empty:
+        return math.inf
+    xy = shapely.get_coordinates(shapely.segmentize(lines, terrain.cell_size_m / 4))
+    col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
+    r = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
+    c = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+    return float(np.min(arrival_s[r, c]))
+
+
+def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
+    """Cells the entity can reach before any vehicle, connected to the sighting.
+
+    A wall point needs a vehicle there before the entity, so no wall can
+    cross a cell the entity reaches first. If such cells form a connected
+    region around the sighting, every cage must enclose all of it: the min
+    cut takes it as part of its source set, which keeps the cut away from
+    walls the fleet could never man in time.
+    """
+    first = np.isfinite(arrival_s) & (arrival_s < fleet_s)
+    labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
+    s0 = scn.sightings[0]
+    label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]
+    region = labels == label if label else np.zeros_like(first)
+    logger.info("entity-first region around the sighting: %d cells", int(region.sum()))
+    return region
+
+
+def cover_cage(
+    scn: Scenario, cage: Cage, *, max_stations: int | None = None, compute_bound: bool = True
+) -> WallCover:
+    """The set cover of ``cage``'s wall with the configured sensor.
+
+    ``compute_bound`` False skips the lower bound (``lower_bound`` NaN): the
+    stations do not depend on it (:func:`geocage.cover.wall.cover_wall`), so
+    the search covers its candidates without it and bounds the chosen cage.
+
+    Raises
+    ------
+    InfeasibleError
+        The wall needs more than ``max_stations`` stations (None: no limit).
+    """
+    cfg = scn.config
+    return cover_wall(
+        scn.terrain, cage.lines, shape=cfg.sensor.shape, range_m=cfg.sensor.range_m,
+        cone_height_m=cfg.sensor.cone_height_m, station_keeping_m=cfg.sensor.keeping_m,
+        max_stations=max_stations, compute_bound=compute_bound, min_water_m=cfg.missions.min_water_m,
+    )  # fmt: skip
+
+
+def evaluate_containing(
+    scn: Scenario,
+    arrival_s: np.ndarray,
+    design_s: float,
+    cage: Cage,
+    *,
+    cover: WallCover | None = None,
+    per_base: bool = False,
+) -> CagePhase:
+    """Cover, assign and time the containing cage ``cage`` designed for ``design_s``.
+
+    Parameters
+    ----------
+    cover : WallCover, optional
+        The cage's cover if already computed (:func:`cover_cage`).
+    per_base : bool
+        Fleet sizing: every vehicle start is a base with as many vehicles as
+        needed, so each station takes the nearest start's time and the
+        station count is not limited by the fleet.
+
+    Raises
+    ------
+    InfeasibleError
+        The fleet is too small for the wall or cannot reach a station.
+    """
+    cfg = scn.config
+    terrain = scn.terrain
+    n_fleet = len(scn.starts_xyz_m)
+    if cage.closed_basin or cage.lines.is_empty:
+        return CagePhase.empty(
+            "containing", design_s, cage.lines, reachable=True, close_s=scn.deploy_s,
+            contaminated=contaminated_polygon(terrain, arrival_s, design_s), auv_lower_bound=0.0,
+            extra={"closed_basin": True, "cage": cage},
+        )  # fmt: skip
+    if cover is None:
+        cover = cover_cage(scn, cage, max_stations=None if per_base else n_fleet)
+    if not per_base and cover.station_count > n_fleet:
+        bound = math.ceil(cover.lower_bound - 1e-6) if math.isfinite(cover.lower_bound) else None
+        proof = f" (no cover has fewer than {bound})" if bound is not None else ""
+        msg = (
+            f"the wall needs {cover.station_count} stations{proof}; the fleet has {n_fleet}: add vehicles, "
+            "use a longer sensor range or a shorter cage"
+        )
+        raise InfeasibleError(msg)
+    routes = transit_routes(
+        terrain,
+        scn.starts_xyz_m,
+        cover.vehicle_xyz_m,
+        speed_m_s=cfg.fleet.speed_m_s,
+        allow_unreachable=True,
+        snap_targets=True,
+    )
+    if per_base:  # each station from its nearest start (a base with as many vehicles as needed)
+        station_vehicle = np.argmin(routes.eta_s, axis=0)
+        bottleneck_s = float(np.max(np.min(routes.eta_s, axis=0), initial=0.0))
+    else:
+        assignment: Assignment = assign_vehicles(routes.eta_s)
+        station_vehicle, bottleneck_s = assignment.station_vehicle, assignment.bottleneck_eta_s
+    close_s = scn.deploy_s + bottleneck_s
+    wall_arrival = wall_arrival_s(terrain, arrival_s, cage.lines)
+    margin = wall_arrival - close_s
+    reachable = bool(margin >= cfg.cage.margin_s)
+    # where the entity may be at closing; a holding cage keeps it inside the wall's region
+    polygon = contaminated_polygon(terrain, arrival_s, close_s)
+    if reachable:
+        polygon = polygon.intersection(cage.region)
+    transits, etas = assigned_transits(routes, station_vehicle)
+    return CagePhase(
+        cage_type="containing", design_s=design_s, cage_lines=cage.lines,
+        wall_area_m2=float(cage.wall_area_m2), cage_length_m=float(cage.length_m),
+        stations_xyz_m=np.asarray(cover.disc_centres_xyz_m),
+        vehicle_xyz_m=np.asarray(cover.vehicle_xyz_m), station_vehicle=np.asarray(station_vehicle),
+        etas_s=etas, transits=transits, close_s=close_s, wall_arrival_s=wall_arrival, margin_s=margin,
+        reachable=reachable, contaminated=polygon, auv_lower_bound=float(cover.lower_bound),
+        extra={"cover_gap": float(cover.gap), "cover_method": cover.method, "cage": cage},
+    )  # fmt: skip
