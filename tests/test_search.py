@@ -22,26 +22,38 @@ CELL_M = 25.0
 ORIGIN = (600_000.0, 6_200_000.0)
 
 
-def _write_flat(tmp: Path, *, size_m: float, depth_m: float = 40.0) -> tuple[Path, tuple[float, float]]:
-    """A flat seabed of ``depth_m`` (25 m cells), a square of side ``size_m``; the tif and its centre."""
+def _write_flat(
+    tmp: Path, *, size_m: float, depth_m: float = 40.0, shoal_m: tuple[float, float] | None = None
+) -> tuple[Path, tuple[float, float]]:
+    """A flat seabed of ``depth_m`` (25 m cells), a square of side ``size_m``; the tif and its centre.
+
+    ``shoal_m`` (inner, outer radius): a ring of 1 m deep water around the centre, too shallow for a
+    station to hold in (1 m of water kept above and below it) yet open water the entity crosses.
+    """
     import rasterio
     from affine import Affine
 
     n = round(size_m / CELL_M)
     path = tmp / "flat.tif"
+    depth = np.full((n, n), depth_m, dtype="float32")
+    if shoal_m is not None:
+        d_m = np.hypot(*np.meshgrid(np.arange(n) - n / 2, np.arange(n) - n / 2)) * CELL_M
+        depth[(d_m >= shoal_m[0]) & (d_m <= shoal_m[1])] = 1.0
     with rasterio.open(
         path, "w", driver="GTiff", width=n, height=n, count=1, dtype="float32", crs="EPSG:32632",
         transform=Affine(CELL_M, 0, ORIGIN[0], 0, -CELL_M, ORIGIN[1]), nodata=np.nan,
     ) as ds:  # fmt: skip
-        ds.write(np.full((n, n), depth_m, dtype="float32"), 1)
+        ds.write(depth, 1)
     return path, (ORIGIN[0] + size_m / 2 + CELL_M / 2, ORIGIN[1] - size_m / 2 - CELL_M / 2)
 
 
-def _flat_config(tmp: Path, *, size_m: float, vehicles: int, starts_xy=None, extra: str = "") -> Path:
+def _flat_config(
+    tmp: Path, *, size_m: float, vehicles: int, starts_xy=None, extra: str = "", shoal_m=None
+) -> Path:
     """The issue's flat case: entity 0.5 m/s, fleet 2 m/s, deployed 20 min after sighting, 120 m spheres."""
     from pyproj import Transformer
 
-    tif, (cx, cy) = _write_flat(tmp, size_m=size_m)
+    tif, (cx, cy) = _write_flat(tmp, size_m=size_m, shoal_m=shoal_m)
     to_ll = Transformer.from_crs(32632, 4326, always_xy=True)
     lon, lat = to_ll.transform(cx, cy)
     points = starts_xy or [(cx, cy)] * vehicles
@@ -119,6 +131,29 @@ def _no_finer_scan_does_better(scn, best: int, design_s: float, *, upto: float =
                 assert len(phase.stations_xyz_m) >= best, f"{len(phase.stations_xyz_m)} AUVs at {t:.0f} s"
         t *= 1.01
     return True
+
+
+def test_a_window_of_reachable_cages_between_uncoverable_walls_is_found(tmp_path):
+    """Reachability is not monotone: late, reachable, uncoverable, reachable again as T grows.
+
+    A 1 m deep ring 1000-1100 m around the sighting: from the moment the fleet's water reaches it
+    (about 1700 s) until the contaminated set crosses it (2000 s), the min cut runs along the ring,
+    where no station holds (1 m of water kept above and below). The geometric scan evaluates
+    1200 s (too late), 1920 s (the ring: no cover) and 3072 s (a circle of ~1550 m, reachable); a
+    bisection between the last two finds a circle past the ring. The fewest AUVs close the circle
+    of about 800 m in the window 1600-1700 s, strictly between two scan points of which neither is
+    reachable.
+    """
+    cfg = load_config(_flat_config(tmp_path, size_m=5000.0, vehicles=60, shoal_m=(1000.0, 1100.0)))
+    scn = prepare_scenario(cfg)
+    found = _Search(_Cache(scn)).run()
+    status = {round(e.design_s): e.status for e in found.evals}
+    assert status[1200] == "late" and status[1920] == "fleet"  # the geometric scan's points
+    assert found.best is not None and found.best.reachable
+    assert 1200.0 < found.best.design_s < 1920.0
+    # the circle where entity and fleet meet (r = 800 m), not one outside the ring (r > 1100 m)
+    assert found.best.wall_area_m2 <= 1.10 * 2 * math.pi * 800.0 * 40.0
+    assert _no_finer_scan_does_better(scn, len(found.best.stations_xyz_m), found.best.design_s)
 
 
 def test_flat_too_few_vehicles_gives_the_fleet_size(tmp_path):

@@ -191,13 +191,22 @@ def improve_lns(prob: Problem, st: ck.Pts, deadline: float) -> ck.Pts:
 
 
 def solve_all_milp(
-    prob: Problem, start: ck.Pts, deadline: float, start_method: str, *, max_nonzeros: int | None = None
+    prob: Problem,
+    start: ck.Pts,
+    deadline: float,
+    start_method: str,
+    *,
+    max_nonzeros: int | None = None,
+    cap: int | None = None,
 ) -> tuple[ck.Pts, str]:
     """The whole wall as one MILP (certificate holes added as rows until none is left).
 
     With ``max_nonzeros`` a MILP larger than that is not tried (HiGHS can sit
     at the root of a large one for many seconds and the work it does there
-    cannot be bounded by node counts): the DP's stations stand.
+    cannot be bounded by node counts): the DP's stations stand. With
+    ``cap`` and more stations than that to start from, the MILP is not
+    solved if its LP relaxation already needs more than ``cap`` (the rows
+    only grow from round to round, so no round could reach it).
     """
     cand = candidate_grid(prob, prob.radius / 8.0)
     allc = ck.Pts.concat([cand, start])
@@ -207,6 +216,8 @@ def solve_all_milp(
             break
         a = ck.cover_matrix(prob.geom, prob.samples(), allc, rad)
         if max_nonzeros is not None and a.nnz > max_nonzeros:
+            break
+        if cap is not None and len(start) > cap and math.ceil(cm.lp_cover(a)[0] - _BOUND_TOL) > cap:
             break
         res = cm.solve_milp(a, time_limit_s=deadline - time.monotonic(), node_limit=_MILP_NODES)
         if res is None:
@@ -257,8 +268,15 @@ def bound_candidates(prob: Problem):
     return cands
 
 
-def find_stations(prob: Problem, method: str, search_end: float) -> tuple[ck.Pts, str]:
-    """Stations by the chosen method, and what was used."""
+def find_stations(
+    prob: Problem, method: str, search_end: float, cap: int | None = None
+) -> tuple[ck.Pts, str]:
+    """Stations by the chosen method, and what was used.
+
+    ``cap``: the caller has no use for more stations than this (a fleet, or
+    a search that wants fewer than its best); the whole-wall MILP is then
+    skipped where its LP relaxation proves it cannot get there.
+    """
     if method == "greedy":
         return solve_greedy(prob), "greedy"
     st, used = repair(prob, dp_stations(prob)), "dp"
@@ -269,7 +287,7 @@ def find_stations(prob: Problem, method: str, search_end: float) -> tuple[ck.Pts
             st, used = staggered, "stagger"
     if method == "milp" or (method == "auto" and len(st) <= _MILP_MAX_STATIONS):
         st, used = solve_all_milp(
-            prob, st, search_end, used, max_nonzeros=None if method == "milp" else _MILP_NNZ
+            prob, st, search_end, used, max_nonzeros=None if method == "milp" else _MILP_NNZ, cap=cap
         )
     if used in ("dp", "stagger") and method != "milp" and time.monotonic() < search_end:
         n0 = len(st)
@@ -386,9 +404,12 @@ def bound_count(
     return float(math.ceil(bound - _BOUND_TOL))  # a station count is a whole number
 
 
-def place(prob: Problem, method: str, search_end: float) -> tuple[ck.Pts, str, np.ndarray]:
-    """Stations, the method used, and the vehicles (a cone's proven and repaired)."""
-    st, used = find_stations(prob, method, search_end)
+def place(
+    prob: Problem, method: str, search_end: float, cap: int | None = None
+) -> tuple[ck.Pts, str, np.ndarray]:
+    """Stations, the method used, and the vehicles (a cone's proven and repaired); ``cap`` as in
+    :func:`find_stations`."""
+    st, used = find_stations(prob, method, search_end, cap)
     if prob.cone is None or not len(st):
         return st, used, place_vehicles(prob, st)
     n_model = len(st)
@@ -405,6 +426,7 @@ def sweep_bands(
     method: str,
     search_end: float,
     first: tuple[ck.Pts, str, np.ndarray],
+    cap: int | None = None,
 ) -> tuple[ck.Pts, str, np.ndarray]:
     """On a tightly bent wall, cones placed for a narrower band too; the fewest proven stations win.
 
@@ -425,7 +447,8 @@ def sweep_bands(
     for factor in _SWEEP_FACTORS:
         narrow = ConeSpec(cone.height_m, cone.range_m, cone.drift_m, cone.band_m * factor)
         try:
-            got = place(build_problem(terrain, wall, "cone", narrow.radius_m, narrow), method, search_end)
+            prob = build_problem(terrain, wall, "cone", narrow.radius_m, narrow)
+            got = place(prob, method, search_end, cap)
         except (InputError, InfeasibleError):  # the narrower band leaves a hole its stations cannot cover
             continue
         if len(got[0]) < len(st):

@@ -442,9 +442,11 @@ def _cover_wall(
             else None
         )
         search_end = started + _SAFETY * time_limit_s
-        placed = place(prob, method, search_end)
+        placed = place(prob, method, search_end, max_stations)
         st, used, vehicles = (
-            placed if cone is None else sweep_bands(terrain, wall, cone, method, search_end, placed)
+            placed
+            if cone is None
+            else sweep_bands(terrain, wall, cone, method, search_end, placed, max_stations)
         )
         bound = math.nan if bounding is None else bounding.result()
     finally:

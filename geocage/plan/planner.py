@@ -58,11 +58,26 @@ search (:mod:`geocage.plan.search`) returns the reachable cage with the
    own line or area already needs more stations than the best is not
    covered (:meth:`geocage.plan.search._Cache.stations_lower_bound`).
 
-The search is exact to its resolution where reachability sets in once;
-where it sets in, is lost and sets in again between two scan points, it
-finds the first onset the bisection meets. Every evaluated design time is
-in ``summary.json`` under ``search``, with ``search_bracket``,
-``search_resolution_s`` and ``search_stop`` (why it stopped). The arrival
+4. *Dense pass*: reachability is not monotone in ``T`` (walls through
+   water too shallow for a station, or needing one vehicle more than the
+   fleet has, sit between reachable ones: on the Medes Islands with 40 m
+   cones steps 1-3 found 15 AUVs where a grid 1 % apart finds 6), so no
+   bisection alone can promise the fewest AUVs. The search then walks every
+   design time ``t0 * 1.01**k`` (fleet sizing: ``1.05**k``) from the first
+   one to where step 1 or 3 stopped (sound: past it no cage can beat the
+   best, or none exists). Each one is cut (cheap); its wall is covered only
+   if its station lower bound is below the best count (the fleet's size
+   while there is none) and it could close in time, and the whole-wall
+   MILP of a wall whose first cover needs more is skipped where its LP
+   relaxation shows it cannot get below the best
+   (:func:`geocage.cover.solve.solve_all_milp`).
+
+So no design time on that grid has a reachable cage with fewer AUVs than
+the one returned. Every evaluated design time is
+in ``summary.json`` under ``search``, with ``search_bracket`` (the first
+reachable design time evaluated and the last one before it),
+``search_resolution_s``, ``search_stop`` (why it stopped) and the grid
+under ``search_work``. The arrival
 fields are computed once per search, a min cut once per distinct pair of
 masks and a cover once per distinct cut; candidates are covered without
 the lower bound, which only the chosen cage gets.

@@ -244,8 +244,11 @@ class _Cache:
         try:
             cover = cover_cage(self.scn, cage, max_stations=limit, compute_bound=False)
         except InfeasibleError as exc:
-            self.walls[ck] = (None, limit, str(exc))
-            return str(exc)
+            msg = str(exc)
+            if limit is not None and msg.startswith("the wall needs"):  # the cap here, not the fleet's size
+                msg = f"{msg.split(';')[0]}, more than {limit}"
+            self.walls[ck] = (None, limit, msg)
+            return msg
         self.walls[ck] = (cover, None, "")
         return cover
 
@@ -268,6 +271,9 @@ class SearchResult:
         that one, after narrowing (``search_bracket``); None if none was reachable.
     resolution_s : float
         The width the bracket was narrowed to (``search_resolution_s``).
+    grid : (float, float, float, int)
+        The dense pass's grid: first design time, where it stopped, the
+        ratio of consecutive design times less one, and how many it walked.
     """
 
     best: CagePhase | None
@@ -278,6 +284,7 @@ class SearchResult:
     evals: list[_Eval] = field(default_factory=list)
     max_flows: int = 0
     covers: int = 0
+    grid: tuple[float, float, float, int] = (math.nan, math.nan, math.nan, 0)
 
 
 def resolution_s(scn: Scenario, t: float, fraction: float = 0.01) -> float:
@@ -313,6 +320,7 @@ class _Search:
         self.evals: list[_Eval] = []
         self.trace: list[dict[str, Any]] = []
         self.best: _Eval | None = None
+        self.grid: tuple[float, float, float, int] = (math.nan, math.nan, math.nan, 0)
 
     def _better(self, e: _Eval) -> bool:
         if not e.reachable:
@@ -321,27 +329,46 @@ class _Search:
             return True
         return (e.count, e.phase.wall_area_m2) < (self.best.count, self.best.phase.wall_area_m2)
 
-    def evaluate(self, t: float, *, beat: bool = False) -> _Eval:
-        """Design, cover and time the cage at ``t``; with ``beat``, skip a wall that cannot beat the best."""
+    def evaluate(self, t: float, *, beat: bool = False, fewer: bool = False) -> _Eval:
+        """Design, cover and time the cage at ``t``.
+
+        With ``beat``, skip a wall that cannot beat the best (by its station
+        lower bound or its closing time) before covering it; ``fewer`` asks
+        for strictly fewer stations than the best (or, with no best yet, at
+        most the fleet's vehicles), as the dense pass does.
+        """
         cache = self.cache
         cage = cache.design_cut(t)
         if isinstance(cage, str):
             return self._done(_Eval(t, "edge", note=cage))
         area = float(cage.wall_area_m2)
         limit = self.max_stations
-        if beat and self.best is not None:
-            need, best = cache.stations_lower_bound(cage), self.best.count
+        best = self._target(fewer) if beat else None
+        if best is not None:
+            need = cache.stations_lower_bound(cage)
             if need > best:
-                note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; the best has {best}"
+                note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; {best} could beat the best"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
             if not cache.could_close_in_time(cage):
                 note = f"the wall ({area:,.0f} m2) is too far from the starts to close in time"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
-            limit = self.best.count if limit is None else min(limit, self.best.count)
+            limit = best if limit is None else min(limit, best)
         phase = cache.phase(t, cage, limit, self.per_base)
         if isinstance(phase, str):
+            if self.best is not None and best is not None and phase.startswith("the wall needs"):
+                phase = f"{phase}; the best has {self.best.count}"
             return self._done(_Eval(t, "fleet", note=phase, wall_area_m2=area))
         return self._done(_Eval(t, "reachable" if phase.reachable else "late", phase, wall_area_m2=area))
+
+    def _target(self, fewer: bool) -> int:
+        """The most stations a wall may need to be worth covering.
+
+        Strictly fewer than the best with ``fewer``, as many without; while
+        there is no best, the fleet's vehicles (fleet sizing: its cap).
+        """
+        if self.best is not None:
+            return self.best.count - 1 if fewer else self.best.count
+        return self.max_stations if self.per_base else len(self.scn.starts_xyz_m)
 
     def _done(self, e: _Eval) -> _Eval:
         self.evals.append(e)
@@ -349,7 +376,8 @@ class _Search:
             entry = {"design_s": e.design_s, "feasible": False, "note": e.note}
             if math.isfinite(e.wall_area_m2):
                 entry["wall_area_m2"] = e.wall_area_m2
-            logger.info("design time %.0f s: %s", e.design_s, e.note)
+            log = logger.debug if e.status == "skipped" else logger.info
+            log("design time %.0f s: %s", e.design_s, e.note)
         else:
             p = e.phase
             entry = {
@@ -369,7 +397,7 @@ class _Search:
 
     def run(self) -> SearchResult:
         scn = self.scn
-        t = max(scn.deploy_s, 60.0)
+        t0 = t = max(scn.deploy_s, 60.0)
         lo: float | None = scn.deploy_s if scn.deploy_s < t else None
         first: _Eval | None = None
         last_s = t * SCAN_FACTOR ** (SCAN_STEPS - 1)
@@ -383,24 +411,56 @@ class _Search:
                 first = e
                 break
             if e.status == "fleet" or (e.status == "late" and not self.per_base):
-                limit = len(self.scn.starts_xyz_m) if not self.per_base else self.max_stations
-                stop = self._beyond(t, limit)  # no later cage the fleet (or sizing) could man?
+                stop = self._beyond(t, self._target(fewer=True))  # no later cage the fleet could man?
                 if stop is not None:
                     why = stop
                     break
             lo, t = t, t * SCAN_FACTOR
-        if first is None:
-            return self._result(why)
-        hi = first.design_s  # 2. narrow the bracket (lo unreachable, hi reachable)
-        while lo is not None and hi - lo > resolution_s(scn, hi, self.fraction):
-            mid = 0.5 * (lo + hi)
-            if self.evaluate(mid).reachable:
-                hi = mid
-            else:
-                lo = mid
-        bracket = (lo if lo is not None else hi, hi)
-        why = self._later(first.design_s)  # 3. a cheaper far wall later
-        return self._result(why, bracket)
+        end_s = t
+        if first is not None:
+            hi = first.design_s  # 2. narrow the bracket (lo unreachable, hi reachable)
+            while lo is not None and hi - lo > resolution_s(scn, hi, self.fraction):
+                mid = 0.5 * (lo + hi)
+                if self.evaluate(mid).reachable:
+                    hi = mid
+                else:
+                    lo = mid
+            why, end_s = self._later(first.design_s)  # 3. a cheaper far wall later
+        self._dense(t0, end_s)  # 4. every design time on the resolution's grid up to the stop
+        return self._result(why, self._bracket())
+
+    def _dense(self, t0: float, end_s: float) -> None:
+        """Evaluate every design time ``t0 (1 + f)**k`` below ``end_s`` that could beat the best.
+
+        Reachability is not monotone in ``T`` (walls through water too
+        shallow for a station, or needing one more vehicle than the fleet
+        has, sit between reachable ones), so no bisection can promise the
+        fewest AUVs: on the Medes Islands with 40 m cones the scan and
+        bisection found 15 AUVs where a grid 1 % apart finds 6. This pass
+        walks that grid (``f``: the resolution, 1 %; fleet sizing 5 %) from
+        the first design time to where the search stopped, which is sound:
+        at and after ``end_s`` no cage can beat the best (``_beyond``) or
+        none exists (the contaminated set reaches the map edge). A design
+        time is covered only if its wall's station lower bound is below the
+        best count (the fleet's vehicles while there is none) and it could
+        close in time (:meth:`_Cache.could_close_in_time`); its cut alone
+        is cheap, and a repeated cut is neither solved nor covered twice.
+        """
+        t, points = t0, 0
+        while t < end_s:
+            self.evaluate(t, beat=True, fewer=True)
+            points += 1
+            t *= 1.0 + self.fraction
+        self.grid = (t0, end_s, self.fraction, points)
+
+    def _bracket(self) -> tuple[float, float] | None:
+        """The first reachable design time evaluated, and the last one before it without a reachable cage."""
+        reach = [e.design_s for e in self.evals if e.reachable]
+        if not reach:
+            return None
+        hi = min(reach)
+        before = [e.design_s for e in self.evals if e.design_s < hi]
+        return (max(before) if before else hi, hi)
 
     def _beyond(self, t: float, count: int) -> str | None:
         """Why no cage designed at ``t`` or later can have at most ``count`` stations, else None.
@@ -424,16 +484,16 @@ class _Search:
             f"{count} stations can span at {per_m:,.0f} m each"
         )
 
-    def _later(self, t_first: float) -> str:
-        """Scan on past the first reachable cage until no later cage can have fewer stations."""
+    def _later(self, t_first: float) -> tuple[str, float]:
+        """Scan on past the first reachable cage until no later cage can have fewer stations: why, when."""
         prev, t = t_first, t_first * SCAN_FACTOR
         for _ in range(SCAN_STEPS):
             stop = self._beyond(t, self.best.count)
             if stop is not None:
-                return stop
+                return stop, t
             e = self.evaluate(t, beat=True)
             if e.status == "edge":
-                return f"stopped at {t:.0f} s: {e.note}"
+                return f"stopped at {t:.0f} s: {e.note}", t
             if e is self.best:  # a cheaper far wall: look for it earlier, between the scan points
                 lo, hi = prev, t
                 while hi - lo > resolution_s(self.scn, hi, self.fraction):
@@ -443,7 +503,7 @@ class _Search:
                     else:
                         lo = mid
             prev, t = t, t * SCAN_FACTOR
-        return f"stopped after {SCAN_STEPS} design times past the first reachable cage"
+        return f"stopped after {SCAN_STEPS} design times past the first reachable cage", t
 
     def _result(self, why: str, bracket: tuple[float, float] | None = None) -> SearchResult:
         best = self.best.phase if self.best is not None else None
@@ -453,9 +513,8 @@ class _Search:
         if best is not None and self.bound:
             best = self.cache.bounded(best, self.per_base)
         res = resolution_s(self.scn, bracket[1], self.fraction) if bracket else math.nan
-        return SearchResult(
-            best, self.trace, why, bracket, res, self.evals, self.cache.max_flows, self.cache.covers
-        )
+        work = (self.cache.max_flows, self.cache.covers)
+        return SearchResult(best, self.trace, why, bracket, res, self.evals, *work, self.grid)
 
 
 def run_search(

@@ -214,6 +214,8 @@ def _summary(
             "design_times": len(search.trace),
             "max_flows": search.max_flows,
             "covers": search.covers,
+            "grid_step": _finite(search.grid[2]),
+            "grid_points": search.grid[3],
         },
     }
     warning = margin_warning(containing)
