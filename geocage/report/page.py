@@ -16,24 +16,19 @@ figures of ``summary.json``, a table of the vehicles, the seabed profile
 along the cage with the stations, and any figures the caller passes.
 
 The map and its layers are drawn in :mod:`geocage.report.map`; this module
-holds the page around it, inlines the offline assets and checks the result.
+holds the page around it and checks the result; :mod:`geocage.report.offline`
+inlines the offline assets.
 """
 
 from __future__ import annotations
 
-import base64
 import html
-import io
-import json
 import logging
 import re
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
-from typing import Any
 
-from branca.element import Element, Figure, MacroElement
-from folium.template import Template
+from branca.element import Element
 from matplotlib.figure import Figure as MplFigure
 
 from geocage.errors import CRSError
@@ -48,6 +43,7 @@ from geocage.report.map import MAX_OVERLAY_PIXELS as MAX_OVERLAY_PIXELS
 from geocage.report.map import UNKNOWN_RGBA as UNKNOWN_RGBA
 from geocage.report.map import bathymetry_overlay as bathymetry_overlay
 from geocage.report.map import build_map
+from geocage.report.offline import StaticHtml, inline_assets, png_data_uri
 from geocage.report.tables import cannot_close as cannot_close
 from geocage.report.tables import header_html, tables_html
 from geocage.terrain.read import Terrain
@@ -55,116 +51,6 @@ from geocage.terrain.read import Terrain
 __all__ = ["cannot_close", "depth_profile_figure", "report_figures", "report_html", "write_report"]
 
 logger = logging.getLogger(__name__)
-
-
-# folium resource name -> vendored file; None drops the resource.
-_ASSETS: dict[str, str | None] = {
-    "leaflet_css": "leaflet/leaflet.css",
-    "leaflet": "leaflet/leaflet.js",
-    "jquery": "jquery/jquery.slim.min.js",
-    "leaflet_measure_css": "leaflet-measure/leaflet-measure.css",
-    "leaflet_measure_js": "leaflet-measure/leaflet-measure.min.js",
-    "bootstrap": None,
-    "bootstrap_css": None,
-    "glyphicons_css": None,
-    "awesome_markers": None,
-    "awesome_markers_css": None,
-    "awesome_markers_font_css": None,
-    "awesome_rotate_css": None,
-}
-
-
-# ---------------------------------------------------------------- offline assets
-
-
-def _vendor_text(relative: str) -> str:
-    """A vendored JS or CSS file, ready to inline (no source maps, images as data URIs)."""
-    folder = resources.files("geocage") / "vendor"
-    text = (folder / relative).read_text(encoding="utf-8")
-    text = re.sub(r"(//|/\*)# sourceMappingURL=\S+( \*/)?", "", text)
-    base = relative.rsplit("/", 1)[0]
-
-    def data_uri(match: re.Match[str]) -> str:
-        raw = (folder / base / match.group(1)).read_bytes()
-        return f"url(data:image/png;base64,{base64.b64encode(raw).decode('ascii')})"
-
-    text = re.sub(r"url\((images/[\w@.-]+\.png)\)", data_uri, text)
-    if "</script" in text.lower() or "</style" in text.lower():
-        msg = f"vendored {relative} cannot be inlined: it closes its own tag"
-        raise RuntimeError(msg)
-    return text
-
-
-def _leaflet_icon_script() -> str:
-    """Point Leaflet's default marker icon at data URIs (it would load marker-icon.png beside the page)."""
-    folder = resources.files("geocage") / "vendor" / "leaflet" / "images"
-
-    def uri(name: str) -> str:
-        return "data:image/png;base64," + base64.b64encode((folder / name).read_bytes()).decode("ascii")
-
-    options = {
-        "iconUrl": uri("marker-icon.png"),
-        "iconRetinaUrl": uri("marker-icon-2x.png"),
-        "shadowUrl": uri("marker-shadow.png"),
-    }
-    return f"L.Icon.Default.imagePath = ''; L.Icon.Default.mergeOptions({json.dumps(options)});"
-
-
-def _walk(element: Any):
-    yield element
-    for child in list(getattr(element, "_children", {}).values()):
-        yield from _walk(child)
-
-
-def _inline_assets(root: Figure) -> None:
-    """Replace folium's CDN links by inline copies of the vendored files."""
-    needed: set[str] = set()
-    for element in _walk(root):
-        for attr in ("default_js", "default_css"):
-            for name, url in getattr(element, attr, ()) or ():
-                if name not in _ASSETS:
-                    msg = f"report element {type(element).__name__} needs {url}; vendor it in geocage/vendor"
-                    raise RuntimeError(msg)
-                needed.add(name)
-            if hasattr(element, attr):
-                setattr(element, attr, [])
-    for name, relative in _ASSETS.items():  # dict order: CSS and Leaflet before plugins
-        if relative is None or name not in needed:
-            continue
-        tag = "style" if relative.endswith(".css") else "script"
-        code = _vendor_text(relative) + ("\n" + _leaflet_icon_script() if name == "leaflet" else "")
-        root.header.add_child(Element(f"<{tag}>{code}</{tag}>"), name=name)
-
-
-# ---------------------------------------------------------------- page
-
-
-class _Page(MacroElement):
-    """Static HTML rendered after the map's own div (a child renders after its parent)."""
-
-    _template = Template("""
-        {% macro header(this, kwargs) %}{{ this.css }}{% endmacro %}
-        {% macro html(this, kwargs) %}{{ this.content }}{% endmacro %}
-    """)
-
-    def __init__(self, content: str, css: str) -> None:
-        super().__init__()
-        self._name = "Page"
-        self.content = content
-        self.css = css
-
-
-# ---------------------------------------------------------------- figures and tables
-
-
-def _png_data_uri(figure: MplFigure | bytes) -> str:
-    if isinstance(figure, bytes):
-        raw = figure
-    else:
-        buf = io.BytesIO()
-        figure.savefig(buf, format="png", dpi=110)
-        raw = buf.getvalue()
-    return "data:image/png;base64," + base64.b64encode(raw).decode("ascii")
 
 
 _PAGE_CSS = """<style>
@@ -217,7 +103,7 @@ def report_figures(plan: Plan, terrain: Terrain) -> dict[str, MplFigure]:
 def _page_html(plan: Plan, terrain: Terrain, figures: Mapping[str, MplFigure | bytes] | None) -> str:
     all_figures: dict[str, MplFigure | bytes] = {**report_figures(plan, terrain), **(figures or {})}
     blocks = "".join(
-        f"<figure><img alt='{html.escape(name)}' src='{_png_data_uri(fig)}'>"
+        f"<figure><img alt='{html.escape(name)}' src='{png_data_uri(fig)}'>"
         f"<figcaption>{html.escape(name)}</figcaption></figure>"
         for name, fig in all_figures.items()
     )
@@ -251,10 +137,10 @@ def report_html(
     title = f"geocage {plan.cage_type} plan — {terrain.source}"
     fc = plan_feature_collection(plan)
     root, m = build_map(plan, terrain, fc, title)
-    _Page(_page_html(plan, terrain, figures), _PAGE_CSS).add_to(m)
+    StaticHtml(_page_html(plan, terrain, figures), _PAGE_CSS).add_to(m)
     top = f"<div class='geocage-top'><h1>{html.escape(title)}</h1>{header_html(plan)}</div>"
     root.html.add_child(Element(top), name="geocage_header")  # before the map's div, added at render
-    _inline_assets(root)
+    inline_assets(root)
     text = root.render()
     remote = re.search(r"<script[^>]*\bsrc=|<link[^>]*\bhref=|\bsrc=['\"]?(https?:)?//", text)
     if remote:

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure as MplFigure
 
 from geocage.export.geojson import write_atomic
 from geocage.report.map import bathymetry_overlay
-from geocage.report.page import _inline_assets, _Page, _png_data_uri, _walk
+from geocage.report.offline import StaticHtml, inline_assets, png_data_uri, walk_elements
 from geocage.sweep.candidates import Candidates
 from geocage.sweep.sizing import SweepContext
 
@@ -134,12 +134,12 @@ def sweep_report_html(
     page = (
         "<div class='geocage-page'><h1>AUVs needed for a sighting anywhere in "
         f"{html.escape(ctx.config.name)}</h1><p>{legend}</p><table>{stats}</table><figure><img alt='curve' "
-        f"src='{_png_data_uri(curve_figure(summary))}'><figcaption>Fraction of the water cageable with "
+        f"src='{png_data_uri(curve_figure(summary))}'><figcaption>Fraction of the water cageable with "
         "at most K AUVs</figcaption></figure></div>"
     )
-    _Page(page, _CSS).add_to(m)
-    _inline_assets(root)
-    for i, element in enumerate(_walk(root)):  # deterministic ids: the same sweep, the same page
+    StaticHtml(page, _CSS).add_to(m)
+    inline_assets(root)
+    for i, element in enumerate(walk_elements(root)):  # deterministic ids: the same sweep, the same page
         element._id = f"{i:032x}"
     return root.render()
 
