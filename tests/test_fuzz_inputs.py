@@ -6,8 +6,7 @@ and sheared ones, empty, open-line and garbage coastlines, plans whose
 files were tampered with, and bad ``sphere``/``table1``/``sample`` options.
 Each case runs the command in-process and asserts the exit code (2 bad
 input, 1 no plan), one ``geocage:`` line naming the file or key, no
-traceback and nothing left beside the output. Cases whose fix another
-contributor owns are marked ``xfail(strict=False)`` until it is merged.
+traceback and nothing left beside the output.
 """
 
 from __future__ import annotations
@@ -30,15 +29,6 @@ from tests.conftest import (
     write_raster,
     write_synthetic_survey,
 )
-
-
-def _owned(reason: str):
-    return pytest.mark.xfail(
-        strict=False, reason=f"owned by {reason}; the lead removes the mark after merging"
-    )
-
-
-VERIFY = "the verify contributor (issue #16 item 4)"
 
 
 @pytest.fixture
@@ -352,6 +342,17 @@ def _inputs_path(value):
     return change
 
 
+def _nan_first_coordinate(doc):
+    """NaN (json.dumps writes the bare token) as the first x of every cage line's first point."""
+    lines = [f for f in doc["features"] if f["geometry"]["type"] in ("LineString", "MultiLineString")]
+    assert lines, "the plan has no cage line to tamper with"
+    for f in lines:
+        coords = f["geometry"]["coordinates"]
+        point = coords[0] if f["geometry"]["type"] == "LineString" else coords[0][0]
+        point[0] = float("nan")
+    return doc
+
+
 TAMPERED = {
     "summary not JSON": (lambda f: (f / "summary.json").write_text("{"), "summary.json"),
     "summary a list": (_edit_json("summary.json", lambda d: [d]), "summary.json"),
@@ -371,20 +372,13 @@ TAMPERED = {
         "plan.geojson",
     ),
     "properties a list": (_first_feature(lambda f: f.__setitem__("properties", [1])), "plan.geojson"),
-    "NaN coordinates": (
-        lambda f: (f / "plan.geojson").write_text((f / "plan.geojson").read_text().replace("[", "[NaN, ", 1)),
-        "plan.geojson",
-    ),
+    "NaN coordinates": (_edit_json("plan.geojson", _nan_first_coordinate), "plan.geojson"),
 }
-# The first '[' of plan.geojson is its bbox, which verify does not read: NaN there is harmless.
 
 
 @pytest.mark.parametrize(
     "case",
-    [
-        name if name != "NaN coordinates" else pytest.param(name, marks=_owned(VERIFY))
-        for name in sorted(TAMPERED)
-    ],
+    sorted(TAMPERED),
 )
 def test_tampered_plan_is_refused_by_verify(written_plan, tmp_path, case):
     folder = tmp_path / "plan"

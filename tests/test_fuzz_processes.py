@@ -1,8 +1,7 @@
 """Fuzz: two plans into one ``--out`` and SIGTERM while writing (issue #16 items 1 and 2).
 
 Real processes (``python -m geocage``), so these cost the imports: about
-2.5 s each. Both are owned by the missions contributor and marked
-``xfail(strict=False)`` until that work is merged.
+2.5 s each.
 """
 
 from __future__ import annotations
