@@ -237,10 +237,12 @@ def plan_scenario(
         logger.info("fleet sizing: %s", sizing.advice)
     if containing is None:
         # the advice, and what the last other design time lacked (e.g. a longer sensor range)
-        last = next((e for e in reversed(found.trace) if e.get("note") and e["note"] != found.why), None)
+        # (not a wall the search skipped unseen: its lower bound alone says too little)
+        told = [e for e in found.evals if e.note and e.status != "skipped" and e.note != found.why]
+        last = told[-1] if told else None
         msg = sizing.advice
         if last is not None:
-            msg += f"; at design time {last['design_s']:.0f} s: {last['note']}"
+            msg += f"; at design time {last.design_s:.0f} s: {last.note}"
         raise InfeasibleError(msg)
     phases = [containing]
     decision = "contain" if containing.reachable else "wait"

@@ -245,7 +245,8 @@ class _Cache:
             cover = cover_cage(self.scn, cage, max_stations=limit, compute_bound=False)
         except InfeasibleError as exc:
             msg = str(exc)
-            if limit is not None and msg.startswith("the wall needs"):  # the cap here, not the fleet's size
+            fleet = len(self.scn.starts_xyz_m)
+            if limit not in (None, fleet) and msg.startswith("the wall needs"):  # a cap, not the fleet's size
                 msg = f"{msg.split(';')[0]}, more than {limit}"
             self.walls[ck] = (None, limit, msg)
             return msg
@@ -347,7 +348,8 @@ class _Search:
         if best is not None:
             need = cache.stations_lower_bound(cage)
             if need > best:
-                note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; {best} could beat the best"
+                why = f"the best has {self.best.count}" if self.best is not None else f"the fleet has {best}"
+                note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; {why}"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
             if not cache.could_close_in_time(cage):
                 note = f"the wall ({area:,.0f} m2) is too far from the starts to close in time"
