@@ -8,9 +8,11 @@ For each scenario, in one process and one after the other: the old rule
 (geometric scan x1.6, two scan points past the first reachable cage, four
 bisection steps from the *last* unreachable design time of the whole scan,
 every evaluation solved and covered afresh with its lower bound: main
-before issue 14) and the new search (:func:`geocage.plan.search.run_search`,
-plus :func:`geocage.plan.sizing.size_fleet` when no cage is reachable).
-Prints evaluations, AUVs, wall, design time and CPU-wall seconds.
+before issue 14), the new search without its dense pass (steps 1-3 of
+:mod:`geocage.plan.planner`'s notes) and the whole new search
+(:func:`geocage.plan.search.run_search`, plus
+:func:`geocage.plan.sizing.size_fleet` when no cage is reachable). Prints
+evaluations, AUVs, wall, design time and seconds (wall clock and CPU).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from geocage.config import load_config
 from geocage.errors import InfeasibleError
 from geocage.plan.evaluate import evaluate_containing
 from geocage.plan.planner import prepare_scenario
-from geocage.plan.search import _Cache, run_search
+from geocage.plan.search import _Cache, _Search, run_search
 from geocage.plan.sizing import size_fleet
 from geocage.reach.fields import contaminated_mask
 
@@ -153,27 +155,37 @@ def main(names: list[str]) -> None:
         for name in names or list(configs):
             path, overrides = configs[name]
             scn = prepare_scenario(load_config(path, overrides=overrides))
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             old, n_old = old_search(scn)
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
+            sparse = _Search(_Cache(scn), bound=True, dense=False).run()
+            t1b, c1b = time.perf_counter(), time.process_time()
             new = run_search(scn)
-            t2 = time.perf_counter()
+            t2, c2 = time.perf_counter(), time.process_time()
             sizing = ""
             if new.best is None or not new.best.reachable:
                 s = size_fleet(scn, searched=new)
                 sizing = f"{s.auvs_needed} AUVs needed, {time.perf_counter() - t2:.1f} s: {s.advice}"
-            rows.append((name, n_old, _describe(old), t1 - t0, len(new.trace), new.max_flows, new.covers,
-                         _describe(new.best), t2 - t1, sizing))  # fmt: skip
+            rows.append((name, n_old, _describe(old), t1 - t0, c1 - c0,
+                         len(sparse.trace), _describe(sparse.best), t1b - t1, c1b - c1,
+                         len(new.trace), new.max_flows, new.covers, _describe(new.best), t2 - t1b, c2 - c1b,
+                         sizing))  # fmt: skip
             print(
                 " | ".join(str(v if not isinstance(v, float) else f"{v:.1f}") for v in rows[-1]), flush=True
             )
-    print("\n| scenario | old evals | old result | old s | new evals (flows, covers) | new result | new s |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "\n| scenario | old evals | old result | old s (CPU) | steps 1-3 evals | steps 1-3 result | s (CPU) "
+        "| new evals (flows, covers) | new result | new s (CPU) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.1f} | {r[4]} ({r[5]}, {r[6]}) | {r[7]} | {r[8]:.1f} |")
+        print(
+            f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.1f} ({r[4]:.1f}) | {r[5]} | {r[6]} "
+            f"| {r[7]:.1f} ({r[8]:.1f}) | {r[9]} ({r[10]}, {r[11]}) | {r[12]} | {r[13]:.1f} ({r[14]:.1f}) |"
+        )
     for r in rows:
-        if r[9]:
-            print(f"- {r[0]} sizing: {r[9]}")
+        if r[15]:
+            print(f"- {r[0]} sizing: {r[15]}")
 
 
 if __name__ == "__main__":

@@ -311,9 +311,11 @@ class _Search:
         per_base: bool = False,
         bound: bool = False,
         on_evaluated: Callable[[dict[str, Any]], None] | None = None,
+        dense: bool = True,
     ) -> None:
+        """``dense`` False leaves out step 4, the dense pass (``bench/bench_search.py`` measures it)."""
         self.cache, self.scn, self.per_base, self.on_evaluated = cache, cache.scn, per_base, on_evaluated
-        self.bound = bound
+        self.bound, self.dense = bound, dense
         self.fraction = SIZING_RESOLUTION if per_base else 0.01
         n = len(self.scn.starts_xyz_m)
         # covers are computed up to this many stations, so fleet sizing can reuse them
@@ -428,7 +430,8 @@ class _Search:
                 else:
                     lo = mid
             why, end_s = self._later(first.design_s)  # 3. a cheaper far wall later
-        self._dense(t0, end_s)  # 4. every design time on the resolution's grid up to the stop
+        if self.dense:
+            self._dense(t0, end_s)  # 4. every design time on the resolution's grid up to the stop
         return self._result(why, self._bracket())
 
     def _dense(self, t0: float, end_s: float) -> None:
