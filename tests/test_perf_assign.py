@@ -7,7 +7,7 @@ import pytest
 from scipy import ndimage
 
 from geocage.errors import InfeasibleError
-from geocage.fleet import assign_transits, assign_vehicles
+from geocage.fleet import assign_transits, assign_vehicles, nearest_transits
 from geocage.reach.fields import transit_routes
 from geocage.terrain import make_terrain
 from tests.conftest import region_terrain
@@ -71,3 +71,54 @@ def test_kattegat_many_vehicles_same_assignment():
     terrain = region_terrain("kattegat")
     share = _check_same(terrain, points(terrain, 400, 7, 0.0), points(terrain, 6, 8, 5.0))
     assert share is None or share < 0.5
+
+
+def _check_nearest(terrain, starts, targets):
+    """nearest_transits gives argmin of the full ETA matrix (lowest index on ties) and its routes."""
+    full = transit_routes(terrain, starts, targets, speed_m_s=2.0, allow_unreachable=True, snap_targets=True)
+    routes, got = nearest_transits(terrain, starts, targets, speed_m_s=2.0, snap_targets=True)
+    np.testing.assert_array_equal(got, np.argmin(full.eta_s, axis=0))
+    cols = np.arange(len(targets))
+    np.testing.assert_array_equal(routes.eta_s[got, cols], full.eta_s.min(axis=0))
+    exact = routes.exact
+    np.testing.assert_array_equal(routes.eta_s[exact], full.eta_s[exact])
+    assert np.all(routes.eta_s[~exact] <= full.eta_s[~exact])  # unrouted: lower bounds...
+    assert np.all(routes.eta_s[~exact] > full.eta_s.min(axis=0)[np.nonzero(~exact)[1]])  # ...above the best
+    for j, v in enumerate(got):
+        if np.isfinite(full.eta_s[v, j]):
+            np.testing.assert_array_equal(routes.path_xyz_m(v, j), full.path_xyz_m(v, j))
+    return exact.mean()
+
+
+def _bases(terrain, n_bases: int, per_base: int, seed: int) -> np.ndarray:
+    """``per_base`` vehicles at each of ``n_bases`` points (the sweep's and sizing's fleets): exact ties."""
+    return np.repeat(points(terrain, n_bases, seed, 0.0), per_base, axis=0)
+
+
+@pytest.mark.parametrize(("n_vehicles", "seed"), [(12, 0), (150, 2), (300, 3)])
+def test_nearest_vehicle_as_argmin_of_every_pair(n_vehicles, seed):
+    terrain = islands(seed=seed)
+    share = _check_nearest(
+        terrain, points(terrain, n_vehicles, seed, 0.0), points(terrain, 8, seed + 100, 3.0)
+    )
+    if n_vehicles >= 150:
+        assert share < 0.5
+
+
+@pytest.mark.parametrize("seed", [4, 9])
+def test_vehicles_sharing_a_start_tie_as_the_full_assignment(seed):
+    """Many vehicles on one point have equal ETAs: the tie-breaks must be those of the full matrix."""
+    terrain = islands(seed=seed)
+    starts = _bases(terrain, 7, 20, seed)
+    targets = points(terrain, 10, seed + 100, 3.0)
+    _check_same(terrain, starts, targets)
+    _check_nearest(terrain, starts, targets)
+
+
+def test_kattegat_bases_same_assignment_and_nearest():
+    """A real instance: Kattegat, 25 bases of 8 vehicles each and scattered vehicles, 9 stations."""
+    terrain = region_terrain("kattegat")
+    starts = np.vstack([_bases(terrain, 25, 8, 11), points(terrain, 60, 12, 0.0)])
+    targets = points(terrain, 9, 13, 4.0)
+    _check_same(terrain, starts, targets)
+    _check_nearest(terrain, starts, targets)

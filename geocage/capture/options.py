@@ -29,6 +29,7 @@ from geocage.capture.sphere import (
 )
 from geocage.errors import InfeasibleError, InputError
 from geocage.fleet.assign import Assignment, assign_vehicles
+from geocage.fleet.routing import assign_transits
 from geocage.model import Sighting
 from geocage.reach import segment_clear
 from geocage.reach.fields import TransitRoutes, transit_routes
@@ -217,14 +218,10 @@ class Context:
         """
         if self.policy.quick_routes:
             return self._quick(option, targets)
-        routes = transit_routes(
-            self.scn.terrain,
-            self.veh,
-            targets,
-            speed_m_s=self.scn.config.fleet.speed_m_s,
-            allow_unreachable=True,
+        # routes only the pairs the bottleneck can use (the same assignment as routing them all)
+        routes, assignment = assign_transits(
+            self.scn.terrain, self.veh, targets, speed_m_s=self.scn.config.fleet.speed_m_s
         )
-        assignment = assign_vehicles(routes.eta_s)
         return replace(
             option, timing=self._timing(option.sphere, assignment), routes=routes, assignment=assignment
         )

@@ -8,10 +8,12 @@ from geocage.fleet.assign import (
 )
 from geocage.fleet.routing import (
     assign_transits,
+    nearest_transits,
 )
 
 __all__ = [
     "Assignment",
     "assign_transits",
     "assign_vehicles",
+    "nearest_transits",
 ]

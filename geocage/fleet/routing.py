@@ -24,6 +24,12 @@ same routes for the pairs it routes, from far fewer routes:
 
 The pairs not routed keep their bound in ``eta_s``, flagged by the result's
 ``exact`` mask (:class:`geocage.reach.routes.TransitRoutes`).
+
+:func:`nearest_transits` does the same for the fleet sizing's "each station
+from its nearest start": a station's nearest vehicle by true ETA ``e_j`` is
+known once every pair whose bound is at most the best routed ETA of that
+station has been routed (any other pair's ETA is above its bound, hence above
+``e_j``), and ties go to the lowest vehicle index, as ``argmin`` does.
 """
 
 from __future__ import annotations
@@ -37,11 +43,63 @@ from geocage.reach.pairs import TransitProblem
 from geocage.reach.routes import TransitRoutes
 from geocage.terrain.read import Terrain
 
-__all__ = ["assign_transits"]
+__all__ = ["assign_transits", "nearest_transits"]
 
 logger = logging.getLogger(__name__)
 
 _FIRST_NEAREST = 3  # vehicles routed first to each station, nearest by the bound
+
+
+def _first_pairs(bound: np.ndarray, routed: np.ndarray) -> np.ndarray:
+    """The few nearest vehicles of each target by the bound, not yet routed (a mask)."""
+    n_v, n_t = bound.shape
+    todo = np.zeros((n_v, n_t), dtype=bool)
+    if n_v and n_t:
+        nearest = np.argsort(bound, axis=0, kind="stable")[: min(_FIRST_NEAREST, n_v)]
+        todo[nearest, np.arange(n_t)[None, :]] = True
+    return todo & ~routed
+
+
+class _Routing:
+    """The ETA matrix of a :class:`TransitProblem`: bounds, replaced by routes pair by pair."""
+
+    def __init__(self, problem: TransitProblem) -> None:
+        self.problem = problem
+        n_v, n_t = problem.shape
+        self.bound = problem.lower_bound_s
+        self.eta = self.bound.copy()
+        self.length = np.full((n_v, n_t), np.inf)
+        self.paths: list[list[np.ndarray | None]] = [[None] * n_t for _ in range(n_v)]
+        self.routed = ~np.isfinite(self.bound)  # no route: inf is exact
+        self.rounds = 0
+
+    def route(self, todo: np.ndarray) -> None:
+        """Route the pairs of the mask ``todo`` (none of them routed yet)."""
+        pairs = np.argwhere(todo)
+        got, found = self.problem.route(pairs)
+        for (i, j), value, path in zip(pairs.tolist(), got, found, strict=True):
+            self.length[i, j] = value
+            self.paths[i][j] = path
+        self.eta[todo] = got / self.problem.speed_m_s
+        self.routed |= todo
+        self.rounds += 1
+
+    def routes(self) -> TransitRoutes:
+        """The routes so far: exact where routed, the bound elsewhere (``exact`` says which)."""
+        return TransitRoutes(
+            eta_s=self.eta,
+            length_m=np.where(self.routed, self.length, self.eta * self.problem.speed_m_s),
+            speed_m_s=self.problem.speed_m_s,
+            paths=tuple(tuple(row) for row in self.paths),
+            exact=self.routed.copy(),
+        )
+
+    def log(self, what: str, value_s: float) -> None:
+        n_v, n_t = self.problem.shape
+        logger.info(
+            "%s: %d of %d pairs routed in %d rounds, %.1f s",
+            what, int((self.routed & np.isfinite(self.bound)).sum()), n_v * n_t, self.rounds, value_s,
+        )  # fmt: skip
 
 
 def assign_transits(
@@ -72,40 +130,53 @@ def assign_transits(
     problem = TransitProblem(
         terrain, starts_xyz_m, targets_xyz_m, speed_m_s=speed_m_s, snap_targets=snap_targets
     )
-    n_v, n_t = problem.shape
-    bound = problem.lower_bound_s
-    eta = bound.copy()
-    length = np.full((n_v, n_t), np.inf)
-    paths: list[list[np.ndarray | None]] = [[None] * n_t for _ in range(n_v)]
-    routed = ~np.isfinite(bound)  # no route: inf is exact
-    todo = np.zeros((n_v, n_t), dtype=bool)
-    if n_v and n_t:
-        nearest = np.argsort(bound, axis=0, kind="stable")[: min(_FIRST_NEAREST, n_v)]
-        todo[nearest, np.arange(n_t)[None, :]] = True
-    todo &= ~routed
-    rounds = 0
+    state = _Routing(problem)
+    todo = _first_pairs(state.bound, state.routed)
     while True:
-        pairs = np.argwhere(todo)
-        got, found = problem.route(pairs)
-        for (i, j), value, path in zip(pairs.tolist(), got, found, strict=True):
-            length[i, j] = value
-            paths[i][j] = path
-        eta[todo] = got / problem.speed_m_s
-        routed |= todo
-        rounds += 1
-        assignment = assign_vehicles(eta)
-        todo = ~routed & (eta <= assignment.bottleneck_eta_s)
+        state.route(todo)
+        assignment = assign_vehicles(state.eta)
+        todo = ~state.routed & (state.eta <= assignment.bottleneck_eta_s)
         if not todo.any():
             break
-    logger.info(
-        "assign transits: %d of %d pairs routed in %d rounds, bottleneck %.1f s",
-        int((routed & np.isfinite(bound)).sum()), n_v * n_t, rounds, assignment.bottleneck_eta_s,
-    )  # fmt: skip
-    routes = TransitRoutes(
-        eta_s=eta,
-        length_m=np.where(routed, length, eta * problem.speed_m_s),
-        speed_m_s=problem.speed_m_s,
-        paths=tuple(tuple(row) for row in paths),
-        exact=routed.copy(),
+    state.log("assign transits, bottleneck", assignment.bottleneck_eta_s)
+    return state.routes(), assignment
+
+
+def nearest_transits(
+    terrain: Terrain,
+    starts_xyz_m: np.ndarray,
+    targets_xyz_m: np.ndarray,
+    *,
+    speed_m_s: float,
+    snap_targets: bool = False,
+) -> tuple[TransitRoutes, np.ndarray]:
+    """Routes and each target's nearest vehicle (by ETA), routing only the pairs that can be nearest.
+
+    The fleet sizing's assignment (every start a base with as many vehicles
+    as needed, so a vehicle index may serve several targets): the same as
+    ``routes = transit_routes(..., allow_unreachable=True)`` and
+    ``argmin(routes.eta_s, axis=0)`` (the lowest index among equal ETAs;
+    vehicle 0 for a target no vehicle reaches), except that ``routes.eta_s``
+    holds a lower bound where ``routes.exact`` is False (pairs proven slower
+    than their target's nearest without being routed).
+
+    Raises
+    ------
+    InputError
+        As :func:`geocage.reach.fields.transit_routes`.
+    """
+    problem = TransitProblem(
+        terrain, starts_xyz_m, targets_xyz_m, speed_m_s=speed_m_s, snap_targets=snap_targets
     )
-    return routes, assignment
+    state = _Routing(problem)
+    todo = _first_pairs(state.bound, state.routed)
+    while todo.any():
+        state.route(todo)
+        best = np.where(state.routed, state.eta, np.inf).min(axis=0, initial=np.inf)
+        todo = ~state.routed & (state.bound <= best[None, :])
+    # every pair left unrouted has ETA >= bound > its target's best: argmin over the routed is exact
+    station_vehicle = np.argmin(np.where(state.routed, state.eta, np.inf), axis=0)
+    n_t = problem.shape[1]
+    slowest = float(np.max(state.eta[station_vehicle, np.arange(n_t)], initial=0.0))
+    state.log("nearest transits, slowest station", slowest)
+    return state.routes(), station_vehicle

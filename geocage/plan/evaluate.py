@@ -21,9 +21,9 @@ from scipy import ndimage
 from geocage.cage.cut import Cage
 from geocage.cover.wall import WallCover, cover_wall
 from geocage.errors import InfeasibleError
-from geocage.fleet.assign import Assignment, assign_vehicles
+from geocage.fleet.routing import assign_transits, nearest_transits
 from geocage.model import CagePhase, Scenario
-from geocage.reach.fields import assigned_transits, contaminated_polygon, transit_routes
+from geocage.reach.fields import assigned_transits, contaminated_polygon
 from geocage.terrain.read import Terrain
 
 __all__ = ["cover_cage", "entity_first_region", "evaluate_containing", "wall_arrival_s"]
@@ -126,19 +126,15 @@ def evaluate_containing(
             "use a longer sensor range or a shorter cage"
         )
         raise InfeasibleError(msg)
-    routes = transit_routes(
-        terrain,
-        scn.starts_xyz_m,
-        cover.vehicle_xyz_m,
-        speed_m_s=cfg.fleet.speed_m_s,
-        allow_unreachable=True,
-        snap_targets=True,
-    )
+    # only the pairs that can decide the answer are routed (geocage.fleet.routing): with
+    # thousands of vehicles nearly all are provably slower than the bottleneck or the nearest
+    kwargs = {"speed_m_s": cfg.fleet.speed_m_s, "snap_targets": True}
     if per_base:  # each station from its nearest start (a base with as many vehicles as needed)
-        station_vehicle = np.argmin(routes.eta_s, axis=0)
-        bottleneck_s = float(np.max(np.min(routes.eta_s, axis=0), initial=0.0))
+        routes, station_vehicle = nearest_transits(terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, **kwargs)
+        nearest_s = routes.eta_s[station_vehicle, np.arange(station_vehicle.size)]
+        bottleneck_s = float(np.max(nearest_s, initial=0.0))
     else:
-        assignment: Assignment = assign_vehicles(routes.eta_s)
+        routes, assignment = assign_transits(terrain, scn.starts_xyz_m, cover.vehicle_xyz_m, **kwargs)
         station_vehicle, bottleneck_s = assignment.station_vehicle, assignment.bottleneck_eta_s
     close_s = scn.deploy_s + bottleneck_s
     wall_arrival = wall_arrival_s(terrain, arrival_s, cage.lines)
