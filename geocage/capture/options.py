@@ -43,6 +43,12 @@ logger = logging.getLogger(__name__)
 
 _WINDOW_PAD = 10  # cells around the vehicles and stations for quick routes
 
+# The largest sphere (and cylinder) tried: the shipped point table's largest N
+# (geocage/data/sphere_points.npz, build_point_table's n_max). Above it the point
+# set is optimised afresh, O(N^2) per step (hours for N = 10,000), and such a sphere
+# has a radius of tens of sensor ranges: far wider than any water is deep.
+SPHERE_MAX_AUVS = 100
+
 
 @dataclass(frozen=True, slots=True)
 class CapturePolicy:
@@ -52,7 +58,8 @@ class CapturePolicy:
     ----------
     sizes : tuple of int or None
         Vehicle counts of the spheres to try (those up to the fleet size);
-        None: one sphere of every vehicle.
+        None: one sphere of every vehicle, or of :data:`SPHERE_MAX_AUVS`
+        vehicles when the fleet is larger.
     planning_range : bool
         Size the spheres for ``sensor.planning_range_m`` (True) or for the
         true ``sensor.range_m``.

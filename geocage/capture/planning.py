@@ -16,7 +16,10 @@ shrinks radially at fleet speed until it has swept its inside.
 
 * :data:`PLAN_CAPTURE` (the planner, :func:`plan_capture`): one sphere of
   every vehicle (the most vehicles give the largest hole-free radius) sized
-  for the planning range, routed on the whole terrain;
+  for the planning range, routed on the whole terrain; a fleet of more than
+  :data:`~geocage.capture.options.SPHERE_MAX_AUVS` (the shipped point
+  table's largest N) flies that many, the bottleneck assignment choosing
+  which;
 * :data:`RUN_CAPTURE` (the simulator, from the vehicles' true positions in a
   run): spheres of 4 ... fleet-size vehicles sized for the true range, timed
   on quick routes; the reachable one with the largest margin wins.
@@ -49,6 +52,7 @@ from geocage.capture.cylinder import CaptureCylinder
 from geocage.capture.options import (
     PLAN_CAPTURE,
     RUN_CAPTURE,
+    SPHERE_MAX_AUVS,
     CaptureOption,
     CapturePolicy,
     Context,
@@ -196,7 +200,8 @@ def plan_capture_from(
     options: list[CaptureOption] = []
     chosen = None
     if centre is not None:
-        sizes = (len(veh),) if policy.sizes is None else tuple(k for k in policy.sizes if k <= len(veh))
+        whole = min(len(veh), SPHERE_MAX_AUVS)  # a fleet of thousands: the largest tabled sphere
+        sizes = (whole,) if policy.sizes is None else tuple(k for k in policy.sizes if k <= len(veh))
         ctx = Context(scn, veh, centre, shift_m, sighting_s, depart, policy)
         options = [ctx.evaluate(n) for n in sizes]
         chosen = _choose(scn.terrain, options, policy)
@@ -223,8 +228,9 @@ def _choose(terrain: Terrain, options: list[CaptureOption], policy: CapturePolic
 
 
 def _cylinder_sizes(fleet: int) -> tuple[int, ...]:
-    """Vehicle counts of the cylinders to try, fewest first, up to the fleet."""
-    return tuple(sorted({k for k in (*_CYLINDER_SIZES, fleet) if 3 <= k <= fleet}))
+    """Vehicle counts of the cylinders to try, fewest first, up to the fleet (at most SPHERE_MAX_AUVS)."""
+    top = min(fleet, SPHERE_MAX_AUVS)
+    return tuple(sorted({k for k in (*_CYLINDER_SIZES, top) if 3 <= k <= top}))
 
 
 def _by_margin(options) -> list[CaptureOption]:
