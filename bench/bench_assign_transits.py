@@ -3,7 +3,7 @@
 Kattegat; vehicles drawn (fixed seed) from the water within 8 km of a point beside
 Samsø, stations on a ring of 5 km around it. Prints CPU seconds, how many of the
 (vehicle, station) pairs were routed and the bottleneck. The plan-level figures
-are in bench_fleet.py (``--wired``).
+are in bench_fleet.py (the planner calls it since it was wired in).
 
 Run:  nice /work/main/.venv/bin/python bench/bench_assign_transits.py
 """

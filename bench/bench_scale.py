@@ -41,7 +41,11 @@ STAGES = {
     "arrival": [("geocage.reach.fields", "entity_arrival_s"), ("geocage.reach.fields", "fleet_arrival_s")],
     "cut": [("geocage.cage.cut", "solve_cage")],
     "cover": [("geocage.cover.wall", "cover_wall")],
-    "transit": [("geocage.reach.fields", "transit_routes"), ("geocage.fleet.routing", "assign_transits")],
+    "transit": [
+        ("geocage.reach.fields", "transit_routes"),
+        ("geocage.fleet.routing", "assign_transits"),
+        ("geocage.fleet.routing", "nearest_transits"),
+    ],
     "assign": [("geocage.fleet.assign", "assign_vehicles")],
     "contaminated": [("geocage.reach.fields", "contaminated_polygon")],
     "capture": [("geocage.capture.planning", "plan_capture")],
@@ -120,46 +124,6 @@ def _wrap_stages(totals: dict[str, float]) -> None:
                 setattr(module, attr, timed(hit[0], value))
 
 
-WIRE_ENV = "GEOCAGE_BENCH_ASSIGN_TRANSITS"
-
-
-def wire_assign_transits() -> None:
-    """Bench only: every ``transit_routes`` + ``assign_vehicles`` pair as one ``assign_transits``.
-
-    This is the change proposed for ``geocage.plan.planner.evaluate_containing``
-    and ``geocage.capture.options`` (``_route``): ``routes, assignment =
-    assign_transits(terrain, starts, stations, speed_m_s=..., snap_targets=...)``,
-    made here by replacing the two names in those modules' namespaces (the routes'
-    ETA array identifies its assignment; an ETA matrix made otherwise, e.g. from
-    those routes' ETAs, is assigned as before, which gives the same assignment).
-    """
-    import importlib
-
-    from geocage.fleet import routing
-
-    made: dict[int, object] = {}
-    for name in ("geocage.plan.planner", "geocage.capture.options"):
-        module = importlib.import_module(name)
-        plain_assign = module.assign_vehicles
-
-        def routes_and_assignment(
-            terrain, starts, targets, *, speed_m_s, allow_unreachable=False, snap_targets=False
-        ):
-            routes, assignment = routing.assign_transits(
-                terrain, starts, targets, speed_m_s=speed_m_s, snap_targets=snap_targets
-            )
-            made.clear()
-            made[id(routes.eta_s)] = assignment
-            return routes
-
-        def assignment_of(eta_s, plain_assign=plain_assign):
-            found = made.pop(id(eta_s), None)
-            return found if found is not None else plain_assign(eta_s)
-
-        module.transit_routes = routes_and_assignment
-        module.assign_vehicles = assignment_of
-
-
 def child(config: Path, out_dir: Path) -> None:
     """Plan one size and print its figures as JSON (run in a subprocess)."""
     t0 = time.process_time()
@@ -169,8 +133,6 @@ def child(config: Path, out_dir: Path) -> None:
     from geocage.plan import planner
 
     imports_s = time.process_time() - t0
-    if os.environ.get(WIRE_ENV):
-        wire_assign_transits()
     totals: dict[str, float] = {}
     _wrap_stages(totals)
     from geocage.report import outputs

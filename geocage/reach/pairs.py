@@ -76,7 +76,8 @@ class TransitProblem:
         self.graph = off_land_water_graph(terrain, kernels.water_graph(terrain.water))
         n_cols = terrain.shape[1]
         label = self.graph.labels
-        start_label = np.array([label[r * n_cols + c] for r, c in self.start_cells], dtype=np.int64)
+        self.start_idx = np.array(self.start_cells, dtype=np.int64).reshape(-1, 2) @ np.array([n_cols, 1])
+        start_label = np.asarray(label[self.start_idx], dtype=np.int64)
         reachable = np.isin(label, np.unique(start_label)).reshape(terrain.shape) & terrain.water
         self.target_cells = [
             _locate(
@@ -118,7 +119,7 @@ class TransitProblem:
         reaches the starts of that target's pairs.
         """
         n_cols = self.terrain.shape[1]
-        s_idx = np.array([r * n_cols + c for r, c in self.start_cells], dtype=np.int64)
+        s_idx = self.start_idx
         t_idx = np.array([r * n_cols + c for r, c in self.target_cells], dtype=np.int64)
         if np.unique(s_idx).size <= FIELD_MAX_STARTS:
             if self._field is None:

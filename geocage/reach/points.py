@@ -50,8 +50,6 @@ def _locate(
     a station at a corner between two land cells is reached from the side
     the vehicles are on.
     """
-    x_m, y_m = terrain.transform @ (rc[1], rc[0])
-    where = f"{what} ({x_m:.1f}, {y_m:.1f}) m in {terrain.crs.to_string()}"
     if not np.all(np.isfinite(rc)):
         msg = f"{what} has a non-finite coordinate; {fix}"
         raise InputError(msg)
@@ -59,7 +57,7 @@ def _locate(
     if not terrain.contains(row, col):
         left, bottom, right, top = terrain.bounds
         msg = (
-            f"{where} lies outside the grid of {terrain.source} "
+            f"{_where(terrain, rc, what)} lies outside the grid of {terrain.source} "
             f"(x {left:.0f}..{right:.0f}, y {bottom:.0f}..{top:.0f}); {fix}"
         )
         raise InputError(msg)
@@ -75,20 +73,40 @@ def _locate(
             return min(near)[2:]
     if not allowed[row, col]:
         kind = "land" if terrain.land[row, col] else "water of unknown depth"
-        msg = f"{where} lies on {kind} (cell row {row}, col {col}) in {terrain.source}; {fix}"
+        msg = (
+            f"{_where(terrain, rc, what)} lies on {kind} (cell row {row}, col {col}) in {terrain.source}; "
+            f"{fix}"
+        )
         raise InputError(msg)
     return row, col
+
+
+def _where(terrain: Terrain, rc: np.ndarray, what: str) -> str:
+    """``what`` and its work-CRS position, for a message (only built when one is raised: the CRS
+    name costs ~50 us, which a fleet of thousands located at every design time would pay each)."""
+    x_m, y_m = terrain.transform @ (rc[1], rc[0])
+    return f"{what} ({x_m:.1f}, {y_m:.1f}) m in {terrain.crs.to_string()}"
 
 
 _KNOWN_WATER_FIX = "give a point in known (surveyed) water"
 
 
 def _start_cells(terrain: Terrain, start_rc: np.ndarray) -> list[tuple[int, int]]:
-    """Cells of the vehicle starts; InputError naming the vehicle if one is not in known water."""
-    return [
-        _locate(terrain, p, terrain.water, f"vehicle {i} start", _KNOWN_WATER_FIX)
-        for i, p in enumerate(start_rc)
-    ]
+    """Cells of the vehicle starts; InputError naming the vehicle if one is not in known water.
+
+    The cells of :func:`_locate` (no snapping), found for all starts at once;
+    the first start that is not in known water is located alone for its message.
+    """
+    rc = np.asarray(start_rc, dtype=float).reshape(-1, 2)
+    finite = np.isfinite(rc).all(axis=1)
+    cell = np.floor(np.where(finite[:, None], rc, -1.0)).astype(np.int64)
+    n_rows, n_cols = terrain.shape
+    inside = finite & (cell[:, 0] >= 0) & (cell[:, 0] < n_rows) & (cell[:, 1] >= 0) & (cell[:, 1] < n_cols)
+    ok = inside.copy()
+    ok[inside] = terrain.water[cell[inside, 0], cell[inside, 1]]
+    for i in np.flatnonzero(~ok)[:1].tolist():
+        _locate(terrain, rc[i], terrain.water, f"vehicle {i} start", _KNOWN_WATER_FIX)  # raises
+    return list(zip(cell[:, 0].tolist(), cell[:, 1].tolist(), strict=True))
 
 
 def _check_points(points: np.ndarray, what: str) -> np.ndarray:
