@@ -21,6 +21,8 @@ from geocage.capture import (
     plan_capture,
     plan_capture_from,
 )
+from geocage.capture.options import SPHERE_MAX_AUVS
+from geocage.capture.planning import _cylinder_sizes
 from geocage.config import load_config
 from geocage.model import Sighting
 from geocage.plan import CagePhase, prepare_scenario
@@ -118,6 +120,17 @@ def test_plan_policy_uses_one_whole_fleet_sphere_on_the_planning_range(scn):
     assert option.sphere.auvs == 12
     assert option.sphere.sensor_range_m == scn.config.sensor.planning_range_m
     assert found.reachable == option.timing.closes_in_time
+
+
+def test_a_fleet_larger_than_the_point_table_flies_its_largest_sphere(scn):
+    """Above SPHERE_MAX_AUVS vehicles the whole-fleet sphere has that many stations (the shipped
+    table's; no fresh O(N^2) Thomson optimisation of thousands of points), and so has the
+    largest cylinder tried."""
+    veh = np.vstack([_around(scn, 150, 250.0), _around(scn, 150, 300.0)])
+    found = plan_capture_from(scn, veh, _sighting(scn), sighting_s=600.0, policy=PLAN_CAPTURE)
+    assert found.options[0].sphere.auvs == SPHERE_MAX_AUVS < len(veh)
+    assert max(_cylinder_sizes(len(veh))) == SPHERE_MAX_AUVS
+    assert _cylinder_sizes(30) == (4, 6, 8, 10, 12, 16, 20, 24, 30)  # a small fleet: as before
 
 
 @pytest.mark.parametrize("depth_m", [0.0, 1000.0])
