@@ -341,6 +341,9 @@ def test_transit_errors():
     good = np.array([[*xy(5.5, 5.5), 0.0]])
     with pytest.raises(InputError, match=r"vehicle 1 start \(501050\.0, 5999450\.0\) m .* lies on land"):
         reach.transit_routes(t, np.vstack([good, [*xy(5.5, 10.5), 0]]), good, speed_m_s=1.0)
+    outside, land = [*xy(5.5, 25.5), 0.0], [*xy(5.5, 10.5), 0.0]
+    with pytest.raises(InputError, match=r"vehicle 2 start .* lies outside the grid"):  # the first bad one
+        reach.transit_routes(t, np.vstack([good, good, outside, land]), good, speed_m_s=1.0)
     with pytest.raises(InputError, match=r"target 0 .* unknown depth"):
         reach.transit_routes(t, good, np.array([[*xy(0.5, 0.5), 0]]), speed_m_s=1.0)
     with pytest.raises(InputError, match="depth_m >= 0"):
