@@ -122,3 +122,19 @@ def test_kattegat_bases_same_assignment_and_nearest():
     targets = points(terrain, 9, 13, 4.0)
     _check_same(terrain, starts, targets)
     _check_nearest(terrain, starts, targets)
+
+
+def test_vehicles_at_one_point_get_that_points_routes():
+    """Routes are made once per (start point, target): a fleet of bases routes as its bases do."""
+    terrain = islands(seed=4)
+    bases = points(terrain, 6, 4, 0.0)
+    fleet = np.repeat(bases, 5, axis=0)[np.random.default_rng(0).permutation(30)]
+    targets = points(terrain, 7, 104, 3.0)
+    alone = transit_routes(terrain, bases, targets, speed_m_s=2.0, allow_unreachable=True)
+    routes = transit_routes(terrain, fleet, targets, speed_m_s=2.0, allow_unreachable=True)
+    base_of = [int(np.flatnonzero((bases == p).all(axis=1))[0]) for p in fleet]
+    np.testing.assert_array_equal(routes.eta_s, alone.eta_s[base_of])
+    for i, b in enumerate(base_of):
+        for j in range(len(targets)):
+            if np.isfinite(alone.eta_s[b, j]):
+                np.testing.assert_array_equal(routes.path_xyz_m(i, j), alone.path_xyz_m(b, j))

@@ -73,6 +73,8 @@ class TransitProblem:
         self.start_rc = _fractional_rc(terrain, self.starts[:, 0], self.starts[:, 1])
         self.target_rc = _fractional_rc(terrain, self.targets[:, 0], self.targets[:, 1])
         self.start_cells = _start_cells(terrain, self.start_rc)
+        #: (n_vehicles,) index of each vehicle's start point among the distinct ones
+        self.start_point = np.unique(self.starts, axis=0, return_inverse=True)[1].reshape(-1)
         self.graph = off_land_water_graph(terrain, kernels.water_graph(terrain.water))
         n_cols = terrain.shape[1]
         label = self.graph.labels
@@ -149,6 +151,19 @@ class TransitProblem:
             A pair has no route and ``allow_unreachable`` is False.
         """
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        # vehicles at one start point have one route to a target (a base of many vehicles):
+        # route each (point, target) once, in the order the pairs first ask for it
+        key = self.start_point[pairs[:, 0]] * max(self.shape[1], 1) + pairs[:, 1]
+        _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        lengths, paths = self._route_distinct(pairs[first[order]], allow_unreachable)
+        back = rank[inverse.reshape(-1)]
+        return lengths[back], [paths[k] for k in back.tolist()]
+
+    def _route_distinct(self, pairs: np.ndarray, allow_unreachable: bool):
+        """:meth:`route` of pairs that are all distinct (start point, target)."""
         grid = self._grid_paths(pairs)
         lengths = np.full(len(pairs), np.inf)
         found = []
