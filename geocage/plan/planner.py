@@ -136,9 +136,13 @@ def prepare_scenario(cfg: ScenarioConfig) -> Scenario:
         x, y = to_work.transform(s.lon, s.lat)
         _check_in_water(terrain, x, y, s.depth_m, f"sighting {i} ({s.lon:.5f}, {s.lat:.5f})", cfg)
         sightings.append(Sighting(x_m=x, y_m=y, depth_m=s.depth_m, time=s.time, index=i))
+    lon = np.array([p.lon for p in cfg.fleet.starts], dtype=float)
+    lat = np.array([p.lat for p in cfg.fleet.starts], dtype=float)
+    xs, ys = to_work.transform(lon, lat)  # one call for the whole fleet (thousands of vehicles)
     starts = []
-    for i, p in enumerate(cfg.fleet.starts):
-        x, y = to_work.transform(p.lon, p.lat)
+    for i, (p, x, y) in enumerate(
+        zip(cfg.fleet.starts, np.atleast_1d(xs).tolist(), np.atleast_1d(ys).tolist(), strict=True)
+    ):
         _check_in_water(terrain, x, y, p.depth_m, f"fleet.starts[{i}] ({p.lon:.5f}, {p.lat:.5f})", cfg)
         starts.append((x, y, p.depth_m))
     deploy_s = (cfg.fleet.deploy_time - sightings[0].time).total_seconds()

@@ -138,10 +138,9 @@ class _Fleet:
 
     def __init__(self, inp: Inputs, src: SourceGrid) -> None:
         tf = Transformer.from_crs(4326, src.work_crs, always_xy=True)
-        self.starts = []
-        for lon, lat, depth in inp.starts:
-            x, y = tf.transform(lon, lat)
-            self.starts.append(np.array([x, y, depth]))
+        lon_lat_depth = np.asarray(inp.starts, dtype=float).reshape(-1, 3)
+        x, y = tf.transform(lon_lat_depth[:, 0], lon_lat_depth[:, 1])  # one call for the whole fleet
+        self.starts = list(np.column_stack([x, y, lon_lat_depth[:, 2]]))
         self.containing: dict[int, TransitClaim] = {}
         self.inp = inp
 
