@@ -29,6 +29,7 @@ from geocage.capture.sphere import (
 )
 from geocage.errors import InfeasibleError, InputError
 from geocage.fleet.assign import Assignment, assign_vehicles
+from geocage.fleet.routing import assign_transits
 from geocage.model import Sighting
 from geocage.reach import segment_clear
 from geocage.reach.fields import TransitRoutes, transit_routes
@@ -42,6 +43,12 @@ logger = logging.getLogger(__name__)
 
 _WINDOW_PAD = 10  # cells around the vehicles and stations for quick routes
 
+# The largest sphere (and cylinder) tried: the shipped point table's largest N
+# (geocage/data/sphere_points.npz, build_point_table's n_max). Above it the point
+# set is optimised afresh, O(N^2) per step (hours for N = 10,000), and such a sphere
+# has a radius of tens of sensor ranges: far wider than any water is deep.
+SPHERE_MAX_AUVS = 100
+
 
 @dataclass(frozen=True, slots=True)
 class CapturePolicy:
@@ -51,7 +58,8 @@ class CapturePolicy:
     ----------
     sizes : tuple of int or None
         Vehicle counts of the spheres to try (those up to the fleet size);
-        None: one sphere of every vehicle.
+        None: one sphere of every vehicle, or of :data:`SPHERE_MAX_AUVS`
+        vehicles when the fleet is larger.
     planning_range : bool
         Size the spheres for ``sensor.planning_range_m`` (True) or for the
         true ``sensor.range_m``.
@@ -217,14 +225,10 @@ class Context:
         """
         if self.policy.quick_routes:
             return self._quick(option, targets)
-        routes = transit_routes(
-            self.scn.terrain,
-            self.veh,
-            targets,
-            speed_m_s=self.scn.config.fleet.speed_m_s,
-            allow_unreachable=True,
+        # routes only the pairs the bottleneck can use (the same assignment as routing them all)
+        routes, assignment = assign_transits(
+            self.scn.terrain, self.veh, targets, speed_m_s=self.scn.config.fleet.speed_m_s
         )
-        assignment = assign_vehicles(routes.eta_s)
         return replace(
             option, timing=self._timing(option.sphere, assignment), routes=routes, assignment=assignment
         )

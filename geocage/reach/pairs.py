@@ -73,10 +73,13 @@ class TransitProblem:
         self.start_rc = _fractional_rc(terrain, self.starts[:, 0], self.starts[:, 1])
         self.target_rc = _fractional_rc(terrain, self.targets[:, 0], self.targets[:, 1])
         self.start_cells = _start_cells(terrain, self.start_rc)
+        #: (n_vehicles,) index of each vehicle's start point among the distinct ones
+        self.start_point = np.unique(self.starts, axis=0, return_inverse=True)[1].reshape(-1)
         self.graph = off_land_water_graph(terrain, kernels.water_graph(terrain.water))
         n_cols = terrain.shape[1]
         label = self.graph.labels
-        start_label = np.array([label[r * n_cols + c] for r, c in self.start_cells], dtype=np.int64)
+        self.start_idx = np.array(self.start_cells, dtype=np.int64).reshape(-1, 2) @ np.array([n_cols, 1])
+        start_label = np.asarray(label[self.start_idx], dtype=np.int64)
         reachable = np.isin(label, np.unique(start_label)).reshape(terrain.shape) & terrain.water
         self.target_cells = [
             _locate(
@@ -118,7 +121,7 @@ class TransitProblem:
         reaches the starts of that target's pairs.
         """
         n_cols = self.terrain.shape[1]
-        s_idx = np.array([r * n_cols + c for r, c in self.start_cells], dtype=np.int64)
+        s_idx = self.start_idx
         t_idx = np.array([r * n_cols + c for r, c in self.target_cells], dtype=np.int64)
         if np.unique(s_idx).size <= FIELD_MAX_STARTS:
             if self._field is None:
@@ -148,6 +151,19 @@ class TransitProblem:
             A pair has no route and ``allow_unreachable`` is False.
         """
         pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        # vehicles at one start point have one route to a target (a base of many vehicles):
+        # route each (point, target) once, in the order the pairs first ask for it
+        key = self.start_point[pairs[:, 0]] * max(self.shape[1], 1) + pairs[:, 1]
+        _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+        order = np.argsort(first, kind="stable")
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        lengths, paths = self._route_distinct(pairs[first[order]], allow_unreachable)
+        back = rank[inverse.reshape(-1)]
+        return lengths[back], [paths[k] for k in back.tolist()]
+
+    def _route_distinct(self, pairs: np.ndarray, allow_unreachable: bool):
+        """:meth:`route` of pairs that are all distinct (start point, target)."""
         grid = self._grid_paths(pairs)
         lengths = np.full(len(pairs), np.inf)
         found = []
