@@ -4,7 +4,9 @@
 QGroundControl missions, ``routes.gpx``, ``report.html`` and ``summary.json``
 into a staging folder beside the target and moves them into place, so a
 reader never sees a half-written set. It sits above the export formats and
-the report page, which it calls.
+the report page, which it calls; the page (folium, matplotlib, about 2 s to
+import) is imported only when a report is written, so ``geocage plan`` does
+not load it before planning.
 
 Missions follow Algorithm 1 (:func:`geocage.export.common.mission_sets`): a
 single-phase plan has ``mission-auv<K>.plan`` at the top; a plan with a
@@ -49,7 +51,6 @@ from geocage.export.gpx import write_gpx
 from geocage.export.kml import write_kml
 from geocage.export.qgc import write_qgc_plans
 from geocage.model import Plan
-from geocage.report.page import write_report
 from geocage.terrain.read import Terrain
 
 if TYPE_CHECKING:
@@ -314,6 +315,8 @@ def _write_set(
             _pause()
         write_gpx(plan, folder / "routes.gpx")
         names.append("routes.gpx")
+    from geocage.report.page import write_report  # folium and matplotlib: only when a report is written
+
     write_report(plan, terrain, folder / "report.html", figures=figures)
     if not flyable:
         _add_banner(folder / "report.html", summary)
