@@ -59,6 +59,7 @@ from geocage.capture.sphere import place_sphere
 from geocage.errors import InfeasibleError, InputError
 from geocage.model import CagePhase, Sighting, Sphere
 from geocage.reach.fields import assigned_transits, contaminated_polygon, entity_arrival_s
+from geocage.reach.kernels import forget_water_graph
 
 if TYPE_CHECKING:
     from geocage.model import Scenario
@@ -270,10 +271,20 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
         ``cage_type`` "capturing"; an unreachable phase (``reachable`` False,
         the reason in ``extra["reason"]``) when the sphere cannot be placed or
         closed in time.
+
+    Notes
+    -----
+    The planner routes nothing after the capture, so once its routes are
+    made the terrain's water graphs are dropped
+    (:func:`geocage.reach.kernels.forget_water_graph`; a later routing
+    builds them again): the entity's arrival field at this sighting, which
+    builds the corner lattice, then does not hold a second raster graph.
     """
     s = scn.sightings[sighting_index]
     t_s = (s.time - scn.sightings[0].time).total_seconds()
     found = plan_capture_from(scn, vehicle_positions_at(scn, containing, t_s), s, sighting_s=t_s)
+    # the planner's last routes are made: the water graphs go before the entity's field is computed
+    forget_water_graph(scn.terrain.water)
     return _planned_phase(scn, found)
 
 

@@ -96,6 +96,7 @@ from geocage.plan.search import SearchCache, run_search
 from geocage.plan.sizing import size_fleet
 from geocage.plan.summary import assemble_plan
 from geocage.plan.summary import phase_plan as phase_plan
+from geocage.reach.kernels import forget_water_graph
 from geocage.terrain.read import Terrain, outside_hint, read_terrain
 
 __all__ = [
@@ -234,5 +235,6 @@ def plan_scenario(
         phases.append(capture)
         if capture.reachable:
             decision = "capture"
+    forget_water_graph(scn.terrain.water)  # no route follows: the report draws on the plan alone
     plan = assemble_plan(scn, phases, found, decision, sizing)
     return PlanResult(plan=plan, terrain=scn.terrain, figures={}, phases=tuple(phases))

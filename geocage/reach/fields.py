@@ -18,6 +18,7 @@ graphs built in :mod:`geocage.reach.kernels`.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 
@@ -158,11 +159,20 @@ def entity_arrival_s(
     passable = terrain.water | terrain.unknown
     rc = _fractional_rc(terrain, *sighting_xy_m)[0]
     row, col = _locate(terrain, rc, passable, "sighting", "give a sighting in water")
+    key = _field_key(terrain, passable, sighting_xy_m, speed, method)
+    kept = _FIELDS.get(key)
+    if kept is not None:
+        return kept.copy()
     dist_cells = _distance_to_cells(rc, terrain.shape)
     if method == "water":
         # both are lower bounds of the true distance, so their maximum is too
-        dist_cells = np.maximum(dist_cells, _water_lower_bound_cells(passable, row, col))
-    arrival = np.where(passable, dist_cells * terrain.cell_size_m / speed, np.inf)
+        np.maximum(dist_cells, _water_lower_bound_cells(passable, row, col), out=dist_cells)
+    dist_cells *= terrain.cell_size_m  # in place, the same two roundings as (d * cell) / speed
+    dist_cells /= speed
+    dist_cells[~passable] = np.inf
+    arrival = dist_cells
+    del passable, dist_cells
+    _keep_field(key, arrival)
     reached = int(np.isfinite(arrival).sum())
     logger.info(
         "entity arrival (%s) from (%.0f, %.0f) m at %.2f m/s: %d of %d cells reachable",
@@ -174,6 +184,32 @@ def entity_arrival_s(
         arrival.size,
     )
     return arrival
+
+
+FIELD_CACHE_BYTES = 256e6  # arrival fields kept for a repeated request (the report redraws the plan's)
+_FIELDS: dict[bytes, np.ndarray] = {}
+
+
+def _field_key(terrain: Terrain, passable: np.ndarray, xy_m, speed: float, method: str) -> bytes:
+    """What an arrival field depends on: the passable cells, the grid, the sighting, speed and method."""
+    h = hashlib.blake2b(np.packbits(passable).tobytes(), digest_size=16)
+    h.update(repr((passable.shape, tuple(terrain.transform), terrain.cell_size_m)).encode())
+    h.update(repr((float(xy_m[0]), float(xy_m[1]), float(speed), method)).encode())
+    return h.digest()
+
+
+def _keep_field(key: bytes, arrival: np.ndarray) -> None:
+    """Keep a copy of the newest fields, within :data:`FIELD_CACHE_BYTES` (oldest dropped first).
+
+    A plan asks for the same field more than once (the search, then the
+    report's timeline); at 9.6 M cells one costs about 6 s, and a copy 77 MB.
+    """
+    if arrival.nbytes > FIELD_CACHE_BYTES:
+        return
+    _FIELDS.pop(key, None)
+    _FIELDS[key] = arrival.copy()
+    while sum(a.nbytes for a in _FIELDS.values()) > FIELD_CACHE_BYTES:
+        _FIELDS.pop(next(iter(_FIELDS)))
 
 
 def _distance_to_cells(rc: np.ndarray, grid_shape: tuple[int, int]) -> np.ndarray:
@@ -193,11 +229,16 @@ def _water_lower_bound_cells(passable: np.ndarray, row: int, col: int) -> np.nda
     n_cols = ringed.shape[1] + 1
     sources = [(row + 1 + i) * n_cols + (col + 1 + j) for i in (0, 1) for j in (0, 1)]
     dist = csgraph.dijkstra(graph, directed=True, indices=sources, min_only=True)
-    corners = dist.reshape(ringed.shape[0] + 1, n_cols)
-    nearest = np.minimum(
-        np.minimum(corners[:-1, :-1], corners[:-1, 1:]), np.minimum(corners[1:, :-1], corners[1:, 1:])
-    )[1:-1, 1:-1]
-    return np.maximum(nearest / GRID_FACTOR_16 - 2.0 * _HALF_DIAGONAL, 0.0)
+    del graph, ringed  # the lattice (about 1 GB at 9.6 M cells) goes before the field is made
+    corners = dist.reshape(-1, n_cols)
+    nearest = np.minimum(corners[:-1, :-1], corners[:-1, 1:])
+    np.minimum(nearest, corners[1:, :-1], out=nearest)
+    np.minimum(nearest, corners[1:, 1:], out=nearest)
+    del dist, corners
+    out = nearest[1:-1, 1:-1] / GRID_FACTOR_16
+    del nearest
+    out -= 2.0 * _HALF_DIAGONAL
+    return np.maximum(out, 0.0, out=out)
 
 
 def contaminated_mask(arrival_s: np.ndarray, t_s: float) -> np.ndarray:

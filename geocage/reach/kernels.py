@@ -23,7 +23,6 @@ from __future__ import annotations
 import hashlib
 import math
 import weakref
-from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
@@ -163,14 +162,55 @@ def centre_graph(water: np.ndarray) -> sparse.csr_array:
     return _assemble(shape, edges)
 
 
-@dataclass(slots=True, eq=False)
-class WaterGraph:
-    """The centre graph of one water mask and, once asked for, its connected components."""
+GRAPH_KEEP_BYTES = 256e6  # a water graph larger than this is released when only its derivative is used
 
-    digest: bytes
-    graph: sparse.csr_array
-    _labels: np.ndarray | None = field(default=None, repr=False)
-    cache: dict = field(default_factory=dict, repr=False)  # results that live as long as the graph
+
+class WaterGraph:
+    """The centre graph of one water mask and, once asked for, its connected components.
+
+    ``build`` (optional) makes the graph again: with it the graph can be
+    released (:meth:`release`: its arrays dropped, labels and cache kept) and is
+    rebuilt, identically, on the next use of :attr:`graph`. A plan over a
+    raster of millions of cells holds a graph of about a gigabyte; the
+    planner releases it once no route needs it (memory follows the problem).
+    """
+
+    __slots__ = ("__weakref__", "_build", "_graph", "_labels", "cache", "digest")
+
+    def __init__(self, digest: bytes, graph: sparse.csr_array | None, *, build=None) -> None:
+        if graph is None and build is None:
+            msg = "a WaterGraph needs its graph or a way to build it"
+            raise ValueError(msg)
+        self.digest = digest
+        self._graph = graph
+        self._build = build
+        self._labels: np.ndarray | None = None
+        self.cache: dict = {}  # results that live as long as the graph
+
+    @property
+    def graph(self) -> sparse.csr_array:
+        """The CSR graph (rebuilt if it was released)."""
+        if self._graph is None:
+            self._graph = self._build()
+        return self._graph
+
+    @property
+    def held(self) -> bool:
+        """True while the graph's arrays are in memory."""
+        return self._graph is not None
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the graph's arrays (0 when released)."""
+        g = self._graph
+        return 0 if g is None else int(g.data.nbytes + g.indices.nbytes + g.indptr.nbytes)
+
+    def release(self) -> bool:
+        """Drop the graph's arrays if they can be rebuilt (True if dropped); labels and cache stay."""
+        if self._build is None or self._graph is None:
+            return False
+        self._graph = None
+        return True
 
     @property
     def labels(self) -> np.ndarray:
@@ -190,6 +230,8 @@ def water_graph(water: np.ndarray) -> WaterGraph:
     the graph is kept as long as the mask array lives (a weak reference to
     it, so a terrain's graph goes with the terrain) and rebuilt if the mask
     was changed in place (a digest of its bits is checked on every use).
+    It can be released (:meth:`WaterGraph.release`, :func:`forget_water_graph`)
+    and is then rebuilt from the mask when next used.
     """
     bits = np.packbits(water).tobytes() + repr(water.shape).encode()
     digest = hashlib.blake2b(bits, digest_size=16).digest()
@@ -197,9 +239,25 @@ def water_graph(water: np.ndarray) -> WaterGraph:
     entry = _GRAPHS.get(key)
     if entry is not None and entry[0]() is water and entry[1].digest == digest:
         return entry[1]
-    built = WaterGraph(digest, centre_graph(water))
-    _GRAPHS[key] = (weakref.ref(water, lambda _ref, key=key: _GRAPHS.pop(key, None)), built)
+    ref = weakref.ref(water, lambda _ref, key=key: _GRAPHS.pop(key, None))
+    built = WaterGraph(digest, centre_graph(water), build=lambda: centre_graph(ref()))
+    _GRAPHS[key] = (ref, built)
     return built
+
+
+def forget_water_graph(water: np.ndarray) -> bool:
+    """Drop the kept graph of ``water`` and everything kept with it (True if there was one).
+
+    For a caller that knows no route on this mask follows (the planner, once
+    its last transit is routed): the graph, its derived graphs and transit
+    fields in its cache go now rather than with the terrain. A later routing
+    builds them again.
+    """
+    entry = _GRAPHS.get(id(water))
+    if entry is None or entry[0]() is not water:
+        return False
+    del _GRAPHS[id(water)]
+    return True
 
 
 LATTICE_CACHE_BYTES = 256e6  # the corner lattice is kept for the next field if it is no larger

@@ -207,6 +207,12 @@ def off_land_water_graph(terrain: Terrain, base: kernels.WaterGraph) -> kernels.
     (and its transit fields); its components are its own, so a start and a
     target the polygons separate are not "connected". ``base`` itself without
     polygons.
+
+    Routes use only this graph, so a ``base`` larger than
+    :data:`~geocage.reach.kernels.GRAPH_KEEP_BYTES` is released once it is
+    made (:meth:`~geocage.reach.kernels.WaterGraph.release`; the fleet's
+    arrival field, which runs on ``base``, rebuilds it if asked again): a
+    plan does not hold two graphs of the raster (0.9 GB each at 9.6 M cells).
     """
     land = terrain.land_polygons
     if land is None:
@@ -217,4 +223,6 @@ def off_land_water_graph(terrain: Terrain, base: kernels.WaterGraph) -> kernels.
         graph = kernels.WaterGraph(base.digest + b"/off-land", off_land_graph(terrain, base.graph))
         found = (land, graph)
         base.cache[key] = found
+        if graph.graph is not base.graph and base.nbytes > kernels.GRAPH_KEEP_BYTES:
+            base.release()
     return found[1]

@@ -174,8 +174,8 @@ def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.nda
     return out
 
 
-_OFF_LAND: dict[tuple[int, int], tuple[object, object, object]] = {}
 _HOP_CELLS = 3  # a 16-neighbour hop spans at most this many cells: edges farther from land are clear
+_TEST_BLOCK = 1 << 20  # edges tested against the polygons at a time (one shapely line each)
 
 
 def off_land_graph(terrain: Terrain, graph):
@@ -183,16 +183,19 @@ def off_land_graph(terrain: Terrain, graph):
 
     A coarse water cell can hold a shore, so a hop between two water cell
     centres may cut across land the raster does not show. Only the edges
-    with an end within a few cells of land are tested (shapely, vectorized);
-    the result is kept per terrain. Without polygons, ``graph`` itself.
+    with an end within a few cells of land are tested (shapely, vectorized,
+    a block of edges at a time). Without polygons, or when they cut no
+    edge, ``graph`` itself. Not kept here: the routing keeps it with the
+    water graph (:func:`geocage.reach.pairs.off_land_water_graph`).
+
+    Memory: the CSR arrays are filtered in place of a COO rebuild, so besides
+    the result only one boolean per edge and the tested edges' indices are
+    held (the old rebuild made every edge's tail as int64 and sorted a COO
+    copy: 6.4 GB peak at 9.6 M cells against 1.8 GB after).
     """
     land = getattr(terrain, "land_polygons", None)
     if land is None:
         return graph
-    key = (id(terrain.water), id(land))
-    hit = _OFF_LAND.get(key)
-    if hit is not None and hit[0] is graph and hit[1] is land:
-        return hit[2]
     import shapely
     from rasterio import features
     from scipy import ndimage
@@ -201,21 +204,33 @@ def off_land_graph(terrain: Terrain, graph):
     rows, cols = terrain.shape
     near = features.rasterize([land], out_shape=terrain.shape, transform=terrain.transform, all_touched=True)
     near = ndimage.binary_dilation(near.astype(bool), iterations=_HOP_CELLS).ravel()
-    csr = sp.csr_array(graph)
-    src = np.repeat(np.arange(rows * cols), np.diff(csr.indptr))
-    dst = csr.indices
-    test = np.flatnonzero(near[src] | near[dst])
-    keep = np.ones(dst.size, dtype=bool)
-    if test.size:
+    csr = graph if isinstance(graph, sp.csr_array) else sp.csr_array(graph)
+    indptr, dst = csr.indptr, csr.indices
+    tested = np.repeat(near, np.diff(indptr))  # per edge: its tail is near land ...
+    tested |= near[dst]  # ... or its head is
+    test = np.flatnonzero(tested)
+    del tested
 
-        def centres(flat: np.ndarray) -> np.ndarray:
-            x, y = terrain.transform @ (flat % cols + 0.5, flat // cols + 0.5)
-            return np.column_stack([x, y])
+    def centres(flat: np.ndarray) -> np.ndarray:
+        x, y = terrain.transform @ (flat % cols + 0.5, flat // cols + 0.5)
+        return np.column_stack([x, y])
 
-        a, b = centres(src[test]), centres(dst[test])
-        segments = shapely.linestrings(np.stack([a, b], axis=1))
-        keep[test[shapely.intersects(land, segments)]] = False
-    out = sp.csr_array((csr.data[keep], (src[keep], dst[keep])), shape=csr.shape)
-    _OFF_LAND.clear()  # one terrain at a time: the search plans on one
-    _OFF_LAND[key] = (graph, land, out)
+    cut = []  # positions (in the edge arrays) of the edges that cross land
+    for lo in range(0, test.size, _TEST_BLOCK):
+        block = test[lo : lo + _TEST_BLOCK]
+        src = np.searchsorted(indptr, block, side="right") - 1  # the row (tail) of each edge
+        segments = shapely.linestrings(np.stack([centres(src), centres(dst[block].astype(np.int64))], axis=1))
+        cut.append(block[shapely.intersects(land, segments)])
+        del segments
+    del test
+    cut = np.concatenate(cut) if cut else np.zeros(0, dtype=np.int64)
+    if cut.size == 0:
+        out = csr
+    else:
+        keep = np.ones(dst.size, dtype=bool)
+        keep[cut] = False
+        removed = np.bincount(np.searchsorted(indptr, cut, side="right") - 1, minlength=rows * cols)
+        new_indptr = indptr.copy()
+        new_indptr[1:] -= np.cumsum(removed).astype(indptr.dtype)
+        out = sp.csr_array((csr.data[keep], dst[keep], new_indptr), shape=csr.shape)
     return out
