@@ -64,12 +64,17 @@ class _Tree:
         del pred
         pos = np.searchsorted(cells, back).astype(np.int32)
         pos[back < 0] = -1
-        self.cells = cells.astype(np.int64)
+        # node numbers fit int32 below 2**31 cells: 8 bytes a reached cell with its predecessor, not 12
+        self.cells = cells.astype(np.int32 if graph.graph.shape[0] < 2**31 else np.int64)
         self.pred = pos
         self.limit = limit
 
     def find(self, targets: np.ndarray) -> np.ndarray:
         """Position of each target cell in the tree, -1 if not reached."""
+        targets = np.asarray(targets, dtype=np.int64)
+        if self.cells.dtype == np.int32:  # searched in the tree's own type (no int64 copy of the tree)
+            inside = (targets >= 0) & (targets < 2**31)
+            targets = np.where(inside, targets, -1).astype(np.int32)
         pos = np.searchsorted(self.cells, targets)
         pos = np.minimum(pos, self.cells.size - 1)
         return np.where(self.cells[pos] == targets, pos, -1)
@@ -169,7 +174,7 @@ def _walk(cells: np.ndarray, pred: np.ndarray, ends: np.ndarray) -> list[np.ndar
         table = np.stack(steps)  # (path length, pairs): end first, root last, -1 after the root
         lengths = (table >= 0).sum(axis=0)
         for k, j in enumerate(live.tolist()):
-            out[lo + j] = cells[table[: lengths[k], k][::-1]]
+            out[lo + j] = cells[table[: lengths[k], k][::-1]].astype(np.int64)
     return out
 
 
