@@ -63,8 +63,8 @@ def _off_land_reference(terrain, graph):
     return sparse.csr_array((csr.data[keep], (src[keep], dst[keep])), shape=csr.shape)
 
 
-@pytest.mark.parametrize("block", [1 << 20, 5])
-def test_off_land_filter_equals_testing_every_edge(monkeypatch, block):
+@pytest.mark.parametrize(("block", "in_place"), [(1 << 20, False), (5, False), (1 << 20, True), (7, True)])
+def test_off_land_filter_equals_testing_every_edge(monkeypatch, block, in_place):
     import dataclasses
 
     from shapely.geometry import Point, box
@@ -79,10 +79,13 @@ def test_off_land_filter_equals_testing_every_edge(monkeypatch, block):
     land = thin.union(Point(501_800.0, 6_001_200.0).buffer(230))
     t = dataclasses.replace(t, land_polygons=land)
     base = kernels.water_graph(t.water).graph
-    got = routes.off_land_graph(t, base)
     want = _off_land_reference(t, base)
+    given = base.copy() if in_place else base
+    got = routes.off_land_graph(t, given, in_place=in_place)
     _same_graph(got, want)
     assert 0 < got.nnz < base.nnz  # the polygons did cut some hops, and not all
+    if in_place:
+        assert np.shares_memory(got.indices, given.indices)  # the graph's own arrays, compacted
     clear = dataclasses.replace(t, land_polygons=box(0.0, 0.0, 1.0, 1.0))  # far away: nothing is cut
     assert routes.off_land_graph(clear, base) is base
 
@@ -125,8 +128,10 @@ def test_routing_releases_a_large_base_graph_and_the_fleet_field_stays_the_same(
     before = fleet_arrival_s(t, starts, speed_m_s=2.0)
     base = kernels.water_graph(t.water)
     monkeypatch.setattr(kernels, "GRAPH_KEEP_BYTES", 0)
+    kept = off_land_water_graph(t, kernels.WaterGraph(b"copy", base.graph.copy())).graph  # not in place
     routed = off_land_water_graph(t, base)
     assert routed.held and not base.held  # routes use the off-land graph only
+    _same_graph(routed.graph, kept)  # filtered in place: the same graph
     np.testing.assert_array_equal(fleet_arrival_s(t, starts, speed_m_s=2.0), before)  # base rebuilt
     monkeypatch.setattr(kernels, "GRAPH_KEEP_BYTES", 256e6)
     kernels.forget_water_graph(t.water)
@@ -149,3 +154,15 @@ def test_a_repeated_entity_field_is_the_same_and_a_copy():
     other = entity_arrival_s(t, (501_250.0, 6_001_250.0), speed_m_s=2.0)
     np.testing.assert_array_equal(other, first_copy / 2.0)  # open water: the disc, at twice the speed
     assert len(_FIELDS) == 2
+
+
+def test_water_graph_components_are_the_undirected_ones():
+    from scipy.sparse import csgraph
+
+    for mask in _masks():
+        g = kernels.WaterGraph(b"m", kernels.centre_graph(mask))
+        _, plain = csgraph.connected_components(g.graph, directed=False)
+        # the same partition: a label of one numbering determines the other's, both ways
+        pairs = np.unique(np.column_stack([g.labels, plain]), axis=0)
+        assert len(np.unique(pairs[:, 0])) == len(pairs) == len(np.unique(pairs[:, 1]))
+        assert len(pairs) > 1  # the masks have several water bodies (and land nodes alone)

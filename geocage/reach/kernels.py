@@ -205,6 +205,11 @@ class WaterGraph:
         g = self._graph
         return 0 if g is None else int(g.data.nbytes + g.indices.nbytes + g.indptr.nbytes)
 
+    @property
+    def release_ok(self) -> bool:
+        """True if the graph can be released (it has a builder)."""
+        return self._build is not None
+
     def release(self) -> bool:
         """Drop the graph's arrays if they can be rebuilt (True if dropped); labels and cache stay."""
         if self._build is None or self._graph is None:
@@ -214,8 +219,14 @@ class WaterGraph:
 
     @property
     def labels(self) -> np.ndarray:
+        """Component label of every node (equal labels: a path joins them; the numbers mean nothing else).
+
+        The graph is symmetric, so its strong components are its components;
+        scipy finds those (Tarjan) on the graph itself, where ``directed=False``
+        first makes a transposed copy (0.9 GB at 9.6 M cells).
+        """
         if self._labels is None:
-            _, self._labels = csgraph.connected_components(self.graph, directed=False)
+            _, self._labels = csgraph.connected_components(self.graph, directed=True, connection="strong")
         return self._labels
 
 

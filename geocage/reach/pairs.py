@@ -209,10 +209,11 @@ def off_land_water_graph(terrain: Terrain, base: kernels.WaterGraph) -> kernels.
     polygons.
 
     Routes use only this graph, so a ``base`` larger than
-    :data:`~geocage.reach.kernels.GRAPH_KEEP_BYTES` is released once it is
-    made (:meth:`~geocage.reach.kernels.WaterGraph.release`; the fleet's
-    arrival field, which runs on ``base``, rebuilds it if asked again): a
-    plan does not hold two graphs of the raster (0.9 GB each at 9.6 M cells).
+    :data:`~geocage.reach.kernels.GRAPH_KEEP_BYTES` is filtered in place
+    into it and released (:meth:`~geocage.reach.kernels.WaterGraph.release`;
+    the fleet's arrival field, which runs on ``base``, rebuilds it if asked
+    again): a plan never holds two graphs of the raster (0.9 GB each at
+    9.6 M cells).
     """
     land = terrain.land_polygons
     if land is None:
@@ -220,9 +221,12 @@ def off_land_water_graph(terrain: Terrain, base: kernels.WaterGraph) -> kernels.
     key = ("off_land", id(land))
     found = base.cache.get(key)
     if found is None or found[0] is not land:
-        graph = kernels.WaterGraph(base.digest + b"/off-land", off_land_graph(terrain, base.graph))
+        large = base.nbytes > kernels.GRAPH_KEEP_BYTES and base.release_ok
+        graph = kernels.WaterGraph(
+            base.digest + b"/off-land", off_land_graph(terrain, base.graph, in_place=large)
+        )
         found = (land, graph)
         base.cache[key] = found
-        if graph.graph is not base.graph and base.nbytes > kernels.GRAPH_KEEP_BYTES:
+        if large:  # its arrays are the off-land graph's now (or it is that graph: released all the same)
             base.release()
     return found[1]

@@ -178,7 +178,7 @@ _HOP_CELLS = 3  # a 16-neighbour hop spans at most this many cells: edges farthe
 _TEST_BLOCK = 1 << 20  # edges tested against the polygons at a time (one shapely line each)
 
 
-def off_land_graph(terrain: Terrain, graph):
+def off_land_graph(terrain: Terrain, graph, *, in_place: bool = False):
     """``graph`` without the edges whose segment crosses the coastline's land polygons.
 
     A coarse water cell can hold a shore, so a hop between two water cell
@@ -188,10 +188,12 @@ def off_land_graph(terrain: Terrain, graph):
     edge, ``graph`` itself. Not kept here: the routing keeps it with the
     water graph (:func:`geocage.reach.pairs.off_land_water_graph`).
 
-    Memory: the CSR arrays are filtered in place of a COO rebuild, so besides
-    the result only one boolean per edge and the tested edges' indices are
-    held (the old rebuild made every edge's tail as int64 and sorted a COO
-    copy: 6.4 GB peak at 9.6 M cells against 1.8 GB after).
+    Memory: the CSR arrays are filtered, not rebuilt through COO (which made
+    every edge's tail as int64 and sorted a copy: 6.2 GB peak at Kattegat 4x,
+    9.6 M cells, against 2.8 GB filtered). With ``in_place`` the kept edges
+    are moved to the front of ``graph``'s own arrays, which the result then
+    shares (``graph`` must not be used afterwards; the caller releases it):
+    a plan never holds two graphs of the raster.
     """
     land = getattr(terrain, "land_polygons", None)
     if land is None:
@@ -225,12 +227,22 @@ def off_land_graph(terrain: Terrain, graph):
     del test
     cut = np.concatenate(cut) if cut else np.zeros(0, dtype=np.int64)
     if cut.size == 0:
-        out = csr
-    else:
+        return csr
+    removed = np.bincount(np.searchsorted(indptr, cut, side="right") - 1, minlength=rows * cols)
+    new_indptr = indptr.copy()
+    new_indptr[1:] -= np.cumsum(removed).astype(indptr.dtype)
+    if not in_place:
         keep = np.ones(dst.size, dtype=bool)
         keep[cut] = False
-        removed = np.bincount(np.searchsorted(indptr, cut, side="right") - 1, minlength=rows * cols)
-        new_indptr = indptr.copy()
-        new_indptr[1:] -= np.cumsum(removed).astype(indptr.dtype)
-        out = sp.csr_array((csr.data[keep], dst[keep], new_indptr), shape=csr.shape)
-    return out
+        return sp.csr_array((csr.data[keep], dst[keep], new_indptr), shape=csr.shape)
+    # compact the kept edges towards the front of graph's own arrays, a block at a time
+    data, written = csr.data, 0
+    for lo in range(0, dst.size, _TEST_BLOCK):
+        hi = min(lo + _TEST_BLOCK, dst.size)
+        keep = np.ones(hi - lo, dtype=bool)
+        keep[cut[(cut >= lo) & (cut < hi)] - lo] = False
+        kept_idx, kept_data = dst[lo:hi][keep], data[lo:hi][keep]
+        dst[written : written + kept_idx.size] = kept_idx
+        data[written : written + kept_idx.size] = kept_data
+        written += kept_idx.size
+    return sp.csr_array((data[:written], dst[:written], new_indptr), shape=csr.shape, copy=False)
