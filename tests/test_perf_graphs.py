@@ -101,8 +101,13 @@ def test_a_released_water_graph_is_rebuilt_the_same_and_a_forgotten_one_anew():
     _same_graph(g.graph, first)  # rebuilt on use
     np.testing.assert_array_equal(g.labels, labels)
     assert kernels.water_graph(mask) is g
+    derived = kernels.WaterGraph(b"derived", first)
+    derived.cache["transit_fields"] = {b"k": derived}  # a field refers back to its graph: a cycle
+    g.cache["x"] = (b"key", derived)
     assert kernels.forget_water_graph(mask)
+    assert derived.cache == {}  # the cycle is cut: freed now, without the garbage collector
     assert kernels.water_graph(mask) is not g
+    assert g.cache == {}  # what was kept with it goes with it
     assert not kernels.forget_water_graph(mask.copy())  # another array: nothing kept for it
     plain = kernels.WaterGraph(b"x", first)  # no builder: cannot be released
     assert not plain.release() and plain.held

@@ -268,6 +268,14 @@ def forget_water_graph(water: np.ndarray) -> bool:
     if entry is None or entry[0]() is not water:
         return False
     del _GRAPHS[id(water)]
+    # a transit field refers back to its graph: clear the caches so the graphs go now, not at
+    # the next cyclic garbage collection (which a plan may not reach before the report)
+    found = entry[1]
+    for value in list(found.cache.values()):
+        for item in value if isinstance(value, tuple) else (value,):
+            if isinstance(item, WaterGraph):
+                item.cache.clear()
+    found.cache.clear()
     return True
 
 
