@@ -174,25 +174,30 @@ def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.nda
     return out
 
 
-_OFF_LAND: dict[tuple[int, int], tuple[object, object, object]] = {}
 _HOP_CELLS = 3  # a 16-neighbour hop spans at most this many cells: edges farther from land are clear
+_TEST_BLOCK = 1 << 20  # edges tested against the polygons at a time (one shapely line each)
 
 
-def off_land_graph(terrain: Terrain, graph):
+def off_land_graph(terrain: Terrain, graph, *, in_place: bool = False):
     """``graph`` without the edges whose segment crosses the coastline's land polygons.
 
     A coarse water cell can hold a shore, so a hop between two water cell
     centres may cut across land the raster does not show. Only the edges
-    with an end within a few cells of land are tested (shapely, vectorized);
-    the result is kept per terrain. Without polygons, ``graph`` itself.
+    with an end within a few cells of land are tested (shapely, vectorized,
+    a block of edges at a time). Without polygons, or when they cut no
+    edge, ``graph`` itself. Not kept here: the routing keeps it with the
+    water graph (:func:`geocage.reach.pairs.off_land_water_graph`).
+
+    Memory: the CSR arrays are filtered, not rebuilt through COO (which made
+    every edge's tail as int64 and sorted a copy: 6.2 GB peak at Kattegat 4x,
+    9.6 M cells, against 2.8 GB filtered). With ``in_place`` the kept edges
+    are moved to the front of ``graph``'s own arrays, which the result then
+    shares (``graph`` must not be used afterwards; the caller releases it):
+    a plan never holds two graphs of the raster.
     """
     land = getattr(terrain, "land_polygons", None)
     if land is None:
         return graph
-    key = (id(terrain.water), id(land))
-    hit = _OFF_LAND.get(key)
-    if hit is not None and hit[0] is graph and hit[1] is land:
-        return hit[2]
     import shapely
     from rasterio import features
     from scipy import ndimage
@@ -201,21 +206,43 @@ def off_land_graph(terrain: Terrain, graph):
     rows, cols = terrain.shape
     near = features.rasterize([land], out_shape=terrain.shape, transform=terrain.transform, all_touched=True)
     near = ndimage.binary_dilation(near.astype(bool), iterations=_HOP_CELLS).ravel()
-    csr = sp.csr_array(graph)
-    src = np.repeat(np.arange(rows * cols), np.diff(csr.indptr))
-    dst = csr.indices
-    test = np.flatnonzero(near[src] | near[dst])
-    keep = np.ones(dst.size, dtype=bool)
-    if test.size:
+    csr = graph if isinstance(graph, sp.csr_array) else sp.csr_array(graph)
+    indptr, dst = csr.indptr, csr.indices
+    tested = np.repeat(near, np.diff(indptr))  # per edge: its tail is near land ...
+    tested |= near[dst]  # ... or its head is
+    test = np.flatnonzero(tested)
+    del tested
 
-        def centres(flat: np.ndarray) -> np.ndarray:
-            x, y = terrain.transform @ (flat % cols + 0.5, flat // cols + 0.5)
-            return np.column_stack([x, y])
+    def centres(flat: np.ndarray) -> np.ndarray:
+        x, y = terrain.transform @ (flat % cols + 0.5, flat // cols + 0.5)
+        return np.column_stack([x, y])
 
-        a, b = centres(src[test]), centres(dst[test])
-        segments = shapely.linestrings(np.stack([a, b], axis=1))
-        keep[test[shapely.intersects(land, segments)]] = False
-    out = sp.csr_array((csr.data[keep], (src[keep], dst[keep])), shape=csr.shape)
-    _OFF_LAND.clear()  # one terrain at a time: the search plans on one
-    _OFF_LAND[key] = (graph, land, out)
-    return out
+    cut = []  # positions (in the edge arrays) of the edges that cross land
+    for lo in range(0, test.size, _TEST_BLOCK):
+        block = test[lo : lo + _TEST_BLOCK]
+        src = np.searchsorted(indptr, block, side="right") - 1  # the row (tail) of each edge
+        segments = shapely.linestrings(np.stack([centres(src), centres(dst[block].astype(np.int64))], axis=1))
+        cut.append(block[shapely.intersects(land, segments)])
+        del segments
+    del test
+    cut = np.concatenate(cut) if cut else np.zeros(0, dtype=np.int64)
+    if cut.size == 0:
+        return csr
+    removed = np.bincount(np.searchsorted(indptr, cut, side="right") - 1, minlength=rows * cols)
+    new_indptr = indptr.copy()
+    new_indptr[1:] -= np.cumsum(removed).astype(indptr.dtype)
+    if not in_place:
+        keep = np.ones(dst.size, dtype=bool)
+        keep[cut] = False
+        return sp.csr_array((csr.data[keep], dst[keep], new_indptr), shape=csr.shape)
+    # compact the kept edges towards the front of graph's own arrays, a block at a time
+    data, written = csr.data, 0
+    for lo in range(0, dst.size, _TEST_BLOCK):
+        hi = min(lo + _TEST_BLOCK, dst.size)
+        keep = np.ones(hi - lo, dtype=bool)
+        keep[cut[(cut >= lo) & (cut < hi)] - lo] = False
+        kept_idx, kept_data = dst[lo:hi][keep], data[lo:hi][keep]
+        dst[written : written + kept_idx.size] = kept_idx
+        data[written : written + kept_idx.size] = kept_data
+        written += kept_idx.size
+    return sp.csr_array((data[:written], dst[:written], new_indptr), shape=csr.shape, copy=False)
