@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -339,6 +340,9 @@ def load_config(path: str | Path, *, overrides: list[str] | tuple[str, ...] = ()
     return dataclasses.replace(_parse(raw, source), overrides=tuple(overrides))
 
 
+_KEY_PART = re.compile(r"[A-Za-z0-9_-]+")  # a bare TOML key: what a --set key path is made of
+
+
 def apply_overrides(
     raw: dict[str, Any], overrides: list[str] | tuple[str, ...], source: Path
 ) -> dict[str, Any]:
@@ -354,6 +358,15 @@ def apply_overrides(
         except tomllib.TOMLDecodeError:
             value = text
         parts = key.strip().split(".")
+        if not all(_KEY_PART.fullmatch(part) for part in parts):
+            fix = (
+                "set the whole list instead, e.g. --set 'entity.sightings=[{lon = 10.9, lat = 55.3, "
+                "depth_m = 5.0, time = 2026-06-01T08:00:00Z}]'"
+                if "[" in key
+                else "write dotted names of letters, digits, _ and -, e.g. --set entity.speed_m_s=1.2"
+            )
+            msg = f"{source}: --set {item!r}: {key.strip()!r} is not a key path ({fix})"
+            raise InputError(msg)
         table = out
         for part in parts[:-1]:
             table = table.setdefault(part, {})
