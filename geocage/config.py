@@ -354,9 +354,13 @@ def apply_overrides(
             msg = f"--set {item!r} is not key=value; write e.g. --set entity.speed_m_s=1.2"
             raise InputError(msg)
         try:
-            value = tomllib.loads(f"v = {text}")["v"]
+            parsed = tomllib.loads(f"v = {text}")
         except tomllib.TOMLDecodeError:
-            value = text
+            parsed = {"v": text}
+        if set(parsed) != {"v"}:  # "1\nx = 2": a second key after a newline, not part of the value
+            msg = f"{source}: --set {item!r}: the value holds more than one TOML value; give one per --set"
+            raise InputError(msg)
+        value = parsed["v"]
         parts = key.strip().split(".")
         if not all(_KEY_PART.fullmatch(part) for part in parts):
             fix = (

@@ -79,6 +79,7 @@ BAD_SETS = [
     ("nope.x=1", "nope is not a known key"),
     ("entity.sightings[0].lat=1", "'entity.sightings[0].lat' is not a key path (set the whole list"),
     ("0\n0=1", "'0\\n0' is not a key path"),
+    ("entity.speed_m_s=1\nfleet.speed_m_s=9", "holds more than one TOML value; give one per --set"),
     # item 4: a CRS pyproj does not know, or not metric
     ('terrain.work_crs="EPSG:999999"', "terrain.work_crs = 'EPSG:999999' is not a CRS pyproj knows"),
     ('terrain.work_crs="EPSG:4326"', "terrain.work_crs = 'EPSG:4326' is not projected in metres"),

@@ -140,20 +140,22 @@ REGION_SCENARIOS = [
 
 @pytest.mark.parametrize(("region", "range_m"), REGION_SCENARIOS)
 def test_no_finer_scan_finds_fewer_auvs_on_real_regions(region, range_m):
-    from geocage.plan.search import run_search
+    from geocage.plan.search import SearchCache, run_search
     from tests.conftest import region_paths
     from tests.test_search import _no_finer_scan_does_better
 
     region_paths(region)
     cfg = load_config(ROOT / "pipelines" / f"{region}.toml", overrides=[f"sensor.range_m={range_m}"])
     scn = prepare_scenario(cfg)
-    found = run_search(scn)
+    cache = SearchCache(scn)
+    found = run_search(scn, cache=cache)
     assert found.best is not None and found.best.reachable
     best = len(found.best.stations_xyz_m)
     assert 10 <= best <= 60
     lo, hi = found.bracket_s
     assert hi - lo <= found.resolution_s
-    assert _no_finer_scan_does_better(scn, best, found.best.design_s)
+    # half a step off the search's own grid: design times it never evaluated (identical masks reused)
+    assert _no_finer_scan_does_better(scn, best, found.best.design_s, cache=cache, offset=1.005)
 
 
 def test_summary_states_the_search_and_warns_of_a_thin_margin(firth):

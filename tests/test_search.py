@@ -113,10 +113,16 @@ def test_flat_no_finer_scan_does_better(flat):
     assert _no_finer_scan_does_better(prepare_scenario(cfg), best, result.plan.summary["design_time_s"])
 
 
-def _no_finer_scan_does_better(scn, best: int, design_s: float, *, upto: float = 1.25) -> bool:
-    """Evaluate design times 1 % apart from the deployment to ``upto`` x ``design_s``: none beats ``best``."""
-    search = _Search(_Cache(scn))
-    t = max(scn.deploy_s, 60.0)
+def _no_finer_scan_does_better(
+    scn, best: int, design_s: float, *, upto: float = 1.25, cache=None, offset: float = 1.0
+) -> bool:
+    """Evaluate design times 1 % apart from the deployment to ``upto`` x ``design_s``: none beats ``best``.
+
+    ``cache``: a search's own (cuts and covers of identical masks are reused); ``offset`` shifts the
+    grid (1.005: half a step, design times the search's dense pass never evaluated).
+    """
+    search = _Search(cache or _Cache(scn))
+    t = max(scn.deploy_s, 60.0) * offset
     while t <= upto * design_s:
         cache = search.cache
         cage = cache.design_cut(t)

@@ -262,9 +262,15 @@ def _fmt(value: Any) -> str:
 @_verbosity_options
 def sample(out_dir: Path, overwrite: bool) -> None:
     """Write the embedded real sample survey (Salish Sea) into OUT."""
+    from geocage.report.outputs import check_output_usable
     from geocage.terrain.sample import write_sample
 
-    raster, coast = write_sample(out_dir, overwrite=overwrite)
+    check_output_usable(out_dir)
+    try:
+        raster, coast = write_sample(out_dir, overwrite=overwrite)
+    except OSError as exc:  # e.g. a folder the system refuses entries in (/proc)
+        msg = f"--out {out_dir}: cannot write there ({exc.strerror or exc}); give a folder you can write to"
+        raise InputError(msg) from exc
     click.echo(f"wrote {raster} and {coast}")
 
 

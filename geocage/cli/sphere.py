@@ -34,6 +34,9 @@ __all__ = ["convergence_figure", "format_table1", "radius_figure", "sphere", "ta
 
 FIGURE_AUVS = range(4, 61)
 MAX_SENSOR_RANGE_M = 1e6  # 1000 km: far past any sensor, and the sphere's figures stay finite
+# Points above the shipped table are optimised from scratch, O(N**2) per step: 1000 takes minutes,
+# 100,000 ran out of memory. The planner's own spheres stop at the table's 100.
+MAX_SPHERE_AUVS = 1000
 
 
 def _format_sphere(result: CaptureSphere) -> str:
@@ -69,6 +72,12 @@ def sphere(auv_count: int, sensor_range_m: float, points: str, rule: str, as_jso
         msg = (
             f"--sensor-range-m {sensor_range_m:g} is out of range (over {MAX_SENSOR_RANGE_M:g} m); "
             "give the sensor's range in metres"
+        )
+        raise InputError(msg)
+    if auv_count > MAX_SPHERE_AUVS:
+        msg = (
+            f"--auvs {auv_count} is over {MAX_SPHERE_AUVS}: the sphere's points are optimised in O(N^2) "
+            f"per step (100,000 runs out of memory); give at most {MAX_SPHERE_AUVS} vehicles"
         )
         raise InputError(msg)
     result = capture_sphere(auv_count, sensor_range_m, points=points, rule=rule, seed=seed)
