@@ -421,7 +421,7 @@ OPTIONS = [
     (("sphere", "--auvs", "4", "--sensor-range-m", "-inf"), "sensor range -inf"),
     (("sphere", "--auvs", "4", "--sensor-range-m", "0"), "sensor range 0"),
     (("sphere", "--auvs", "4", "--sensor-range-m", "1e308"), "--sensor-range-m 1e+308 is out of range"),
-    (("sphere", "--auvs", "100000", "--sensor-range-m", "10"), "--auvs 100000 is over 1000"),
+    (("sphere", "--auvs", "100000", "--sensor-range-m", "10"), "--auvs 100000 is over 500"),
     (("sample", "--out", "/proc/geocage-sample"), "--out /proc/geocage-sample: cannot write there"),
     (("table1", "--runs", "0"), "run count 0"),
     (("table1", "--runs", "-5"), "run count -5"),

@@ -34,9 +34,9 @@ __all__ = ["convergence_figure", "format_table1", "radius_figure", "sphere", "ta
 
 FIGURE_AUVS = range(4, 61)
 MAX_SENSOR_RANGE_M = 1e6  # 1000 km: far past any sensor, and the sphere's figures stay finite
-# Points above the shipped table are optimised from scratch, O(N**2) per step: 1000 takes minutes,
+# Points above the shipped table are optimised from scratch, O(N**2) per step: 1000 ran past 5 min,
 # 100,000 ran out of memory. The planner's own spheres stop at the table's 100.
-MAX_SPHERE_AUVS = 1000
+MAX_SPHERE_AUVS = 500
 
 
 def _format_sphere(result: CaptureSphere) -> str:
