@@ -241,9 +241,9 @@ def plan_scenario(
         sizing = size_fleet(scn, cache=cache, searched=found)
         logger.info("fleet sizing: %s", sizing.advice)
     if containing is None:
-        # the advice, and what the last other design time lacked (e.g. a longer sensor range)
-        # (not a wall the search skipped unseen: its lower bound alone says too little)
-        told = [e for e in found.evals if e.note and e.status != "skipped" and e.note != found.why]
+        # the advice, and what the last design time with a wall lacked (e.g. a longer sensor range): not
+        # a wall skipped by its lower bound alone, nor one past the map edge (the advice says that)
+        told = [e for e in found.evals if e.status == "fleet" and e.note]
         last = told[-1] if told else None
         msg = sizing.advice
         if last is not None:
