@@ -45,9 +45,9 @@ def scenarios(tmp_path_factory) -> dict[str, Path]:
             deploy="00:30",
             fleet_speed=3.0,
         ),
-        # the best cage closes 63 s too late
+        # no design time's cage closes in time (at 1 m/s the dense pass finds one with 10 s to spare)
         "late": _write_scenario(
-            base / "late", bay, 50.0, (20, 22), _starts(), deploy="00:30", fleet_speed=1.0
+            base / "late", bay, 50.0, (20, 22), _starts(), deploy="00:30", fleet_speed=0.7
         ),
         # the fleet deploys after the entity can reach the map's edge: no cage at all
         "no_cage": _write_scenario(base / "no_cage", bay, 50.0, (20, 22), _starts(), deploy="50:00"),
