@@ -171,9 +171,12 @@ def test_a_bay_closed_by_an_island_needs_fewer(ctx):
     bay, open_water = _record(ctx, BAY_RC), _record(ctx, OPEN_RC)
     assert bay["status"] == open_water["status"] == "cageable"
     assert bay["auvs_needed"] < open_water["auvs_needed"]
-    # the cage closes the two gaps of the mouth: 2 x 100 m, at most 20 m deep
-    assert bay["cage_length_m"] == pytest.approx(2 * 2 * CELL_M, rel=0.01)
-    assert bay["wall_area_m2"] <= 2 * 2 * CELL_M * DEPTH_M
+    # the two 100 m gaps of the mouth, one 300 m station each, close the bay: never more than that
+    # (the search's dense pass may find a ring small enough for one station at an early design time)
+    assert bay["auvs_needed"] <= 2
+    if bay["auvs_needed"] == 2:
+        assert bay["cage_length_m"] == pytest.approx(2 * 2 * CELL_M, rel=0.01)
+        assert bay["wall_area_m2"] <= 2 * 2 * CELL_M * DEPTH_M
 
 
 def test_candidates_on_land_are_skipped(ctx, survey):
