@@ -346,20 +346,20 @@ class _Search:
             return self._done(_Eval(t, "edge", note=cage))
         area = float(cage.wall_area_m2)
         limit = self.max_stations
-        best = self._target(fewer) if beat else None
-        if best is not None:
+        cap = self._target(fewer) if beat else None  # the most stations worth covering
+        if cap is not None:
             need = cache.stations_lower_bound(cage)
-            if need > best:
-                why = f"the best has {self.best.count}" if self.best is not None else f"the fleet has {best}"
+            if need > cap:
+                why = f"the best has {self.best.count}" if self.best is not None else f"the fleet has {cap}"
                 note = f"the wall ({area:,.0f} m2) needs over {need:.1f} stations; {why}"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
             if not cache.could_close_in_time(cage):
                 note = f"the wall ({area:,.0f} m2) is too far from the starts to close in time"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
-            limit = best if limit is None else min(limit, best)
+            limit = cap if limit is None else min(limit, cap)
         phase = cache.phase(t, cage, limit, self.per_base)
         if isinstance(phase, str):
-            if self.best is not None and best is not None and phase.startswith("the wall needs"):
+            if cap is not None and self.best is not None and phase.startswith("the wall needs"):
                 phase = f"{phase}; the best has {self.best.count}"
             return self._done(_Eval(t, "fleet", note=phase, wall_area_m2=area))
         return self._done(_Eval(t, "reachable" if phase.reachable else "late", phase, wall_area_m2=area))
