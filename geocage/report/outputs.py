@@ -327,6 +327,27 @@ def _write_set(
     return names
 
 
+@contextlib.contextmanager
+def _staged(out_dir: Path) -> Iterator[Path]:
+    """A hidden staging folder beside ``out_dir`` (same file system), removed whatever happens."""
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}.tmp"
+    staging.mkdir(0o777)
+    try:
+        yield staging
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
+
+
+def _publish(staging: Path, out_dir: Path, names: list[str]) -> None:
+    """Make the staged ``names`` the contents of ``out_dir``: one rename if it is new, else moved in."""
+    if not out_dir.exists():
+        os.rename(staging, out_dir)
+    else:
+        _move_into(staging, out_dir, names, _stale(out_dir, names))
+
+
 def _stale(out_dir: Path, names: list[str]) -> list[Path]:
     """Plan files of an earlier set that this set does not replace (old missions, phase folders)."""
     keep = set(names)
@@ -401,18 +422,9 @@ def write_plan_files(
     """
     out_dir = Path(out_dir)
     check_outputs_free(out_dir, overwrite=overwrite)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}.tmp"
-    staging.mkdir(0o777)
-    try:
+    with _staged(out_dir) as staging:
         names = _write_set(plan, terrain, staging, figures, hold_s)
-        if not out_dir.exists():
-            os.rename(staging, out_dir)
-        else:
-            _move_into(staging, out_dir, names, _stale(out_dir, names))
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
+        _publish(staging, out_dir, names)
     logger.info("export: %d plan files in %s", len(names), out_dir)
     return [out_dir / n for n in names]
 
@@ -477,19 +489,10 @@ def write_unplanned_files(
     out_dir = Path(out_dir)
     check_outputs_free(out_dir, overwrite=overwrite)
     summary = unplanned_summary(cfg, reason)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}.tmp"
-    staging.mkdir(0o777)
     names = ["report.html", "summary.json"]
-    try:
+    with _staged(out_dir) as staging:
         write_atomic(staging / "report.html", _unplanned_report(summary))
         write_atomic(staging / "summary.json", json.dumps(json_ready(summary), indent=2) + "\n")
-        if not out_dir.exists():
-            os.rename(staging, out_dir)
-        else:
-            _move_into(staging, out_dir, names, _stale(out_dir, names))
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging)
+        _publish(staging, out_dir, names)
     logger.info("wrote %s: no plan (%s)", out_dir, reason)
     return [out_dir / n for n in names]
