@@ -32,7 +32,7 @@ from typing import Any
 from geocage.errors import GeocageError, InputError
 from geocage.sweep.candidates import Candidates
 from geocage.sweep.journal import Journal, read_journal
-from geocage.sweep.sizing import SweepContext, evaluate_candidate
+from geocage.sweep.sizing import SweepContext, empty_record, evaluate_candidate
 
 __all__ = [
     "SweepFailedError",
@@ -64,18 +64,7 @@ def sweep_checksum(ctx: SweepContext, candidates: Candidates) -> str:
 
 def skipped_record(cand_id: int, reason: str) -> dict[str, Any]:
     """The record of a candidate that is not planned (on land, outside the raster, ...)."""
-    return {
-        "id": int(cand_id),
-        "status": "skipped",
-        "auvs_needed": None,
-        "vehicles_per_base": None,
-        "wall_area_m2": None,
-        "cage_length_m": None,
-        "margin_s": None,
-        "design_s": None,
-        "close_s": None,
-        "reason": reason,
-    }
+    return empty_record(cand_id, "skipped", reason)
 
 
 @contextlib.contextmanager

@@ -196,6 +196,17 @@ def fleet_config(cfg: ScenarioConfig, per_base: int) -> ScenarioConfig:
     return replace(cfg, fleet=replace(cfg.fleet, starts=starts))
 
 
+# a record's figures, None where no reachable cage exists
+_FIGURES = (
+    "auvs_needed", "vehicles_per_base", "wall_area_m2", "cage_length_m", "margin_s", "design_s", "close_s",
+)  # fmt: skip
+
+
+def empty_record(cand_id: int, status: str, reason: str | None = None) -> dict[str, Any]:
+    """A candidate's record with every figure None: ``status`` and ``reason`` say why."""
+    return {"id": int(cand_id), "status": status, **dict.fromkeys(_FIGURES), "reason": reason}
+
+
 def evaluate_candidate(ctx: SweepContext, cand_id: int, x_m: float, y_m: float) -> dict[str, Any]:
     """The sweep's record of one candidate: its figures, or why no cage exists.
 
@@ -209,18 +220,7 @@ def evaluate_candidate(ctx: SweepContext, cand_id: int, x_m: float, y_m: float) 
         bad positions are recorded, not raised; any other error is raised
         (the engine retries it).
     """
-    record: dict[str, Any] = {
-        "id": int(cand_id),
-        "status": "no_cage",
-        "auvs_needed": None,
-        "vehicles_per_base": None,
-        "wall_area_m2": None,
-        "cage_length_m": None,
-        "margin_s": None,
-        "design_s": None,
-        "close_s": None,
-        "reason": None,
-    }
+    record = empty_record(cand_id, "no_cage")
     try:
         phase, per_base, why = fewest_auvs(ctx, float(x_m), float(y_m))
     except GeocageError as exc:
