@@ -20,6 +20,7 @@ from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
 from geocage.cage import Cage, min_cut, solve_cage
+from geocage.cage.cut import cut_value_m2
 from geocage.cage.grid import UNKNOWN_CLEARANCE_CELLS, build_grid_graph, family_lengths_m, sink_mask
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain import make_terrain, read_terrain
@@ -305,6 +306,24 @@ def test_min_cut_invariants_on_random_terrains(case):
     for backend in installed_backends():
         other = min_cut(graph, source, backend=backend)
         assert other.cut_value_m2 == pytest.approx(reference, rel=1e-6, abs=1e-6 + other.rounding_bound_m2)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(random_cases(), st.integers(0, 2**31 - 1))
+def test_cut_value_of_any_mask_is_the_capacity_of_the_edges_leaving_it(case, seed):
+    """``cut_value_m2`` of a mask is the whole graph's capacity crossing it, and a cut's own value."""
+    terrain, source, neighbourhood = case
+    graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
+    mask = (np.random.default_rng(seed).random(terrain.shape) < 0.3) & terrain.water
+    crossing = mask.ravel()[graph.tail] != mask.ravel()[graph.head]
+    expected = float(graph.capacity_m2[crossing].sum())
+    assert cut_value_m2(terrain, mask, neighbourhood=neighbourhood) == pytest.approx(expected, abs=1e-9)
+    try:
+        cage = solve_cage(terrain, source, neighbourhood=neighbourhood)
+    except InfeasibleError:
+        return
+    value = cut_value_m2(terrain, cage.inside, neighbourhood=neighbourhood)
+    assert value == pytest.approx(cage.cut_value_m2, rel=1e-9, abs=1e-9)
 
 
 def shuffled(graph):

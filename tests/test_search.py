@@ -162,6 +162,32 @@ def test_a_window_of_reachable_cages_between_uncoverable_walls_is_found(tmp_path
     assert _no_finer_scan_does_better(scn, len(found.best.stations_xyz_m), found.best.design_s)
 
 
+def test_the_stop_rule_solves_the_whole_water_body_only_when_it_could_stop(flat):
+    """``_beyond`` decides as the shortest line alone would, and skips that cut when the design cage fits.
+
+    The design cage at t holds C(t) and none of the frame, so its wet length bounds the shortest
+    line from above: when it fits the stations, the whole-water-body cut is not solved.
+    """
+    cfg, _ = flat
+    scn = prepare_scenario(cfg)
+    search, reference = _Search(_Cache(scn)), _Cache(scn)
+    per_m = math.pi * cfg.sensor.range_m
+    skipped = 0
+    for t in (600.0, 1200.0, 1920.0, 3072.0):
+        shortest_m = reference.cut(reference.sources(t), None, length=True).cut_value_m2
+        design = search.cache.design_cut(t)
+        upper_m = search.cache.wet_length_m(design)
+        assert upper_m >= shortest_m - 1e-6  # an upper bound, and close to it (a circle's cut)
+        for count in (1, 3, 10, 30, 60):
+            flows = search.cache.max_flows
+            stop = search._beyond(t, count)
+            assert (stop is not None) == (0.97 * shortest_m / per_m > count), (t, count)
+            if 0.97 * upper_m / per_m <= count:
+                assert search.cache.max_flows == flows  # decided by the design cage alone
+                skipped += 1
+    assert skipped >= 5
+
+
 def test_flat_too_few_vehicles_gives_the_fleet_size(tmp_path):
     """With 12 AUVs no cage closes in time; the error names the fewest AUVs that would, and when."""
     cfg = load_config(_flat_config(tmp_path, size_m=5000.0, vehicles=12))

@@ -107,6 +107,7 @@ from shapely.geometry import MultiLineString, MultiPolygon, Polygon
 from geocage.cage.grid import (
     UNKNOWN_CLEARANCE_CELLS,
     GridGraph,
+    Window,
     family_lengths_m,
     iter_grid_edges,
     problem_window,
@@ -127,7 +128,7 @@ from geocage.cage.maxflow import (
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain.read import Terrain
 
-__all__ = ["Cage", "GraphCut", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
+__all__ = ["Cage", "GraphCut", "cut_value_m2", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
 
 logger = logging.getLogger(__name__)
 
@@ -320,15 +321,43 @@ def _cut_terrain(
     problem = reducer.problem
     del reducer
     inside_w, _, scale, name = _solve(problem, src, backend)
+    value, count = _crossing_value(terrain, inside_w, window, neighbourhood)
+    bound = _rounding_bound(value, count, problem, scale)
+    inside = np.zeros(terrain.shape, dtype=bool)
+    inside[r0:r1, c0:c1] = inside_w.reshape(r1 - r0, c1 - c0)
+    return inside, value, bound, name
+
+
+def _crossing_value(
+    terrain: Terrain, inside_w: np.ndarray, window: Window, neighbourhood: int
+) -> tuple[float, int]:
+    """Sum of the capacities (m²) and count of the edges of ``window`` with one end in ``inside_w`` (flat)."""
     value, count = 0.0, 0
     for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
         crossing = crossing_edges(inside_w, tail, head)
         value += float(capacity[crossing].sum())
         count += crossing.size
-    bound = _rounding_bound(value, count, problem, scale)
-    inside = np.zeros(terrain.shape, dtype=bool)
-    inside[r0:r1, c0:c1] = inside_w.reshape(r1 - r0, c1 - c0)
-    return inside, value, bound, name
+    return value, count
+
+
+def cut_value_m2(
+    terrain: Terrain, inside: np.ndarray, *, neighbourhood: int = DEFAULT_NEIGHBOURHOOD
+) -> float:
+    """What a cut whose source side is ``inside`` costs on the terrain's grid graph (m²).
+
+    The sum of the capacities of the edges with one end in ``inside``: for
+    any mask holding a cut's sources and none of its sinks, an upper bound
+    on that cut's minimum (the design-time search bounds the shortest line
+    around the contaminated set by a cage it already has). Only the window
+    around ``inside`` is built (:func:`~geocage.cage.grid.problem_window`).
+    """
+    inside = np.asarray(inside, dtype=bool)
+    window = problem_window(inside, neighbourhood)
+    if window is None:
+        return 0.0
+    r0, r1, c0, c1 = window
+    inside_w = np.ascontiguousarray(inside[r0:r1, c0:c1]).ravel()
+    return _crossing_value(terrain, inside_w, window, neighbourhood)[0]
 
 
 @dataclass(slots=True, eq=False)

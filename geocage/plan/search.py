@@ -25,7 +25,7 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
-from geocage.cage.cut import Cage, solve_cage
+from geocage.cage.cut import Cage, cut_value_m2, solve_cage
 from geocage.errors import InfeasibleError
 from geocage.plan.evaluate import cover_cage, entity_first_region, evaluate_containing, wall_arrival_s
 from geocage.reach.fields import contaminated_mask, entity_arrival_s, fleet_arrival_s
@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 
     from geocage.cover.wall import WallCover
     from geocage.model import CagePhase, Scenario
+    from geocage.terrain.read import Terrain
 
 __all__ = ["SearchCache", "SearchResult", "run_search", "station_area_bound_m2"]
 
@@ -119,6 +120,7 @@ class _Cache:
         self.cuts: dict[bytes, Cage | str] = {}
         self.phases: dict[tuple, CagePhase | str] = {}
         self.walls: dict[bytes, tuple[WallCover | None, int | None, str]] = {}
+        self._length_terrain: Terrain | None = None
         self.max_flows = 0
         self.covers = 0
 
@@ -182,15 +184,29 @@ class _Cache:
         key = (b"L" if length else b"A") + (_key(sources) if outside is None else _key(sources, outside))
         if key not in self.cuts:
             self.max_flows += 1
-            terrain = self.scn.terrain
-            if length:
-                terrain = dataclasses.replace(terrain, depth_m=np.where(terrain.water, 1.0, terrain.depth_m))
+            terrain = self.length_terrain if length else self.scn.terrain
             nbhd = self.scn.config.cage.neighbourhood
             try:
                 self.cuts[key] = solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside)
             except InfeasibleError as exc:
                 self.cuts[key] = str(exc)
         return self.cuts[key]
+
+    @property
+    def length_terrain(self) -> Terrain:
+        """The terrain over a 1 m deep sea: its cuts measure wet length (m), not wall area (made once)."""
+        if self._length_terrain is None:
+            terrain = self.scn.terrain
+            depth_m = np.where(terrain.water, 1.0, terrain.depth_m)
+            self._length_terrain = dataclasses.replace(terrain, depth_m=depth_m)
+        return self._length_terrain
+
+    def wet_length_m(self, cage: Cage) -> float:
+        """The graph value of ``cage``'s inside over a 1 m deep sea: its wet line, as the cut measures it."""
+        if cage.closed_basin:
+            return 0.0
+        nbhd = self.scn.config.cage.neighbourhood
+        return cut_value_m2(self.length_terrain, cage.inside, neighbourhood=nbhd)
 
     def phase(self, t: float, cage: Cage, limit: int | None, per_base: bool) -> CagePhase | str:
         """The covered, routed and timed cage (or why it cannot be), once per distinct cut.
@@ -474,13 +490,23 @@ class _Search:
         the map frame, so its wet surface line is at least the shortest line
         that does (a min cut over a 1 m deep sea; it only grows with t), and
         one station spans at most ``pi r`` of it (:func:`station_area_bound_m2`).
+
+        That shortest line is a min cut over the whole water body (the map
+        frame is its sink), the costliest cut of a plan on a large raster, so
+        it is solved only when it could stop the search: the design cage at
+        ``t`` holds ``C(t)`` and the entity-first region and none of the
+        frame, so its own wet length bounds the shortest line from above, and
+        when that already fits ``count`` stations the shortest one does too.
         """
+        per_m = math.pi * self.scn.config.sensor.range_m
+        # the cut's lines are measured within ~2 % of its graph value (geocage.cage.cut): keep 3 %
+        design = self.cache.design_cut(t)
+        if isinstance(design, Cage) and _LINE_SLACK * self.cache.wet_length_m(design) / per_m <= count:
+            return None
         free = self.cache.cut(self.cache.sources(t), None, length=True)
         if isinstance(free, str):
             return f"stopped at {t:.0f} s: {free}"
-        # the cut's lines are measured within ~2 % of its graph value (geocage.cage.cut): keep 3 %
         wet_m = _LINE_SLACK * float(free.cut_value_m2)
-        per_m = math.pi * self.scn.config.sensor.range_m
         if wet_m / per_m <= count:
             return None
         return (
