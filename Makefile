@@ -56,8 +56,9 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check geocage tests bench
 	$(BIN)/lint-imports --no-cache
 
+# One worker per core (pytest-xdist); a test file stays on one worker so its module fixtures run once.
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 # One target per region config; each plan depends on its config and its inputs.
 $(OUT)/kattegat/plan.geojson: pipelines/kattegat.toml $(SHARED)/kattegat_danish_straits/bathymetry.tif $(SHARED)/kattegat_danish_straits/land.shp $(STAMP)
