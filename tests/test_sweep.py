@@ -268,7 +268,13 @@ def test_a_killed_worker_loses_and_duplicates_nothing(ctx, points, tmp_path):
                 killed.append(pid)
 
         records = run_sweep(ctx, points, journal, own, on_result=kill_a_busy_worker)
+        # every worker, the one the nanny started again too, runs with glibc's thresholds set
+        # (geocage.sweep.workers: Dask's MALLOC_TRIM_THRESHOLD_ made numpy 6x slower there)
+        from geocage.sweep.workers import freed_memory_kept
+
+        kept = own.run(freed_memory_kept)
     assert killed
+    assert len(kept) == 2 and all(kept.values()), kept
     ids = [json.loads(line)["id"] for line in journal.read_text().splitlines()[1:]]
     assert sorted(ids) == [0, 1, 2, 3] == sorted(records)
     assert records[1]["status"] == "skipped" and records[1]["reason"] == "on land"

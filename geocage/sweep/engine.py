@@ -191,6 +191,9 @@ def run_sweep(
         if not todo:
             return records
         logger.info("sweep: %d of %d candidates to plan (%d journalled)", len(todo), total, len(records))
+        from geocage.sweep.workers import KeepFreedMemory
+
+        client.register_plugin(KeepFreedMemory())  # numpy at full speed in the workers (its notes)
         shared = client.scatter(ctx, broadcast=True, hash=False)
         futures = [
             client.submit(
