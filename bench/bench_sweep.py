@@ -86,13 +86,19 @@ def per_candidate(cfg, ctx, cands: Candidates) -> None:
             same = len(phase.stations_xyz_m) == record["auvs_needed"]
         else:
             same = record["auvs_needed"] is None
-        ratios.append(sweep_s / plan_s)
+        ratios.append((sweep_s / plan_s, record["status"] == "cageable"))
         print(
             f"  candidate {int(cands.id[i])}: sweep {sweep_s:6.1f} s CPU, standalone plan {plan_s:6.1f} s "
             f"CPU, ratio {sweep_s / plan_s:.2f}; {record['status']} {record['auvs_needed']} AUVs; "
             f"same figure: {same}"
         )
-    print(f"per-candidate cost, sweep / standalone plan: mean {np.mean(ratios):.2f} (target <= 0.5)")
+    cageable = [r for r, ok in ratios if ok]
+    if cageable:  # the headline: a candidate that needs a cage searched in full
+        print(
+            f"per-candidate cost, sweep / standalone plan, cageable: median {np.median(cageable):.2f} "
+            f"over {len(cageable)} (target <= 0.5)"
+        )
+    print(f"per-candidate cost, sweep / standalone plan, all: median {np.median([r for r, _ in ratios]):.2f}")
 
 
 def throughput(ctx, cands: Candidates, workers: int, folder: Path) -> float:

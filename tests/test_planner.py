@@ -180,3 +180,42 @@ def test_margin_warning_under_60_s_or_5_percent_of_the_close_time(close_s, margi
     assert (margin_warning(phase) is not None) == warned
     late = CagePhase.empty("containing", 0.0, None, reachable=False, close_s=close_s, margin_s=-5.0)
     assert margin_warning(late) is None  # an unreachable cage gets advice instead
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_entity_first_region_holds_only_cells_no_station_within_reach_could_hold_in_time(seed):
+    """A cell is in the region only if the entity reaches it before the fleet reaches any cell within reach.
+
+    A wall point is held by a station up to the sensor's reach away: a wall may cross a cell the
+    fleet itself reaches late if a station beside it is manned before the entity comes. The region
+    used to test the fleet's arrival at the cell alone and so barred such walls (this fails there).
+    """
+    from types import SimpleNamespace
+
+    from geocage.plan.evaluate import entity_first_region
+    from geocage.terrain import make_terrain
+
+    rng = np.random.default_rng(seed)
+    n, cell_m, range_m = 40, 25.0, 60.0
+    terrain = make_terrain(np.full((n, n), 20.0), cell_size_m=cell_m)
+    rows, cols = np.mgrid[0:n, 0:n]
+    centre = n // 2
+    arrival_s = np.hypot(rows - centre, cols - centre) * cell_m / 0.5  # the entity at 0.5 m/s
+    fleet_s = 300.0 + rng.uniform(0.0, 900.0, (n, n))  # late, and patchy
+    x_m, y_m = terrain.transform * (centre + 0.5, centre + 0.5)
+    scn = SimpleNamespace(
+        terrain=terrain,
+        sightings=(SimpleNamespace(x_m=x_m, y_m=y_m),),
+        config=SimpleNamespace(sensor=SimpleNamespace(shape="sphere", range_m=range_m, cone_height_m=None)),
+    )
+    region = entity_first_region(scn, arrival_s, fleet_s)
+    assert region[centre, centre]
+    reach_cells = range_m / cell_m
+    near = np.hypot(*np.mgrid[-3:4, -3:4]) <= reach_cells  # cell centres within reach
+    for r, c in zip(*np.nonzero(region), strict=True):
+        window = fleet_s[max(r - 3, 0) : r + 4, max(c - 3, 0) : c + 4]
+        mask = near[max(3 - r, 0) : 7 - max(r + 4 - n, 0), max(3 - c, 0) : 7 - max(c + 4 - n, 0)]
+        assert arrival_s[r, c] < window[mask].min(), (r, c)  # no station within reach is manned first
+    # and the region is not empty of what the old test barred for nothing: it is smaller than that
+    old = np.isfinite(arrival_s) & (arrival_s < fleet_s)
+    assert region.sum() < old.sum()

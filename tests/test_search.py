@@ -153,7 +153,9 @@ def test_a_window_of_reachable_cages_between_uncoverable_walls_is_found(tmp_path
     cfg = load_config(_flat_config(tmp_path, size_m=5000.0, vehicles=60, shoal_m=(1000.0, 1100.0)))
     scn = prepare_scenario(cfg)
     found = _Search(_Cache(scn)).run()
-    status = {round(e.design_s): e.status for e in found.evals}
+    status: dict[int, str] = {}
+    for e in found.evals:  # the first evaluation of each design time (the dense pass may skip it later)
+        status.setdefault(round(e.design_s), e.status)
     assert status[1200] == "late" and status[1920] == "fleet"  # the geometric scan's points
     assert found.best is not None and found.best.reachable
     assert 1200.0 < found.best.design_s < 1920.0

@@ -26,7 +26,7 @@ from geocage.model import CagePhase, Scenario
 from geocage.reach.fields import assigned_transits, contaminated_polygon
 from geocage.terrain.read import Terrain
 
-__all__ = ["cover_cage", "entity_first_region", "evaluate_containing", "wall_arrival_s"]
+__all__ = ["cover_cage", "entity_first_region", "evaluate_containing", "station_reach_m", "wall_arrival_s"]
 
 logger = logging.getLogger(__name__)
 
@@ -42,16 +42,32 @@ def wall_arrival_s(terrain: Terrain, arrival_s: np.ndarray, lines: Any) -> float
     return float(np.min(arrival_s[r, c]))
 
 
-def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
-    """Cells the entity can reach before any vehicle, connected to the sighting.
+def station_reach_m(scn: Scenario) -> float:
+    """Farthest a station's sensor reaches from the vehicle: its range, a cone's slant range."""
+    sensor = scn.config.sensor
+    cone_m = sensor.cone_height_m if sensor.shape == "cone" else 0.0
+    return math.hypot(sensor.range_m, cone_m or 0.0)
 
-    A wall point needs a vehicle there before the entity, so no wall can
-    cross a cell the entity reaches first. If such cells form a connected
-    region around the sighting, every cage must enclose all of it: the min
-    cut takes it as part of its source set, which keeps the cut away from
-    walls the fleet could never man in time.
+
+def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
+    """Cells the entity can reach before any station that could cover them is manned, around the sighting.
+
+    A wall point p is held by a station q within the sensor's reach of it,
+    manned no earlier than the fleet's arrival at q, so a cage that closes
+    before the entity reaches p has some cell within reach of p that the
+    fleet reaches first. Where the entity reaches p before the fleet reaches
+    any cell within reach (a minimum filter of the fleet's field over a
+    square of half-width reach plus a cell's diagonal: two cells' corners,
+    and a square holds the disc, so the region is never too large), no
+    wall can cross p. If such cells form a connected region around the
+    sighting, every cage must enclose all of it: the min cut takes it as
+    part of its source set, which keeps the cut away from walls the fleet
+    could never man in time. (Up to this release the test was the fleet's
+    arrival at p itself, which also barred walls a station beside p holds.)
     """
-    first = np.isfinite(arrival_s) & (arrival_s < fleet_s)
+    half = math.ceil(station_reach_m(scn) / scn.terrain.cell_size_m + math.sqrt(2.0))
+    manned_s = ndimage.minimum_filter(np.where(np.isnan(fleet_s), np.inf, fleet_s), size=2 * half + 1)
+    first = np.isfinite(arrival_s) & (arrival_s < manned_s)
     labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
     s0 = scn.sightings[0]
     label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]

@@ -18,8 +18,9 @@ the entity cannot reach any point of the wall before it closes:
 Two restrictions keep the cut on walls the fleet can man:
 
 - the *entity-first region* (:func:`geocage.plan.evaluate.entity_first_region`), the cells around
-  the sighting the entity reaches before any vehicle could, joins the
-  sources: no wall can stand there, so every holding cage encloses it;
+  the sighting the entity reaches before any vehicle could be at a station
+  within sensor reach of them, joins the sources: no wall can stand there,
+  so every holding cage encloses it;
 - the cells no vehicle can reach by ``T`` join the sinks (they must stay
   outside), so the wall stands where some vehicle can be by the design
   time. Without it the min cut happily closes a narrow strait 100 km away.

@@ -27,7 +27,13 @@ from scipy import ndimage
 
 from geocage.cage.cut import Cage, cut_value_m2, solve_cage
 from geocage.errors import InfeasibleError
-from geocage.plan.evaluate import cover_cage, entity_first_region, evaluate_containing, wall_arrival_s
+from geocage.plan.evaluate import (
+    cover_cage,
+    entity_first_region,
+    evaluate_containing,
+    station_reach_m,
+    wall_arrival_s,
+)
 from geocage.reach.fields import contaminated_mask, entity_arrival_s, fleet_arrival_s
 
 if TYPE_CHECKING:
@@ -142,8 +148,7 @@ class _Cache:
         near_m = np.min(
             np.hypot(xy[:, None, 0] - starts[None, :, 0], xy[:, None, 1] - starts[None, :, 1]), axis=1
         )
-        cone_m = cfg.sensor.cone_height_m if cfg.sensor.shape == "cone" else 0.0
-        reach_m = math.hypot(cfg.sensor.range_m, cone_m or 0.0)
+        reach_m = station_reach_m(self.scn)
         close_s = self.scn.deploy_s + max(0.0, float(near_m.max()) - reach_m) / cfg.fleet.speed_m_s
         return wall_arrival_s(terrain, self.arrival, cage.lines) - close_s >= cfg.cage.margin_s
 
