@@ -62,8 +62,7 @@ def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarra
     wall can cross p. If such cells form a connected region around the
     sighting, every cage must enclose all of it: the min cut takes it as
     part of its source set, which keeps the cut away from walls the fleet
-    could never man in time. (Up to this release the test was the fleet's
-    arrival at p itself, which also barred walls a station beside p holds.)
+    could never man in time.
     """
     half = math.ceil(station_reach_m(scn) / scn.terrain.cell_size_m + math.sqrt(2.0))
     manned_s = ndimage.minimum_filter(np.where(np.isnan(fleet_s), np.inf, fleet_s), size=2 * half + 1)
