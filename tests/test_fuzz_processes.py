@@ -48,7 +48,11 @@ def test_sigterm_while_writing_leaves_nothing_and_exits_143(tmp_path):
     parent.mkdir()
     proc = _plan(config, parent / "o")
     deadline = time.monotonic() + 300
-    while proc.poll() is None and not any(parent.iterdir()) and time.monotonic() < deadline:
+
+    def staging() -> bool:  # the lock beside --out is made at the start; the staging folder at the write
+        return any(p.name.endswith(".tmp") for p in parent.iterdir())
+
+    while proc.poll() is None and not staging() and time.monotonic() < deadline:
         time.sleep(0.005)  # until the write phase makes its staging folder
     if proc.poll() is not None:
         pytest.skip("the plan finished before its write phase could be caught")

@@ -237,3 +237,44 @@ def test_claim_output_is_exclusive_in_one_process(tmp_path):
     assert _leftovers(tmp_path) == []
     with claim_output(out):  # free again once released
         pass
+
+
+@pytest.mark.parametrize(
+    ("module", "call"),
+    [("geocage.report.outputs.fcntl", "flock"), ("geocage.report.outputs.Path", "mkdir"),
+     ("geocage.export.common.os", "open")],
+    ids=["just-locked", "staging-just-made", "temp-file-just-opened"],
+)  # fmt: skip
+def test_a_stop_signal_just_after_a_file_is_made_leaves_nothing(tmp_path, monkeypatch, module, call):
+    """SIGTERM the instant the lock, the staging folder or a temporary file exists: all are removed.
+
+    The signal goes through the CLI's own handler (``_ends_cleanly``), which
+    raises where the program is and exits 143 once the clean-up has run.
+    """
+    import importlib
+
+    from _plan_fixtures import make_containing_plan, make_fixture_terrain
+
+    from geocage.cli.main import _ends_cleanly
+    from geocage.report import outputs
+
+    terrain = make_fixture_terrain()
+    plan = make_containing_plan(terrain)
+    owner = getattr(importlib.import_module(module.rsplit(".", 1)[0]), module.rsplit(".", 1)[1])
+    real = getattr(owner, call)
+    fired = []
+
+    def then_stopped(*args, **kwargs):
+        result = real(*args, **kwargs)
+        made = call == "flock" or str(args[0]).endswith(".tmp")  # the lock, the staging folder, a temp file
+        if made and not fired:
+            fired.append(str(args[0]))
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler raises at the next bytecode it may
+        return result
+
+    monkeypatch.setattr(owner, call, then_stopped)
+    with pytest.raises(SystemExit) as stop, _ends_cleanly(), outputs.claim_output(tmp_path / "o") as out:
+        outputs.write_plan_files(plan, terrain, out)
+    monkeypatch.undo()
+    assert fired and stop.value.code == 143
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

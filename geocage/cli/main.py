@@ -302,6 +302,8 @@ def _ends_cleanly():
     """
 
     def handler(signum: int, _frame: Any) -> None:
+        for s in old:  # one stop is enough: a repeated signal must not cut the clean-up short
+            signal.signal(s, signal.SIG_IGN)
         raise _Signalled(signum)
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGHUP)}

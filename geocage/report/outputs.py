@@ -39,6 +39,8 @@ import logging
 import os
 import secrets
 import shutil
+import signal
+import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
@@ -139,6 +141,34 @@ def check_output_usable(out_dir: Path | str) -> None:
         raise InputError(msg)
 
 
+class _StopsHeld:
+    """SIGINT, SIGTERM and SIGHUP recorded instead of handled until :meth:`release`, which delivers them.
+
+    Python runs signal handlers in the main thread only, so a thread's signal
+    mask cannot hold them back (another thread takes the signal and the main
+    thread still runs the handler); swapping the handlers does. Elsewhere than
+    the main thread nothing is held (no handler can raise there).
+    """
+
+    def __init__(self) -> None:
+        self._pending: list[int] = []
+        self._old: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+                self._old[s] = signal.signal(s, self._record)
+
+    def _record(self, signum: int, _frame: Any) -> None:
+        self._pending.append(signum)
+
+    def release(self) -> None:
+        """Put the handlers back and deliver the first held signal to its own handler."""
+        for s, handler in self._old.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+        self._old = {}
+        if self._pending:
+            signal.raise_signal(self._pending[0])
+
+
 def _lock_path(out: Path) -> Path:
     return out.parent / f".{out.name}.geocage-lock"
 
@@ -167,8 +197,16 @@ def claim_output(out_dir: Path | str) -> Iterator[Path]:
         msg = f"--out {out}: cannot create {out.parent} ({exc.strerror}); give a folder you may write to"
         raise InputError(msg) from exc
     lock = _lock_path(out)
-    fd = _acquire(lock, out)
+    # A stop signal (its handler raises) between creating the lock and entering the try
+    # below would leave the lock file behind: hold the signals back until the try holds it.
+    stops = _StopsHeld()
     try:
+        fd = _acquire(lock, out)
+    except BaseException:
+        stops.release()
+        raise
+    try:
+        stops.release()  # a held-back signal is handled here, inside the try
         yield out
     finally:
         with contextlib.suppress(OSError):
@@ -332,8 +370,8 @@ def _staged(out_dir: Path) -> Iterator[Path]:
     """A hidden staging folder beside ``out_dir`` (same file system), removed whatever happens."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}.tmp"
-    staging.mkdir(0o777)
-    try:
+    try:  # made inside the try: a stop signal just after mkdir still removes it
+        staging.mkdir(0o777)
         yield staging
     finally:
         if staging.exists():
