@@ -246,3 +246,64 @@ def test_great_belt_with_too_few_vehicles_advises_the_fleet_size():
     sizing = summary["fleet_sizing"]
     assert sizing["auvs_available"] == 12 and sizing["auvs_needed"] > 12
     assert f"the fewest that would close one are {sizing['auvs_needed']}" in summary["advice"]
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
+    """A design cut solved between its neighbours' cuts (the band only) is the whole problem's cut.
+
+    As t grows the sources only grow and the outside only shrinks, so the least min cuts are
+    nested; ``_Cache.design_cut`` joins what the nearest solved cuts below and above t prove to
+    the terminals. Random seabeds with islands, patchy fleet fields (so the outside has holes),
+    design times in random order: every cage is the one a fresh, whole-problem cut gives (the same
+    inside cells, the same value), every refusal the same message.
+    """
+    from types import SimpleNamespace
+
+    from geocage.cage.cut import solve_cage
+    from geocage.terrain import make_terrain
+
+    rng = np.random.default_rng(seed)
+    n, cell_m = 36, 25.0
+    depth = rng.uniform(2.0, 40.0, (n, n))
+    for _ in range(6):  # islands
+        r, c = rng.integers(0, n, 2)
+        depth[max(r - 2, 0) : r + rng.integers(1, 4), max(c - 2, 0) : c + rng.integers(1, 4)] = -1.0
+    centre = n // 2
+    depth[centre - 1 : centre + 2, centre - 1 : centre + 2] = 20.0
+    terrain = make_terrain(depth, cell_size_m=cell_m)
+    rows, cols = np.mgrid[0:n, 0:n]
+    arrival_s = np.hypot(rows - centre, cols - centre) * cell_m / 0.5
+    arrival_s[terrain.land] = np.inf
+    fleet_s = 200.0 + np.hypot(rows - 4, cols - 4) * cell_m / 2.0 + rng.uniform(0.0, 300.0, (n, n))
+    x_m, y_m = terrain.transform @ (centre + 0.5, centre + 0.5)
+    scn = SimpleNamespace(
+        terrain=terrain,
+        sightings=(SimpleNamespace(x_m=x_m, y_m=y_m),),
+        config=SimpleNamespace(
+            sensor=SimpleNamespace(shape="sphere", range_m=40.0, cone_height_m=None),
+            cage=SimpleNamespace(neighbourhood=(4, 8, 16)[seed % 3]),
+        ),
+    )
+    cache = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)
+    times = rng.permutation(np.geomspace(60.0, 1400.0, 30))
+    banded = 0
+    for t in times:
+        lower, upper = cache._nested(t)
+        banded += lower is not None and upper is not None
+        got = cache.design_cut(float(t))
+        sources = cache.sources(t)
+        try:
+            want = solve_cage(
+                terrain, sources, neighbourhood=scn.config.cage.neighbourhood,
+                outside=terrain.water & (fleet_s > t) & ~sources,
+            )  # fmt: skip
+        except InfeasibleError as exc:
+            want = str(exc)
+        if isinstance(want, str):
+            assert got == want, t
+            continue
+        assert not isinstance(got, str), (t, got)
+        assert np.array_equal(got.inside, want.inside), (t, int((got.inside ^ want.inside).sum()))
+        assert got.cut_value_m2 == pytest.approx(want.cut_value_m2, rel=1e-9)
+    assert banded >= 10  # most were solved between two others

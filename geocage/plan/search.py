@@ -14,6 +14,7 @@ time asked for it.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import hashlib
 import logging
@@ -124,6 +125,8 @@ class _Cache:
         wet = np.where(water & np.isfinite(scn.terrain.depth_m), scn.terrain.depth_m, 0.0)
         self.depth_around_m = ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")
         self.cuts: dict[bytes, Cage | str] = {}
+        self._nested_times: list[float] = []  # design times with a solved cage, sorted
+        self._nested_at: dict[float, np.ndarray] = {}  # and its inside
         self.phases: dict[tuple, CagePhase | str] = {}
         self.walls: dict[bytes, tuple[WallCover | None, int | None, str]] = {}
         self._length_terrain: Terrain | None = None
@@ -177,9 +180,61 @@ class _Cache:
         return contaminated_mask(self.arrival, t) | self.first
 
     def design_cut(self, t: float) -> Cage | str:
-        """The cage designed for t: sources as above, the water no vehicle reaches by t outside."""
+        """The cage designed for t: sources as above, the water no vehicle reaches by t outside.
+
+        The design cuts are nested: as t grows the sources only grow and the
+        outside only shrinks, so the least source side of a minimum cut only
+        grows (Gallo, Grigoriadis & Tarjan 1989, parametric max flow). With
+        ``S(a)`` and ``S(b)`` the cuts solved at the nearest design times
+        ``a < t < b``, the cut at t holds ``S(a) & S(b)`` and lies within
+        ``S(b)``: both join the terminals (:meth:`_nested`) and only the band
+        between them is solved. The band's least min cut is the whole
+        problem's (the back end returns the least source side), so the cage
+        is the same at a fraction of the max flow; only where two cuts tie
+        within the back end's integer rounding (about 1e-9 of the wall) may
+        it be the other one, of the same value. The dense pass solves its
+        grid in bisection order so that every band is narrow.
+        """
+        water = self.scn.terrain.water
         sources = self.sources(t)
-        return self.cut(sources, self.scn.terrain.water & (self.fleet_s > t) & ~sources)
+        outside = water & (self.fleet_s > t) & ~sources
+        key = b"A" + _key(sources, outside)
+        if key not in self.cuts:
+            lower, upper = self._nested(t)
+            if lower is not None:
+                sources = sources | lower
+            if upper is not None:
+                outside = outside | (water & ~upper)
+            self.cuts[key] = self._solve(self.scn.terrain, sources, outside)
+        found = self.cuts[key]
+        if isinstance(found, Cage) and t not in self._nested_at:
+            bisect.insort(self._nested_times, t)
+            self._nested_at[t] = found.inside
+        return found
+
+    def _nested(self, t: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """What a least min cut at t holds and where it lies, from the solved design cuts around t.
+
+        For design times ``a < b`` with least min cuts ``S(a)``, ``S(b)``,
+        ``S(a) & S(b)`` is a min cut at ``a`` (submodularity), so every t in
+        between has one holding it inside ``S(b)``.
+        """
+        times, at = self._nested_times, self._nested_at
+        i = bisect.bisect_left(times, t)
+        below = at[times[i - 1]] if i > 0 else None
+        above = at[times[i]] if i < len(times) else None
+        if below is not None and above is not None:
+            below = below & above
+        return below, above
+
+    def _solve(self, terrain: Terrain, sources: np.ndarray, outside: np.ndarray | None) -> Cage | str:
+        """One min cut (a max flow), or why there is none."""
+        self.max_flows += 1
+        nbhd = self.scn.config.cage.neighbourhood
+        try:
+            return solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside)
+        except InfeasibleError as exc:
+            return str(exc)
 
     def cut(self, sources: np.ndarray, outside: np.ndarray | None, *, length: bool = False) -> Cage | str:
         """The min cut (or the reason there is none), solved once per distinct masks.
@@ -188,13 +243,8 @@ class _Cache:
         """
         key = (b"L" if length else b"A") + (_key(sources) if outside is None else _key(sources, outside))
         if key not in self.cuts:
-            self.max_flows += 1
             terrain = self.length_terrain if length else self.scn.terrain
-            nbhd = self.scn.config.cage.neighbourhood
-            try:
-                self.cuts[key] = solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside)
-            except InfeasibleError as exc:
-                self.cuts[key] = str(exc)
+            self.cuts[key] = self._solve(terrain, sources, outside)
         return self.cuts[key]
 
     @property
@@ -320,6 +370,20 @@ def resolution_s(scn: Scenario, t: float, fraction: float = 0.01) -> float:
     masks are the same as an evaluated one's cost nothing (cached).
     """
     return fraction * t
+
+
+def _bisection_order(n: int) -> list[int]:
+    """0 .. n-1, each range's middle before its halves (breadth first): 5 -> [2, 1, 4, 0, 3]."""
+    order, ranges = [], [(0, n)]
+    while ranges:
+        nxt = []
+        for lo, hi in ranges:
+            if lo < hi:
+                mid = (lo + hi) // 2
+                order.append(mid)
+                nxt += [(lo, mid), (mid + 1, hi)]
+        ranges = nxt
+    return order
 
 
 class _Search:
@@ -472,12 +536,15 @@ class _Search:
         close in time (:meth:`_Cache.could_close_in_time`); its cut alone
         is cheap, and a repeated cut is neither solved nor covered twice.
         """
-        t, points = t0, 0
+        times, t = [], t0
         while t < end_s:
-            self.evaluate(t, beat=True, fewer=True)
-            points += 1
+            times.append(t)
             t *= 1.0 + self.fraction
-        self.grid = (t0, end_s, self.fraction, points)
+        for i in _bisection_order(len(times)):  # cut first in this order: each cut's band is narrow
+            self.cache.design_cut(times[i])
+        for t in times:
+            self.evaluate(t, beat=True, fewer=True)
+        self.grid = (t0, end_s, self.fraction, len(times))
 
     def _bracket(self) -> tuple[float, float] | None:
         """The first reachable design time evaluated, and the last one before it without a reachable cage."""
