@@ -219,3 +219,64 @@ def test_the_entity_first_region_holds_only_cells_no_station_within_reach_could_
     # and the region is not empty of what the old test barred for nothing: it is smaller than that
     old = np.isfinite(arrival_s) & (arrival_s < fleet_s)
     assert region.sum() < old.sum()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_no_vehicle_mans_a_station_before_the_earliest_manned_bound(seed):
+    """``earliest_manned_s`` at p is below every real transit to a station within reach of p.
+
+    The planner's own routes (string-pulled, so shorter than the 16-neighbour field they bound)
+    on seabeds with islands and a long breakwater the fleet must go round; stations anywhere.
+    Without the sqrt(2) and the cell of slack the field alone is too late in open water (this fails).
+    """
+    from types import SimpleNamespace
+
+    from geocage.plan.evaluate import earliest_manned_s
+    from geocage.reach.fields import fleet_arrival_s, transit_routes
+    from geocage.terrain import make_terrain
+
+    rng = np.random.default_rng(seed)
+    n, cell_m, range_m, speed = 200, 25.0, 30.0, 2.0
+    depth = np.full((n, n), 30.0)
+    depth[140, 20:] = -1.0  # the breakwater: the far south is reached round its west end
+    for _ in range(12):
+        r, c = rng.integers(60, n, 2)
+        depth[r : r + rng.integers(1, 6), c : c + rng.integers(1, 6)] = -1.0
+    terrain = make_terrain(depth, cell_size_m=cell_m)
+    water_rc = np.argwhere(terrain.water)
+    x0, y0 = terrain.transform @ (0, 0)
+
+    def xyz(rc):
+        return np.column_stack([x0 + rc[:, 1] * cell_m, y0 - rc[:, 0] * cell_m, np.full(len(rc), 2.0)])
+
+    starts = xyz(np.array([[3.5, 3.5], [5.2, 150.7]]))
+    # open water 13.3 degrees off the rows, where 16-neighbour steps are longest (2.75 %), far out
+    ray = np.linspace(120.0, 190.0, 20)
+    along = np.column_stack(
+        [3.5 + ray * math.sin(math.radians(13.28)), 3.5 + ray * math.cos(math.radians(13.28))]
+    )
+    anywhere = water_rc[rng.choice(len(water_rc), 40, replace=False)] + rng.uniform(0.05, 0.95, (40, 2))
+    stations = xyz(np.vstack([along, anywhere]))
+    deploy_s = 120.0
+    fleet_s = deploy_s + fleet_arrival_s(terrain, starts, speed_m_s=speed)
+    scn = SimpleNamespace(
+        terrain=terrain, deploy_s=deploy_s,
+        config=SimpleNamespace(
+            sensor=SimpleNamespace(shape="sphere", range_m=range_m, cone_height_m=None),
+            fleet=SimpleNamespace(speed_m_s=speed),
+        ),
+    )  # fmt: skip
+    bound_s = earliest_manned_s(scn, fleet_s)
+    routes = transit_routes(terrain, starts, stations, speed_m_s=speed, allow_unreachable=True)
+    manned_s = deploy_s + routes.eta_s.min(axis=0)
+    rows, cols = np.mgrid[0:n, 0:n]
+    cx, cy = x0 + (cols + 0.5) * cell_m, y0 - (rows + 0.5) * cell_m
+    checked = 0
+    for (x, y, _), t in zip(stations, manned_s, strict=True):
+        if not np.isfinite(t):
+            continue
+        # every cell with a point within reach of the station (its centre within reach + half a diagonal)
+        near = np.hypot(cx - x, cy - y) <= range_m + cell_m / math.sqrt(2.0)
+        assert bound_s[near].max() <= t + 1e-9, (x, y, t, bound_s[near].max())
+        checked += 1
+    assert checked >= 40

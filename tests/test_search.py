@@ -280,9 +280,11 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
     scn = SimpleNamespace(
         terrain=terrain,
         sightings=(SimpleNamespace(x_m=x_m, y_m=y_m),),
+        deploy_s=200.0,
         config=SimpleNamespace(
             sensor=SimpleNamespace(shape="sphere", range_m=40.0, cone_height_m=None),
             cage=SimpleNamespace(neighbourhood=(4, 8, 16)[seed % 3]),
+            fleet=SimpleNamespace(speed_m_s=2.0),
         ),
     )
     cache = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)

@@ -26,7 +26,14 @@ from geocage.model import CagePhase, Scenario
 from geocage.reach.fields import assigned_transits, contaminated_polygon
 from geocage.terrain.read import Terrain
 
-__all__ = ["cover_cage", "entity_first_region", "evaluate_containing", "station_reach_m", "wall_arrival_s"]
+__all__ = [
+    "cover_cage",
+    "earliest_manned_s",
+    "entity_first_region",
+    "evaluate_containing",
+    "station_reach_m",
+    "wall_arrival_s",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -47,6 +54,32 @@ def station_reach_m(scn: Scenario) -> float:
     sensor = scn.config.sensor
     cone_m = sensor.cone_height_m if sensor.shape == "cone" else 0.0
     return math.hypot(sensor.range_m, cone_m or 0.0)
+
+
+def earliest_manned_s(scn: Scenario, fleet_s: np.ndarray) -> np.ndarray:
+    """Per cell p: a proven lower bound on when any station within the sensor's reach of p is manned (s).
+
+    ``fleet_s`` is a 16-neighbour Dijkstra over water-cell centres; a
+    vehicle's route (string-pulled, through water cells only) can be shorter,
+    but by at most a factor of sqrt(2): each straight leg crosses a
+    4-connected chain of water cells whose centre-to-centre steps (its L1
+    length, all edges of that graph) are at most sqrt(2) times the leg, plus a
+    cell's side at each end (the start and the station lie anywhere in their
+    cells). So a vehicle is at a point of cell q no earlier than
+    ``deploy + (fleet_s(q) - deploy - 2 cell / v) / sqrt(2)``; a station within
+    reach of p lies in the square of half-width reach + sqrt(2) cells around p
+    (as in :func:`entity_first_region`), and one cell more covers a station
+    whose route ends in a neighbouring cell (a target snapped off land or
+    out of a pocket: :func:`~geocage.reach.fields.transit_routes`). Weaker
+    than the straight line from the nearest start in open water, far
+    stronger behind land (a fjord the fleet must go round): the search takes
+    the larger of the two.
+    """
+    deploy_s, terrain = float(scn.deploy_s), scn.terrain
+    half = math.ceil(station_reach_m(scn) / terrain.cell_size_m + math.sqrt(2.0)) + 1
+    near_s = ndimage.minimum_filter(np.where(np.isnan(fleet_s), np.inf, fleet_s), size=2 * half + 1)
+    slack_s = 2.0 * terrain.cell_size_m / scn.config.fleet.speed_m_s
+    return deploy_s + np.maximum(near_s - deploy_s - slack_s, 0.0) / math.sqrt(2.0)
 
 
 def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:

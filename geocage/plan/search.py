@@ -30,6 +30,7 @@ from geocage.cage.cut import Cage, cut_value_m2, solve_cage
 from geocage.errors import InfeasibleError
 from geocage.plan.evaluate import (
     cover_cage,
+    earliest_manned_s,
     entity_first_region,
     evaluate_containing,
     station_reach_m,
@@ -117,6 +118,7 @@ class _Cache:
             )
         self.fleet_s = fleet_s
         self.first = entity_first_region(scn, self.arrival, self.fleet_s)
+        self.manned_s = earliest_manned_s(scn, self.fleet_s)
         water = scn.terrain.water
         depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
         depth_max_m = float(depth.max()) if depth.size else 0.0
@@ -140,8 +142,10 @@ class _Cache:
         closes (its station's ball covers p: ``reach = r``; a cone's vehicle
         stands off at most ``sqrt(r**2 + h**2)``), and no route is shorter
         than the straight line, so the cage closes no earlier than
-        ``deploy + max_p (min_i |p - start_i| - reach) / v_p``. The entity's
-        earliest arrival at the wall is the planner's own figure.
+        ``deploy + max_p (min_i |p - start_i| - reach) / v_p``, nor than the
+        latest over p of :func:`~geocage.plan.evaluate.earliest_manned_s`
+        (the through-water bound: a wall behind land the fleet must go round).
+        The entity's earliest arrival at the wall is the planner's own figure.
         """
         if cage.closed_basin or cage.lines.is_empty:
             return True
@@ -153,6 +157,10 @@ class _Cache:
         )
         reach_m = station_reach_m(self.scn)
         close_s = self.scn.deploy_s + max(0.0, float(near_m.max()) - reach_m) / cfg.fleet.speed_m_s
+        col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
+        rr = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
+        cc = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+        close_s = max(close_s, float(self.manned_s[rr, cc].max()))
         return wall_arrival_s(terrain, self.arrival, cage.lines) - close_s >= cfg.cage.margin_s
 
     def stations_lower_bound(self, cage: Cage) -> float:
