@@ -202,11 +202,16 @@ def test_the_entity_first_region_holds_only_cells_no_station_within_reach_could_
     centre = n // 2
     arrival_s = np.hypot(rows - centre, cols - centre) * cell_m / 0.5  # the entity at 0.5 m/s
     fleet_s = 300.0 + rng.uniform(0.0, 900.0, (n, n))  # late, and patchy
-    x_m, y_m = terrain.transform * (centre + 0.5, centre + 0.5)
-    scn = SimpleNamespace(
+    x_m, y_m = terrain.transform @ (centre + 0.5, centre + 0.5)
+    scn = SimpleNamespace(  # a start at the sighting and a fast fleet: the straight-line bound is no help
         terrain=terrain,
         sightings=(SimpleNamespace(x_m=x_m, y_m=y_m),),
-        config=SimpleNamespace(sensor=SimpleNamespace(shape="sphere", range_m=range_m, cone_height_m=None)),
+        starts_xyz_m=np.array([[x_m, y_m, 0.0]]),
+        deploy_s=0.0,
+        config=SimpleNamespace(
+            sensor=SimpleNamespace(shape="sphere", range_m=range_m, cone_height_m=None),
+            fleet=SimpleNamespace(speed_m_s=1e6),
+        ),
     )
     region = entity_first_region(scn, arrival_s, fleet_s)
     assert region[centre, centre]
@@ -227,7 +232,8 @@ def test_no_vehicle_mans_a_station_before_the_earliest_manned_bound(seed):
 
     The planner's own routes (string-pulled, so shorter than the 16-neighbour field they bound)
     on seabeds with islands and a long breakwater the fleet must go round; stations anywhere.
-    Without the sqrt(2) and the cell of slack the field alone is too late in open water (this fails).
+    The bare field is too late far out in open water, 13 degrees off the rows, where its steps are
+    longest (this fails with it); so is the straight line less the reach alone (the cell's extent).
     """
     from types import SimpleNamespace
 
@@ -260,7 +266,7 @@ def test_no_vehicle_mans_a_station_before_the_earliest_manned_bound(seed):
     deploy_s = 120.0
     fleet_s = deploy_s + fleet_arrival_s(terrain, starts, speed_m_s=speed)
     scn = SimpleNamespace(
-        terrain=terrain, deploy_s=deploy_s,
+        terrain=terrain, deploy_s=deploy_s, starts_xyz_m=starts,
         config=SimpleNamespace(
             sensor=SimpleNamespace(shape="sphere", range_m=range_m, cone_height_m=None),
             fleet=SimpleNamespace(speed_m_s=speed),

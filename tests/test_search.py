@@ -281,10 +281,12 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
         terrain=terrain,
         sightings=(SimpleNamespace(x_m=x_m, y_m=y_m),),
         deploy_s=200.0,
+        starts_xyz_m=np.array([[*(terrain.transform @ (4.5, 4.5)), 0.0]]),
         config=SimpleNamespace(
             sensor=SimpleNamespace(shape="sphere", range_m=40.0, cone_height_m=None),
             cage=SimpleNamespace(neighbourhood=(4, 8, 16)[seed % 3]),
             fleet=SimpleNamespace(speed_m_s=2.0),
+            missions=SimpleNamespace(min_water_m=1.0),
         ),
     )
     cache = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)
@@ -309,3 +311,61 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
         assert np.array_equal(got.inside, want.inside), (t, int((got.inside ^ want.inside).sum()))
         assert got.cut_value_m2 == pytest.approx(want.cut_value_m2, rel=1e-9)
     assert banded >= 10  # most were solved between two others
+
+
+def test_design_cuts_avoid_water_no_station_can_cover_and_find_the_coverable_wall():
+    """The least wall through a shoal neck has no cover; barred, the cut walls the channel's 3 m gut.
+
+    A 30 m basin opens to the sea through a channel: a 3 m gut one cell wide, then a 1 m shoal 5
+    cells wide and 17 long with a 1-cell neck in its middle. Stations need 2 m of water (1 m above and
+    below); with 30 m spheres none within reach of the neck has it, so a wall there is uncoverable
+    (the cover says so). The cut given the barred water walls the gut instead (dearer), and that
+    wall is covered. With all the water barred no wall is left at all.
+    """
+    from types import SimpleNamespace
+
+    from geocage.cage.cut import UncoverableError, solve_cage
+    from geocage.cover.wall import cover_wall
+    from geocage.terrain import make_terrain
+
+    n, cell_m, range_m = 64, 25.0, 30.0
+    depth = np.full((n, n), -1.0)  # land
+    depth[10:30, 10:50] = 30.0  # the basin
+    depth[30:34, 30] = 3.0  # the channel south to the sea: a 3 m gut one cell wide, then a 1 m shoal
+    depth[34:51, 28:33] = 1.0
+    depth[41:43, 28:33] = -1.0
+    depth[41:43, 30] = 1.0  # the shoal's neck
+    depth[51:, :] = 30.0  # the sea, open to the map's edges
+    terrain = make_terrain(depth, cell_size_m=cell_m)
+    scn = SimpleNamespace(
+        terrain=terrain,
+        config=SimpleNamespace(
+            sensor=SimpleNamespace(shape="sphere", range_m=range_m, cone_height_m=None),
+            missions=SimpleNamespace(min_water_m=1.0),
+        ),
+    )
+    barred = _Cache._unholdable(scn, ndimage_max3(terrain))
+    assert barred is not None and barred[41, 30] and not barred[32, 30]  # the neck, not the gut
+    sources = np.zeros((n, n), bool)
+    sources[18:22, 28:32] = True
+
+    free = solve_cage(terrain, sources)
+    assert free.inside[40, 30] and not free.inside[44, 30]  # the least wall: across the neck
+    with pytest.raises(InfeasibleError, match="no station fits"):
+        cover_wall(terrain, free.lines, range_m=range_m, min_water_m=1.0)
+
+    held = solve_cage(terrain, sources, barred=barred)
+    assert not held.inside[34, 30] and held.cut_value_m2 > free.cut_value_m2
+    cover = cover_wall(terrain, held.lines, range_m=range_m, min_water_m=1.0)
+    assert cover.station_count >= 1
+
+    with pytest.raises(UncoverableError):  # all water barred: every wall has a point in it
+        solve_cage(terrain, sources, barred=terrain.water)
+
+
+def ndimage_max3(terrain):
+    """The 3 x 3 maximum of the wet depths (what ``_Cache`` keeps as ``depth_around_m``)."""
+    from scipy import ndimage
+
+    wet = np.where(terrain.water & np.isfinite(terrain.depth_m), terrain.depth_m, 0.0)
+    return ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")

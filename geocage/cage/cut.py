@@ -128,7 +128,16 @@ from geocage.cage.maxflow import (
 from geocage.errors import InfeasibleError, InputError
 from geocage.terrain.read import Terrain
 
-__all__ = ["Cage", "GraphCut", "cut_value_m2", "measure_wall", "min_cut", "solve_cage", "trace_cage"]
+__all__ = [
+    "Cage",
+    "GraphCut",
+    "UncoverableError",
+    "cut_value_m2",
+    "measure_wall",
+    "min_cut",
+    "solve_cage",
+    "trace_cage",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -298,7 +307,12 @@ def _rounding_bound(value: float, cut_count: int, problem: Reduced, scale: float
 
 
 def _cut_terrain(
-    terrain: Terrain, source: np.ndarray, inner: np.ndarray, neighbourhood: int, backend: str
+    terrain: Terrain,
+    source: np.ndarray,
+    inner: np.ndarray,
+    neighbourhood: int,
+    backend: str,
+    barred: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, float, str]:
     """Min cut streamed from the terrain, never holding the whole graph (large grids).
 
@@ -316,16 +330,58 @@ def _cut_terrain(
     r0, r1, c0, c1 = window
     src = np.ascontiguousarray(source[r0:r1, c0:c1]).ravel()
     reducer = Reducer(src, inner[r0:r1, c0:c1].ravel() & ~src)
-    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
+    offsets, _ = family_lengths_m(neighbourhood, terrain.cell_size_m)
+    big_m2 = _barred_capacity_m2(terrain, window, neighbourhood) if barred is not None else 0.0
+    for k, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
+        if barred is not None:
+            inside_box = _all_barred(barred[r0:r1, c0:c1], *(int(o) for o in offsets[k])).ravel()[tail]
+            capacity = np.where(inside_box, big_m2, capacity)
         reducer.add(tail, head, capacity)
     problem = reducer.problem
     del reducer
-    inside_w, _, scale, name = _solve(problem, src, backend)
+    inside_w, flow_m2, scale, name = _solve(problem, src, backend)
+    if barred is not None and flow_m2 >= 0.5 * big_m2:
+        msg = (
+            "every wall around the contaminated set at this design time crosses water where no station "
+            "can hold within the sensor's reach (too shallow everywhere near it)"
+        )
+        raise UncoverableError(msg)
     value, count = _crossing_value(terrain, inside_w, window, neighbourhood)
     bound = _rounding_bound(value, count, problem, scale)
     inside = np.zeros(terrain.shape, dtype=bool)
     inside[r0:r1, c0:c1] = inside_w.reshape(r1 - r0, c1 - c0)
     return inside, value, bound, name
+
+
+class UncoverableError(InfeasibleError):
+    """Every cut crosses a barred edge: each wall would run through water no station can cover."""
+
+
+def _barred_capacity_m2(terrain: Terrain, window: Window, neighbourhood: int) -> float:
+    """A capacity above every cut of the window that crosses no barred edge (the sum of all its edges)."""
+    r0, r1, c0, c1 = window
+    _, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
+    depth = np.nan_to_num(terrain.depth_m[r0:r1, c0:c1], nan=0.0)
+    deepest_m = max(float(depth.max(initial=0.0)), 1.0)
+    return 2.0 * (r1 - r0) * (c1 - c0) * len(lengths) * float(lengths.max()) * deepest_m
+
+
+def _all_barred(barred: np.ndarray, dr: int, dc: int) -> np.ndarray:
+    """Per tail cell: every cell of the box from it to the head (dr rows down, dc columns over) is barred.
+
+    The box holds every cell the edge's segment crosses, so a wall that the
+    cut puts across such an edge has a point in barred water (the traced line
+    separates the edge's two cell centres, so it crosses the segment).
+    """
+    rows, cols = barred.shape
+    pad = np.zeros((rows + 2, cols + 4), dtype=bool)
+    pad[:rows, 2 : cols + 2] = barred
+    out = barred.copy()
+    step = 1 if dc >= 0 else -1
+    for i in range(dr + 1):
+        for j in range(0, dc + step, step):
+            out &= pad[i : i + rows, 2 + j : 2 + j + cols]
+    return out
 
 
 def _crossing_value(
@@ -399,6 +455,7 @@ def solve_cage(
     neighbourhood: int = DEFAULT_NEIGHBOURHOOD,
     backend: str = "auto",
     outside: np.ndarray | None = None,
+    barred: np.ndarray | None = None,
 ) -> Cage:
     """Find the containing cage of least wall area around a contaminated set.
 
@@ -416,6 +473,12 @@ def solve_cage(
         More water cells that must stay outside the cage, besides the
         frame and unknown water: the planner passes the cells no vehicle
         can reach in time, so the wall stands where the fleet can man it.
+    barred : ndarray of bool, optional
+        Water cells no wall may run through (the planner passes the water
+        where no station within the sensor's reach could hold: such a wall
+        has no cover). An edge whose segment crosses only barred cells costs
+        more than every other cut, so the cut avoids them when any wall does;
+        when none does, :class:`UncoverableError`.
 
     Returns
     -------
@@ -451,7 +514,9 @@ def solve_cage(
     basins = np.isin(labels, np.unique(labels[source]))
     if not np.any(basins & sinks):
         return _closed_basin(terrain, basins, neighbourhood)
-    inside, value, bound, name = _cut_terrain(terrain, source, basins & ~sinks, neighbourhood, backend)
+    inside, value, bound, name = _cut_terrain(
+        terrain, source, basins & ~sinks, neighbourhood, backend, barred=barred
+    )
     region, lines = trace_cage(terrain, inside)
     area_m2, length_m = measure_wall(terrain, lines)
     logger.debug(

@@ -59,47 +59,61 @@ def station_reach_m(scn: Scenario) -> float:
 def earliest_manned_s(scn: Scenario, fleet_s: np.ndarray) -> np.ndarray:
     """Per cell p: a proven lower bound on when any station within the sensor's reach of p is manned (s).
 
-    ``fleet_s`` is a 16-neighbour Dijkstra over water-cell centres; a
-    vehicle's route (string-pulled, through water cells only) can be shorter,
-    but by at most a factor of sqrt(2): each straight leg crosses a
-    4-connected chain of water cells whose centre-to-centre steps (its L1
-    length, all edges of that graph) are at most sqrt(2) times the leg, plus a
-    cell's side at each end (the start and the station lie anywhere in their
-    cells). So a vehicle is at a point of cell q no earlier than
-    ``deploy + (fleet_s(q) - deploy - 2 cell / v) / sqrt(2)``; a station within
-    reach of p lies in the square of half-width reach + sqrt(2) cells around p
-    (as in :func:`entity_first_region`), and one cell more covers a station
-    whose route ends in a neighbouring cell (a target snapped off land or
-    out of a pocket: :func:`~geocage.reach.fields.transit_routes`). Weaker
-    than the straight line from the nearest start in open water, far
-    stronger behind land (a fjord the fleet must go round): the search takes
-    the larger of the two.
+    The larger of two bounds, each below every real transit:
+
+    * the straight line: no route is shorter than the distance from the
+      nearest start, and a station within reach of a point of p's cell is at
+      least that distance less the reach and half the cell's diagonal;
+    * the through-water field: ``fleet_s`` is a 16-neighbour Dijkstra over
+      water-cell centres; a vehicle's route (string-pulled, through water
+      cells only) can be shorter, but by at most a factor of sqrt(2): each
+      straight leg crosses a 4-connected chain of water cells whose
+      centre-to-centre steps (its L1 length, all edges of that graph) are at
+      most sqrt(2) times the leg, plus a cell's side at each end (the start
+      and the station lie anywhere in their cells). So a vehicle is at a
+      point of cell q no earlier than ``deploy + (fleet_s(q) - deploy - 2
+      cell / v) / sqrt(2)``, and a station within reach of p lies in the
+      square of half-width reach + sqrt(2) cells around p, one cell more for
+      a station whose route ends in a neighbouring cell (a target snapped off
+      land or out of a pocket: :func:`~geocage.reach.fields.transit_routes`).
+
+    The first is the tighter in open water (the field's steps are up to
+    2.75 % longer than a straight line there, which the bare field would
+    miss), the second behind land the fleet must go round.
     """
     deploy_s, terrain = float(scn.deploy_s), scn.terrain
-    half = math.ceil(station_reach_m(scn) / terrain.cell_size_m + math.sqrt(2.0)) + 1
+    cell_m, speed = terrain.cell_size_m, scn.config.fleet.speed_m_s
+    reach_m = station_reach_m(scn)
+    half = math.ceil(reach_m / cell_m + math.sqrt(2.0)) + 1
     near_s = ndimage.minimum_filter(np.where(np.isnan(fleet_s), np.inf, fleet_s), size=2 * half + 1)
-    slack_s = 2.0 * terrain.cell_size_m / scn.config.fleet.speed_m_s
-    return deploy_s + np.maximum(near_s - deploy_s - slack_s, 0.0) / math.sqrt(2.0)
+    field_s = deploy_s + np.maximum(near_s - deploy_s - 2.0 * cell_m / speed, 0.0) / math.sqrt(2.0)
+    rows, cols = terrain.shape
+    x_m = terrain.transform.c + (np.arange(cols) + 0.5) * terrain.transform.a
+    y_m = terrain.transform.f + (np.arange(rows) + 0.5) * terrain.transform.e
+    line_m = np.full(terrain.shape, np.inf)
+    for sx, sy in np.unique(np.asarray(scn.starts_xyz_m, float)[:, :2], axis=0):
+        np.minimum(line_m, np.hypot(x_m[None, :] - sx, y_m[:, None] - sy), out=line_m)
+    line_s = deploy_s + np.maximum(line_m - reach_m - cell_m / math.sqrt(2.0), 0.0) / speed
+    return np.maximum(field_s, line_s)
 
 
 def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
     """Cells the entity can reach before any station that could cover them is manned, around the sighting.
 
-    A wall point p is held by a station q within the sensor's reach of it,
-    manned no earlier than the fleet's arrival at q, so a cage that closes
-    before the entity reaches p has some cell within reach of p that the
-    fleet reaches first. Where the entity reaches p before the fleet reaches
-    any cell within reach (a minimum filter of the fleet's field over a
-    square of half-width reach plus a cell's diagonal: two cells' corners,
-    and a square holds the disc, so the region is never too large), no
-    wall can cross p. If such cells form a connected region around the
-    sighting, every cage must enclose all of it: the min cut takes it as
-    part of its source set, which keeps the cut away from walls the fleet
-    could never man in time.
+    A wall point p is held by a station within the sensor's reach of it,
+    manned no earlier than :func:`earliest_manned_s` at p (a proven lower
+    bound over every such station and every real transit, so the region is
+    never too large). Where the entity reaches p before that, no wall can
+    cross p. If such cells form a connected region around the sighting,
+    every cage must enclose all of it: the min cut takes it as part of its
+    source set, which keeps the cut away from walls the fleet could never
+    man in time.
+
+    (It used the bare 16-neighbour field, whose steps are up to 2.75 %
+    longer than the straight routes the vehicles fly: far from the starts it
+    barred walls a vehicle reaches in time.)
     """
-    half = math.ceil(station_reach_m(scn) / scn.terrain.cell_size_m + math.sqrt(2.0))
-    manned_s = ndimage.minimum_filter(np.where(np.isnan(fleet_s), np.inf, fleet_s), size=2 * half + 1)
-    first = np.isfinite(arrival_s) & (arrival_s < manned_s)
+    first = np.isfinite(arrival_s) & (arrival_s < earliest_manned_s(scn, fleet_s))
     labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
     s0 = scn.sightings[0]
     label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]

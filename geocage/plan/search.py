@@ -26,7 +26,7 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
-from geocage.cage.cut import Cage, cut_value_m2, solve_cage
+from geocage.cage.cut import Cage, UncoverableError, cut_value_m2, solve_cage
 from geocage.errors import InfeasibleError
 from geocage.plan.evaluate import (
     cover_cage,
@@ -89,6 +89,10 @@ class _Eval:
         return len(self.phase.stations_xyz_m) if self.phase is not None else -1
 
 
+class _Uncoverable(str):
+    """Why a design time has no cage: every wall crosses water no station can cover (a later one may not)."""
+
+
 def _key(*masks: np.ndarray) -> bytes:
     h = hashlib.blake2b(digest_size=16)
     for m in masks:
@@ -126,6 +130,7 @@ class _Cache:
         # the bilinear seabed anywhere in a cell is at most the deepest of its 3 x 3 cell centres
         wet = np.where(water & np.isfinite(scn.terrain.depth_m), scn.terrain.depth_m, 0.0)
         self.depth_around_m = ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")
+        self.barred = self._unholdable(scn, self.depth_around_m)
         self.cuts: dict[bytes, Cage | str] = {}
         self._nested_times: list[float] = []  # design times with a solved cage, sorted
         self._nested_at: dict[float, np.ndarray] = {}  # and its inside
@@ -134,6 +139,29 @@ class _Cache:
         self._length_terrain: Terrain | None = None
         self.max_flows = 0
         self.covers = 0
+
+    @staticmethod
+    def _unholdable(scn: Scenario, depth_around_m: np.ndarray) -> np.ndarray | None:
+        """Water where no station within the sensor's reach can hold: no wall through it has a cover.
+
+        A station holds ``missions.min_water_m`` of water above and below it
+        (:func:`geocage.cover.kernels.clearance`), so it needs at least twice
+        that; it covers wall points within its reach (along the wall or in
+        3-D, never farther than in a straight line). Where the deepest seabed
+        within reach of any point of a cell (a maximum over the square of
+        half-width reach + sqrt(2) cells of the 3 x 3 maxima) is shallower,
+        no wall point there can be covered. The design cuts avoid such
+        water (``barred`` of :func:`~geocage.cage.cut.solve_cage`): without
+        it the least wall often runs through a shoal and no cage is found at
+        that design time although a coverable wall exists. None if no cell is.
+        """
+        need_m = 2.0 * scn.config.missions.min_water_m
+        if need_m <= 0.0:
+            return None
+        half = math.ceil(station_reach_m(scn) / scn.terrain.cell_size_m + math.sqrt(2.0))
+        deepest_m = ndimage.maximum_filter(depth_around_m, size=2 * half + 1, mode="nearest")
+        barred = scn.terrain.water & (deepest_m < need_m)
+        return barred if barred.any() else None
 
     def could_close_in_time(self, cage: Cage) -> bool:
         """False if no manning of ``cage`` can close before the entity reaches its wall (before covering it).
@@ -213,7 +241,7 @@ class _Cache:
                 sources = sources | lower
             if upper is not None:
                 outside = outside | (water & ~upper)
-            self.cuts[key] = self._solve(self.scn.terrain, sources, outside)
+            self.cuts[key] = self._solve(self.scn.terrain, sources, outside, barred=self.barred)
         found = self.cuts[key]
         if isinstance(found, Cage) and t not in self._nested_at:
             bisect.insort(self._nested_times, t)
@@ -235,12 +263,20 @@ class _Cache:
             below = below & above
         return below, above
 
-    def _solve(self, terrain: Terrain, sources: np.ndarray, outside: np.ndarray | None) -> Cage | str:
-        """One min cut (a max flow), or why there is none."""
+    def _solve(
+        self,
+        terrain: Terrain,
+        sources: np.ndarray,
+        outside: np.ndarray | None,
+        barred: np.ndarray | None = None,
+    ) -> Cage | str:
+        """One min cut (a max flow), or why there is none (:class:`_Uncoverable`: only barred walls)."""
         self.max_flows += 1
         nbhd = self.scn.config.cage.neighbourhood
         try:
-            return solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside)
+            return solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside, barred=barred)
+        except UncoverableError as exc:
+            return _Uncoverable(exc)
         except InfeasibleError as exc:
             return str(exc)
 
@@ -435,6 +471,8 @@ class _Search:
         """
         cache = self.cache
         cage = cache.design_cut(t)
+        if isinstance(cage, _Uncoverable):  # not the map edge: later design times may wall elsewhere
+            return self._done(_Eval(t, "fleet", note=str(cage)))
         if isinstance(cage, str):
             return self._done(_Eval(t, "edge", note=cage))
         area = float(cage.wall_area_m2)
