@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -125,8 +126,14 @@ def whole_sweep(ctx, cands: Candidates, folder: Path, minutes: float) -> None:
         if minutes and time.perf_counter() - start["t"] > 60 * minutes:
             raise KeyboardInterrupt
 
+    def due(_signum, _frame):  # also when no result comes: two long candidates hold both workers
+        raise KeyboardInterrupt
+
     with open_client(workers=2) as client:
         start["t"] = time.perf_counter()
+        old = signal.signal(signal.SIGALRM, due)
+        if minutes:
+            signal.alarm(max(1, round(60 * minutes)))
         try:
             records = run_sweep(ctx, cands, journal, client, on_result=stop_when_due)
             finished = True
@@ -134,6 +141,9 @@ def whole_sweep(ctx, cands: Candidates, folder: Path, minutes: float) -> None:
             from geocage.sweep import read_journal
 
             records, finished = read_journal(journal)[1], False
+        finally:
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, old)
         wall_s = time.perf_counter() - start["t"]
     this_run = len(records) - (start["n"] or 0)
     rate = this_run / wall_s if wall_s > 0 else float("nan")
