@@ -369,3 +369,36 @@ def ndimage_max3(terrain):
 
     wet = np.where(terrain.water & np.isfinite(terrain.depth_m), terrain.depth_m, 0.0)
     return ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")
+
+
+def test_walls_skipped_by_their_cells_never_close_in_time(tmp_path):
+    """``could_close_by_cells`` rejects only walls whose full evaluation (cover, routes, timing) is late.
+
+    Vehicles start 2.1 km north-west of the sighting on a flat seabed: the early walls wrap the
+    entity-first region, near the sighting towards the fleet and far from it on the other side,
+    and close too late; later ones close in time. Every design time the cell test rejects is
+    evaluated in full anyway and must not be reachable.
+    """
+    from geocage.plan.evaluate import evaluate_containing
+
+    size_m = 8000.0
+    corner = (ORIGIN[0] + size_m / 2 - 1500.0, ORIGIN[1] - size_m / 2 + 1500.0)  # 2.1 km north-west
+    cfg = load_config(_flat_config(tmp_path, size_m=size_m, vehicles=100, starts_xy=[corner] * 100))
+    scn = prepare_scenario(cfg)
+    cache = _Cache(scn)
+    rejected = accepted = 0
+    for t in np.geomspace(1300.0, 4000.0, 9):
+        cut = cache.design_untraced(float(t))
+        if isinstance(cut, str):
+            continue
+        cage = cache.design_cut(float(t))
+        try:
+            phase = evaluate_containing(scn, cache.arrival, float(t), cage)
+        except InfeasibleError:
+            continue
+        if not cache.could_close_by_cells(cut):
+            rejected += 1
+            assert not phase.reachable, (t, phase.margin_s)
+        elif phase.reachable:
+            accepted += 1
+    assert rejected >= 3 and accepted >= 1

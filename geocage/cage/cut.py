@@ -130,13 +130,16 @@ from geocage.terrain.read import Terrain
 
 __all__ = [
     "Cage",
+    "Cut",
     "GraphCut",
     "UncoverableError",
     "cut_value_m2",
     "measure_wall",
     "min_cut",
     "solve_cage",
+    "solve_cut",
     "trace_cage",
+    "trace_cut",
 ]
 
 logger = logging.getLogger(__name__)
@@ -499,6 +502,38 @@ def solve_cage(
     Algorithm 2 of Özkahraman & Ögren on the graph of
     :func:`geocage.cage.grid.build_grid_graph`, streamed family by family.
     """
+    cut = solve_cut(
+        terrain, contaminated, neighbourhood=neighbourhood, backend=backend, outside=outside, barred=barred
+    )
+    return trace_cut(terrain, cut)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Cut:
+    """A containing cage's minimum cut before its wall is traced (:func:`solve_cut`).
+
+    ``inside``, ``cut_value_m2``, ``neighbourhood``, ``closed_basin`` and
+    ``backend`` as in :class:`Cage`; :func:`trace_cut` makes the cage. The
+    design-time search keeps cuts and traces only those it covers or times.
+    """
+
+    inside: np.ndarray
+    cut_value_m2: float
+    neighbourhood: int
+    closed_basin: bool = False
+    backend: str = ""
+
+
+def solve_cut(
+    terrain: Terrain,
+    contaminated: np.ndarray,
+    *,
+    neighbourhood: int = DEFAULT_NEIGHBOURHOOD,
+    backend: str = "auto",
+    outside: np.ndarray | None = None,
+    barred: np.ndarray | None = None,
+) -> Cut:
+    """The minimum cut of :func:`solve_cage` (same arguments and errors), without tracing its wall."""
     family_lengths_m(neighbourhood, terrain.cell_size_m)  # validates the neighbourhood
     _check_backend(backend)
     source = _check_contaminated(terrain, contaminated)
@@ -513,34 +548,35 @@ def solve_cage(
     labels = masks.labels
     basins = np.isin(labels, np.unique(labels[source]))
     if not np.any(basins & sinks):
-        return _closed_basin(terrain, basins, neighbourhood)
+        return Cut(basins, 0.0, neighbourhood, closed_basin=True)
     inside, value, bound, name = _cut_terrain(
         terrain, source, basins & ~sinks, neighbourhood, backend, barred=barred
     )
-    region, lines = trace_cage(terrain, inside)
-    area_m2, length_m = measure_wall(terrain, lines)
     logger.debug(
-        "cage (%d-neighbourhood, %s): %d cells inside, cut %.4g m2 (rounding <= %.2g m2), "
-        "wall %.4g m2 over %.1f m of line",
-        neighbourhood,
-        name,
-        int(inside.sum()),
-        value,
-        bound,
-        area_m2,
-        length_m,
-    )
+        "cut (%d-neighbourhood, %s): %d cells inside, %.4g m2 (rounding <= %.2g m2)",
+        neighbourhood, name, int(inside.sum()), value, bound,
+    )  # fmt: skip
+    return Cut(inside, value, neighbourhood, backend=name)
+
+
+def trace_cut(terrain: Terrain, cut: Cut) -> Cage:
+    """The cage of ``cut``: its wall traced as lines (:func:`trace_cage`) and measured."""
+    if cut.closed_basin:
+        return _closed_basin(terrain, cut.inside, cut.neighbourhood)
+    region, lines = trace_cage(terrain, cut.inside)
+    area_m2, length_m = measure_wall(terrain, lines)
+    logger.debug("cage: wall %.4g m2 over %.1f m of line", area_m2, length_m)
     return Cage(
-        inside=inside,
+        inside=cut.inside,
         lines=lines,
         region=region,
         wall_area_m2=area_m2,
         length_m=length_m,
-        cut_value_m2=value,
-        neighbourhood=neighbourhood,
+        cut_value_m2=cut.cut_value_m2,
+        neighbourhood=cut.neighbourhood,
         crs=terrain.crs,
         transform=terrain.transform,
-        backend=name,
+        backend=cut.backend,
     )
 
 

@@ -26,7 +26,7 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
-from geocage.cage.cut import Cage, UncoverableError, cut_value_m2, solve_cage
+from geocage.cage.cut import Cage, Cut, UncoverableError, cut_value_m2, solve_cut, trace_cut
 from geocage.errors import InfeasibleError
 from geocage.plan.evaluate import (
     cover_cage,
@@ -123,6 +123,8 @@ class _Cache:
         self.fleet_s = fleet_s
         self.first = entity_first_region(scn, self.arrival, self.fleet_s)
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
+        self._arrival_near_s: np.ndarray | None = None
+        self._by_cells: dict[int, bool] = {}  # could_close_by_cells of each kept cut, by id
         water = scn.terrain.water
         depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
         depth_max_m = float(depth.max()) if depth.size else 0.0
@@ -131,7 +133,8 @@ class _Cache:
         wet = np.where(water & np.isfinite(scn.terrain.depth_m), scn.terrain.depth_m, 0.0)
         self.depth_around_m = ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")
         self.barred = self._unholdable(scn, self.depth_around_m)
-        self.cuts: dict[bytes, Cage | str] = {}
+        self.cuts: dict[bytes, Cut | str] = {}
+        self.traced: dict[bytes, Cage] = {}  # the cages of the cuts a search looked at closer, by inside
         self._nested_times: list[float] = []  # design times with a solved cage, sorted
         self._nested_at: dict[float, np.ndarray] = {}  # and its inside
         self.phases: dict[tuple, CagePhase | str] = {}
@@ -216,7 +219,17 @@ class _Cache:
         return contaminated_mask(self.arrival, t) | self.first
 
     def design_cut(self, t: float) -> Cage | str:
-        """The cage designed for t: sources as above, the water no vehicle reaches by t outside.
+        """The cage designed for t (:meth:`design_untraced`, its wall traced once), or why there is none."""
+        found = self.design_untraced(t)
+        if not isinstance(found, Cut):
+            return found
+        key = _key(found.inside)
+        if key not in self.traced:
+            self.traced[key] = trace_cut(self.scn.terrain, found)
+        return self.traced[key]
+
+    def design_untraced(self, t: float) -> Cut | str:
+        """The cut designed for t: sources as above, the water no vehicle reaches by t outside.
 
         The design cuts are nested: as t grows the sources only grow and the
         outside only shrinks, so the least source side of a minimum cut only
@@ -243,7 +256,7 @@ class _Cache:
                 outside = outside | (water & ~upper)
             self.cuts[key] = self._solve(self.scn.terrain, sources, outside, barred=self.barred)
         found = self.cuts[key]
-        if isinstance(found, Cage) and t not in self._nested_at:
+        if isinstance(found, Cut) and t not in self._nested_at:
             bisect.insort(self._nested_times, t)
             self._nested_at[t] = found.inside
         return found
@@ -269,18 +282,18 @@ class _Cache:
         sources: np.ndarray,
         outside: np.ndarray | None,
         barred: np.ndarray | None = None,
-    ) -> Cage | str:
+    ) -> Cut | str:
         """One min cut (a max flow), or why there is none (:class:`_Uncoverable`: only barred walls)."""
         self.max_flows += 1
         nbhd = self.scn.config.cage.neighbourhood
         try:
-            return solve_cage(terrain, sources, neighbourhood=nbhd, outside=outside, barred=barred)
+            return solve_cut(terrain, sources, neighbourhood=nbhd, outside=outside, barred=barred)
         except UncoverableError as exc:
             return _Uncoverable(exc)
         except InfeasibleError as exc:
             return str(exc)
 
-    def cut(self, sources: np.ndarray, outside: np.ndarray | None, *, length: bool = False) -> Cage | str:
+    def cut(self, sources: np.ndarray, outside: np.ndarray | None, *, length: bool = False) -> Cut | str:
         """The min cut (or the reason there is none), solved once per distinct masks.
 
         ``length``: the cut of least wet *length* (the wall over a 1 m deep sea).
@@ -300,7 +313,55 @@ class _Cache:
             self._length_terrain = dataclasses.replace(terrain, depth_m=depth_m)
         return self._length_terrain
 
-    def wet_length_m(self, cage: Cage) -> float:
+    def could_close_by_cells(self, cut: Cut) -> bool:
+        """False if no manning of ``cut``'s wall can close in time, judged from its cells before tracing it.
+
+        The traced line separates the centres of every two 4-neighbour cells
+        the cut separates, so it has a point q in one of them: the cage
+        closes no earlier than the larger over such pairs of the smaller
+        :func:`~geocage.plan.evaluate.earliest_manned_s` of the two, and the
+        entity reaches the line no later than at its sample point nearest
+        some q (a quarter cell apart: in q's cell or a neighbour), so no
+        later than the smaller over pairs of the larger 3 x 3 maximum of the
+        arrival field (land counts as never: no sample point there is the
+        one). The test of :meth:`could_close_in_time`, coarser and without
+        the line: the search skips such a wall without tracing it.
+        """
+        if cut.closed_basin:
+            return True
+        known = self._by_cells.get(id(cut))
+        if known is not None:
+            return known
+        rows = np.flatnonzero(cut.inside.any(axis=1))
+        cols = np.flatnonzero(cut.inside.any(axis=0))
+        if rows.size == 0:
+            return True
+        shape = self.scn.terrain.shape
+        window = (
+            slice(max(rows[0] - 1, 0), min(rows[-1] + 2, shape[0])),
+            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, shape[1])),
+        )  # every cell next to an inside one
+        inside, open_ = cut.inside[window], ~self.scn.terrain.land[window]
+        near_s, manned_s = self.arrival_near_s[window], self.manned_s[window]
+        latest, earliest = -math.inf, math.inf
+        for a, b in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
+                     ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):  # fmt: skip
+            cross = open_[a] & open_[b] & (inside[a] != inside[b])
+            if cross.any():
+                latest = max(latest, float(np.minimum(manned_s[a], manned_s[b])[cross].max()))
+                earliest = min(earliest, float(np.maximum(near_s[a], near_s[b])[cross].min()))
+        self._by_cells[id(cut)] = verdict = earliest - latest >= self.scn.config.cage.margin_s
+        return verdict
+
+    @property
+    def arrival_near_s(self) -> np.ndarray:
+        """The 3 x 3 maximum of the entity's arrival field, land as never (made once)."""
+        if self._arrival_near_s is None:
+            arrival = np.where(self.scn.terrain.land, np.inf, np.nan_to_num(self.arrival, nan=np.inf))
+            self._arrival_near_s = ndimage.maximum_filter(arrival, size=3, mode="nearest")
+        return self._arrival_near_s
+
+    def wet_length_m(self, cage: Cage | Cut) -> float:
         """The graph value of ``cage``'s inside over a 1 m deep sea: its wet line, as the cut measures it."""
         if cage.closed_basin:
             return 0.0
@@ -470,6 +531,12 @@ class _Search:
         most the fleet's vehicles), as the dense pass does.
         """
         cache = self.cache
+        cap = self._target(fewer) if beat else None  # the most stations worth covering
+        if cap is not None:
+            cut = cache.design_untraced(t)
+            if isinstance(cut, Cut) and not cache.could_close_by_cells(cut):
+                note = "the wall is too far from the starts to close in time (by its cells)"
+                return self._done(_Eval(t, "skipped", note=note))
         cage = cache.design_cut(t)
         if isinstance(cage, _Uncoverable):  # not the map edge: later design times may wall elsewhere
             return self._done(_Eval(t, "fleet", note=str(cage)))
@@ -477,7 +544,6 @@ class _Search:
             return self._done(_Eval(t, "edge", note=cage))
         area = float(cage.wall_area_m2)
         limit = self.max_stations
-        cap = self._target(fewer) if beat else None  # the most stations worth covering
         if cap is not None:
             need = cache.stations_lower_bound(cage)
             if need > cap:
@@ -587,7 +653,7 @@ class _Search:
             times.append(t)
             t *= 1.0 + self.fraction
         for i in _bisection_order(len(times)):  # cut first in this order: each cut's band is narrow
-            self.cache.design_cut(times[i])
+            self.cache.design_untraced(times[i])
         for t in times:
             self.evaluate(t, beat=True, fewer=True)
         self.grid = (t0, end_s, self.fraction, len(times))
@@ -618,8 +684,8 @@ class _Search:
         """
         per_m = math.pi * self.scn.config.sensor.range_m
         # the cut's lines are measured within ~2 % of its graph value (geocage.cage.cut): keep 3 %
-        design = self.cache.design_cut(t)
-        if isinstance(design, Cage) and _LINE_SLACK * self.cache.wet_length_m(design) / per_m <= count:
+        design = self.cache.design_untraced(t)
+        if isinstance(design, Cut) and _LINE_SLACK * self.cache.wet_length_m(design) / per_m <= count:
             return None
         free = self.cache.cut(self.cache.sources(t), None, length=True)
         if isinstance(free, str):
