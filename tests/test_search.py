@@ -402,3 +402,25 @@ def test_walls_skipped_by_their_cells_never_close_in_time(tmp_path):
         elif phase.reachable:
             accepted += 1
     assert rejected >= 3 and accepted >= 1
+
+
+def test_no_cover_has_fewer_stations_than_the_walls_packing(flat):
+    """``packing_count``: wet wall points pairwise over twice the reach apart, a bound every cover meets.
+
+    Circles around the sighting on the flat 40 m seabed (120 m spheres) at several design times: the
+    cover's stations are never fewer than the packing, and the packing is close (on a circle a
+    station covers about 2r of line, the packing spaces its points just over 2r apart).
+    """
+    from geocage.plan.evaluate import cover_cage
+
+    cfg, _ = flat
+    scn = prepare_scenario(cfg)
+    cache = _Cache(scn)
+    for t in (1800.0, 2400.0, 3000.0):
+        cage = cache.design_cut(t)
+        assert not isinstance(cage, str), cage
+        packed = cache.packing_count(cage)
+        stations = cover_cage(scn, cage, compute_bound=False).station_count
+        assert packed <= stations, (t, packed, stations)
+        assert packed >= 0.75 * stations, (t, packed, stations)
+        assert cache.stations_lower_bound(cage) >= packed

@@ -199,8 +199,11 @@ class _Cache:
 
         The wall needs at least its area over the most one station covers
         (:func:`station_area_bound_m2` at the deepest seabed along this wall),
-        and at least its wet surface length over ``pi r`` (the most line a
-        ball of radius r holds on a wall bending no more sharply than a circle).
+        at least its wet surface length over ``pi r`` (the most line a ball
+        of radius r holds on a wall bending no more sharply than a circle),
+        and at least as many stations as it has wet points pairwise more than
+        twice the sensor's reach apart (:meth:`packing_count`): the strongest
+        of the three on the long, gently bent walls of open water.
         """
         if cage.closed_basin or cage.lines.is_empty:
             return 0.0
@@ -212,7 +215,28 @@ class _Cache:
         depth_m = float(self.depth_around_m[rr, cc].max()) if len(xy) else 0.0
         per_station = station_area_bound_m2(r, depth_m)
         by_area = float(cage.wall_area_m2) / per_station if per_station > 0 else 0.0
-        return max(by_area, float(cage.length_m) / (math.pi * r))
+        return max(by_area, float(cage.length_m) / (math.pi * r), float(self.packing_count(cage)))
+
+    def packing_count(self, cage: Cage) -> int:
+        """Wet points of the wall pairwise more than twice the sensor's reach apart, picked along its lines.
+
+        A station covers only wall points within its reach of it (in 3-D or
+        along the wall, never nearer than in a straight line over the
+        surface), so no station covers two such points and every cover has
+        at least as many stations. Points of the lines a quarter cell apart
+        where the seabed is wet, taken greedily in order.
+        """
+        if cage.closed_basin or cage.lines.is_empty:
+            return 0
+        terrain = self.scn.terrain
+        xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
+        wet = np.nan_to_num(terrain.depth_at(xy[:, 0], xy[:, 1]), nan=0.0) > 0.0
+        apart_m2 = (2.0 * station_reach_m(self.scn)) ** 2
+        picked: list[np.ndarray] = []
+        for p in xy[wet]:
+            if not picked or float(np.min(np.sum((np.asarray(picked) - p) ** 2, axis=1))) > apart_m2:
+                picked.append(p)
+        return len(picked)
 
     def sources(self, t: float) -> np.ndarray:
         """The cut's sources at design time t: the contaminated set and the entity-first region."""
