@@ -424,3 +424,45 @@ def test_no_cover_has_fewer_stations_than_the_walls_packing(flat):
         assert packed <= stations, (t, packed, stations)
         assert packed >= 0.75 * stations, (t, packed, stations)
         assert cache.stations_lower_bound(cage) >= packed
+
+
+@pytest.mark.parametrize("near", [12, 24])
+def test_walls_with_too_few_vehicles_in_time_never_close_in_time(tmp_path, near):
+    """``enough_vehicles_in_time`` rejects only walls whose full evaluation is late.
+
+    ``near`` vehicles at the sighting and 30 in a far corner of the flat seabed. With 12 every
+    wall needs more stations than the near vehicles, though each of its points alone is within
+    their reach in time: only the matching (one vehicle per station) rejects it, and the full
+    evaluation must find it late. With 24 some walls pass and close in time.
+    """
+    from geocage.plan.evaluate import evaluate_containing, station_reach_m, wall_arrival_s
+
+    size_m = 5000.0
+    centre = (ORIGIN[0] + size_m / 2 + CELL_M / 2, ORIGIN[1] - size_m / 2 - CELL_M / 2)
+    corner = (ORIGIN[0] + 300.0, ORIGIN[1] - 300.0)
+    starts = [centre] * near + [corner] * 30
+    cfg = load_config(_flat_config(tmp_path, size_m=size_m, vehicles=near + 30, starts_xy=starts))
+    scn = prepare_scenario(cfg)
+    cache = _Cache(scn)
+    by_count = accepted = 0
+    for t in np.geomspace(1300.0, 3600.0, 10):
+        cage = cache.design_cut(float(t))
+        if isinstance(cage, str):
+            continue
+        try:
+            phase = evaluate_containing(scn, cache.arrival, float(t), cage)
+        except InfeasibleError:
+            continue
+        if not cache.enough_vehicles_in_time(cage):
+            assert not phase.reachable, (t, phase.margin_s)
+            points = cache.packed_points(cage)
+            by_s = wall_arrival_s(scn.terrain, cache.arrival, cage.lines) - cfg.cage.margin_s - scn.deploy_s
+            near_m = np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1])
+            near_s = (near_m - station_reach_m(scn)) / cfg.fleet.speed_m_s
+            by_count += bool((near_s <= by_s).all()) and len(points) > near  # each point alone is in time
+        elif phase.reachable:
+            accepted += 1
+    if near == 12:
+        assert by_count >= 2
+    else:
+        assert accepted >= 1

@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
-from scipy import ndimage
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
 
 from geocage.cage.cut import Cage, Cut, UncoverableError, cut_value_m2, solve_cut, trace_cut
 from geocage.errors import InfeasibleError
@@ -125,6 +126,7 @@ class _Cache:
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
         self._arrival_near_s: np.ndarray | None = None
         self._by_cells: dict[int, bool] = {}  # could_close_by_cells of each kept cut, by id
+        self._packed: dict[int, np.ndarray] = {}  # packed_points of each kept cage, by id
         water = scn.terrain.water
         depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
         depth_max_m = float(depth.max()) if depth.size else 0.0
@@ -218,16 +220,23 @@ class _Cache:
         return max(by_area, float(cage.length_m) / (math.pi * r), float(self.packing_count(cage)))
 
     def packing_count(self, cage: Cage) -> int:
+        """How many points :meth:`packed_points` finds: a lower bound on the wall's stations."""
+        return len(self.packed_points(cage))
+
+    def packed_points(self, cage: Cage) -> np.ndarray:
         """Wet points of the wall pairwise more than twice the sensor's reach apart, picked along its lines.
 
         A station covers only wall points within its reach of it (in 3-D or
         along the wall, never nearer than in a straight line over the
         surface), so no station covers two such points and every cover has
         at least as many stations. Points of the lines a quarter cell apart
-        where the seabed is wet, taken greedily in order.
+        where the seabed is wet, taken greedily in order; (k, 2) in the work CRS.
         """
         if cage.closed_basin or cage.lines.is_empty:
-            return 0
+            return np.zeros((0, 2))
+        known = self._packed.get(id(cage))
+        if known is not None:
+            return known
         terrain = self.scn.terrain
         xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
         wet = np.nan_to_num(terrain.depth_at(xy[:, 0], xy[:, 1]), nan=0.0) > 0.0
@@ -236,7 +245,32 @@ class _Cache:
         for p in xy[wet]:
             if not picked or float(np.min(np.sum((np.asarray(picked) - p) ** 2, axis=1))) > apart_m2:
                 picked.append(p)
-        return len(picked)
+        self._packed[id(cage)] = found = np.asarray(picked, dtype=float).reshape(-1, 2)
+        return found
+
+    def enough_vehicles_in_time(self, cage: Cage) -> bool:
+        """False if the fleet has too few vehicles that could be at the wall in time, before covering it.
+
+        Each point of :meth:`packed_points` needs its own station, and each
+        station its own vehicle (one vehicle per station), manned no earlier
+        than the straight line from that vehicle's start less the reach. So
+        the cage closes in time only if the points can be matched to distinct
+        vehicles that each reach their point that way by the wall's arrival
+        less the margin (a maximum bipartite matching): walls that are late
+        only because the nearest base runs out of vehicles.
+        """
+        points = self.packed_points(cage)
+        if len(points) == 0:
+            return True
+        cfg, scn = self.scn.config, self.scn
+        by_s = wall_arrival_s(scn.terrain, self.arrival, cage.lines) - cfg.cage.margin_s - scn.deploy_s
+        starts = scn.starts_xyz_m[:, :2]
+        far_m = np.hypot(points[:, None, 0] - starts[None, :, 0], points[:, None, 1] - starts[None, :, 1])
+        can = np.maximum(far_m - station_reach_m(scn), 0.0) / cfg.fleet.speed_m_s <= by_s
+        if not can.any(axis=1).all():
+            return False
+        match = csgraph.maximum_bipartite_matching(sparse.csr_matrix(can), perm_type="column")
+        return bool((match >= 0).all())
 
     def sources(self, t: float) -> np.ndarray:
         """The cut's sources at design time t: the contaminated set and the entity-first region."""
@@ -576,6 +610,9 @@ class _Search:
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
             if not cache.could_close_in_time(cage):
                 note = f"the wall ({area:,.0f} m2) is too far from the starts to close in time"
+                return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
+            if not self.per_base and not cache.enough_vehicles_in_time(cage):  # per base: no limit
+                note = f"the wall ({area:,.0f} m2) needs more vehicles in time than the starts near it hold"
                 return self._done(_Eval(t, "skipped", note=note, wall_area_m2=area))
             limit = cap if limit is None else min(limit, cap)
         phase = cache.phase(t, cage, limit, self.per_base)
