@@ -3,7 +3,8 @@
 Prints, in one process:
 
 * per-candidate cost: CPU seconds of a sweep candidate
-  (:func:`geocage.sweep.evaluate_candidate` on the shared context) against a
+  (:func:`geocage.sweep.evaluate_candidate` on the shared context, warm as a
+  worker is after its first candidate) against a
   standalone plan of the same sighting with the same fleet
   (:func:`geocage.plan.planner.plan_scenario`: terrain read, fleet field,
   search), for ``--candidates`` grid candidates from the nearest to the first base
@@ -68,6 +69,11 @@ def per_candidate(cfg, ctx, cands: Candidates) -> None:
     lon, lat = lonlat(cands)
     time0 = cfg.entity.sightings[0].time
     ratios = []
+    # warm, as a worker is after its first candidate: the coastline-filtered water graph and the
+    # bases' transit fields are built once per worker, not per candidate (excluded from the figure)
+    t0 = time.process_time()
+    evaluate_candidate(ctx, int(cands.id[0]), float(cands.x_m[0]), float(cands.y_m[0]))
+    print(f"  warm-up (first candidate of a worker, not counted): {time.process_time() - t0:.1f} s CPU")
     for i in range(len(cands)):
         t0 = time.process_time()
         record = evaluate_candidate(ctx, int(cands.id[i]), float(cands.x_m[i]), float(cands.y_m[i]))
