@@ -256,11 +256,12 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
     nested; ``_Cache.design_cut`` joins what the nearest solved cuts below and above t prove to
     the terminals. Random seabeds with islands, patchy fleet fields (so the outside has holes),
     design times in random order: every cage is the one a fresh, whole-problem cut gives (the same
-    inside cells, the same value), every refusal the same message.
+    inside cells, the same value), every refusal the same message; every shortest-line cut (the
+    stop rule's, nested the same way) has the whole problem's value.
     """
     from types import SimpleNamespace
 
-    from geocage.cage.cut import solve_cage
+    from geocage.cage.cut import solve_cage, solve_cut
     from geocage.terrain import make_terrain
 
     rng = np.random.default_rng(seed)
@@ -293,7 +294,7 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
     times = rng.permutation(np.geomspace(60.0, 1400.0, 30))
     banded = 0
     for t in times:
-        lower, upper = cache._nested(t)
+        lower, upper = cache._nested(t, b"A")
         banded += lower is not None and upper is not None
         got = cache.design_cut(float(t))
         sources = cache.sources(t)
@@ -310,6 +311,9 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
         assert not isinstance(got, str), (t, got)
         assert np.array_equal(got.inside, want.inside), (t, int((got.inside ^ want.inside).sum()))
         assert got.cut_value_m2 == pytest.approx(want.cut_value_m2, rel=1e-9)
+        line = cache.shortest_line_cut(float(t))  # nested too: the sources grow, the frame stays
+        alone = solve_cut(cache.length_terrain, sources, neighbourhood=scn.config.cage.neighbourhood)
+        assert line.cut_value_m2 == pytest.approx(alone.cut_value_m2, rel=1e-9)  # a 1 m sea: many ties
     assert banded >= 10  # most were solved between two others
 
 

@@ -137,8 +137,10 @@ class _Cache:
         self.barred = self._unholdable(scn, self.depth_around_m)
         self.cuts: dict[bytes, Cut | str] = {}
         self.traced: dict[bytes, Cage] = {}  # the cages of the cuts a search looked at closer, by inside
-        self._nested_times: list[float] = []  # design times with a solved cage, sorted
-        self._nested_at: dict[float, np.ndarray] = {}  # and its inside
+        # per family of nested cuts (b"A": design, b"L": shortest line): solved design times, sorted,
+        # and each one's inside
+        self._nested_times: dict[bytes, list[float]] = {b"A": [], b"L": []}
+        self._nested_at: dict[bytes, dict[float, np.ndarray]] = {b"A": {}, b"L": {}}
         self.phases: dict[tuple, CagePhase | str] = {}
         self.walls: dict[bytes, tuple[WallCover | None, int | None, str]] = {}
         self._length_terrain: Terrain | None = None
@@ -307,26 +309,45 @@ class _Cache:
         outside = water & (self.fleet_s > t) & ~sources
         key = b"A" + _key(sources, outside)
         if key not in self.cuts:
-            lower, upper = self._nested(t)
+            lower, upper = self._nested(t, b"A")
             if lower is not None:
                 sources = sources | lower
             if upper is not None:
                 outside = outside | (water & ~upper)
             self.cuts[key] = self._solve(self.scn.terrain, sources, outside, barred=self.barred)
-        found = self.cuts[key]
-        if isinstance(found, Cut) and t not in self._nested_at:
-            bisect.insort(self._nested_times, t)
-            self._nested_at[t] = found.inside
+        return self._keep_nested(t, b"A", self.cuts[key])
+
+    def shortest_line_cut(self, t: float) -> Cut | str:
+        """The cut of least wet length around the sources at t (over a 1 m sea), the map frame its sink.
+
+        Nested in t like the design cuts (the sources grow, the sink stays),
+        so it is solved between the ones solved around it (:meth:`_nested`).
+        """
+        sources = self.sources(t)
+        key = b"L" + _key(sources)
+        if key not in self.cuts:
+            lower, upper = self._nested(t, b"L")
+            outside = None if upper is None else self.scn.terrain.water & ~upper
+            if lower is not None:
+                sources = sources | lower
+            self.cuts[key] = self._solve(self.length_terrain, sources, outside)
+        return self._keep_nested(t, b"L", self.cuts[key])
+
+    def _keep_nested(self, t: float, family: bytes, found: Cut | str) -> Cut | str:
+        at = self._nested_at[family]
+        if isinstance(found, Cut) and t not in at:
+            bisect.insort(self._nested_times[family], t)
+            at[t] = found.inside
         return found
 
-    def _nested(self, t: float) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def _nested(self, t: float, family: bytes) -> tuple[np.ndarray | None, np.ndarray | None]:
         """What a least min cut at t holds and where it lies, from the solved design cuts around t.
 
         For design times ``a < b`` with least min cuts ``S(a)``, ``S(b)``,
         ``S(a) & S(b)`` is a min cut at ``a`` (submodularity), so every t in
         between has one holding it inside ``S(b)``.
         """
-        times, at = self._nested_times, self._nested_at
+        times, at = self._nested_times[family], self._nested_at[family]
         i = bisect.bisect_left(times, t)
         below = at[times[i - 1]] if i > 0 else None
         above = at[times[i]] if i < len(times) else None
@@ -748,7 +769,7 @@ class _Search:
         design = self.cache.design_untraced(t)
         if isinstance(design, Cut) and _LINE_SLACK * self.cache.wet_length_m(design) / per_m <= count:
             return None
-        free = self.cache.cut(self.cache.sources(t), None, length=True)
+        free = self.cache.shortest_line_cut(t)
         if isinstance(free, str):
             return f"stopped at {t:.0f} s: {free}"
         wet_m = _LINE_SLACK * float(free.cut_value_m2)
