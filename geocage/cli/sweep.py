@@ -197,7 +197,8 @@ def sweep(
             progress.close()
             _, partial = read_journal(journal)
             write_sweep_files(ctx, cands, partial, out_dir, complete=False)
-            click.echo(f"geocage: {exc or 'interrupted'}; partial result in {out_dir}", err=True)
+            why = str(exc) or "interrupted; run the same command to continue"  # a bare Ctrl-C says nothing
+            click.echo(f"geocage: {why}; partial result in {out_dir}", err=True)
             sys.exit(1)
         progress.close()
     write_sweep_files(ctx, cands, records, out_dir, complete=True)
