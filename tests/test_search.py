@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from geocage.cage.cut import solve_cut
 from geocage.config import load_config
 from geocage.errors import InfeasibleError, InputError
 from geocage.plan import plan_scenario, prepare_scenario, size_fleet
@@ -176,7 +177,8 @@ def test_the_stop_rule_solves_the_whole_water_body_only_when_it_could_stop(flat)
     per_m = math.pi * cfg.sensor.range_m
     skipped = 0
     for t in (600.0, 1200.0, 1920.0, 3072.0):
-        shortest_m = reference.cut(reference.sources(t), None, length=True).cut_value_m2
+        line = solve_cut(reference.length_terrain, reference.sources(t), neighbourhood=cfg.cage.neighbourhood)
+        shortest_m = line.cut_value_m2  # the whole water body's cut, nothing nested
         design = search.cache.design_cut(t)
         upper_m = search.cache.wet_length_m(design)
         assert upper_m >= shortest_m - 1e-6  # an upper bound, and close to it (a circle's cut)
@@ -261,7 +263,7 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
     """
     from types import SimpleNamespace
 
-    from geocage.cage.cut import solve_cage, solve_cut
+    from geocage.cage.cut import solve_cage
     from geocage.terrain import make_terrain
 
     rng = np.random.default_rng(seed)
@@ -375,6 +377,20 @@ def ndimage_max3(terrain):
     return ndimage.maximum_filter(np.maximum(wet, 0.0), size=3, mode="nearest")
 
 
+def _evaluated_in_full(scn, cache, times):
+    """(t, cage, phase) of every design time with a cage the planner can cover, route and time."""
+    from geocage.plan.evaluate import evaluate_containing
+
+    for t in map(float, times):
+        cage = cache.design_cut(t)
+        if isinstance(cage, str):
+            continue
+        try:
+            yield t, cage, evaluate_containing(scn, cache.arrival, t, cage)
+        except InfeasibleError:
+            continue
+
+
 def test_walls_skipped_by_their_cells_never_close_in_time(tmp_path):
     """``could_close_by_cells`` rejects only walls whose full evaluation (cover, routes, timing) is late.
 
@@ -383,7 +399,6 @@ def test_walls_skipped_by_their_cells_never_close_in_time(tmp_path):
     and close too late; later ones close in time. Every design time the cell test rejects is
     evaluated in full anyway and must not be reachable.
     """
-    from geocage.plan.evaluate import evaluate_containing
 
     size_m = 8000.0
     corner = (ORIGIN[0] + size_m / 2 - 1500.0, ORIGIN[1] - size_m / 2 + 1500.0)  # 2.1 km north-west
@@ -391,16 +406,8 @@ def test_walls_skipped_by_their_cells_never_close_in_time(tmp_path):
     scn = prepare_scenario(cfg)
     cache = _Cache(scn)
     rejected = accepted = 0
-    for t in np.geomspace(1300.0, 4000.0, 9):
-        cut = cache.design_untraced(float(t))
-        if isinstance(cut, str):
-            continue
-        cage = cache.design_cut(float(t))
-        try:
-            phase = evaluate_containing(scn, cache.arrival, float(t), cage)
-        except InfeasibleError:
-            continue
-        if not cache.could_close_by_cells(cut):
+    for t, _, phase in _evaluated_in_full(scn, cache, np.geomspace(1300.0, 4000.0, 9)):
+        if not cache.could_close_by_cells(cache.design_untraced(t)):
             rejected += 1
             assert not phase.reachable, (t, phase.margin_s)
         elif phase.reachable:
@@ -439,7 +446,7 @@ def test_walls_with_too_few_vehicles_in_time_never_close_in_time(tmp_path, near)
     their reach in time: only the matching (one vehicle per station) rejects it, and the full
     evaluation must find it late. With 24 some walls pass and close in time.
     """
-    from geocage.plan.evaluate import evaluate_containing, station_reach_m, wall_arrival_s
+    from geocage.plan.evaluate import station_reach_m, wall_arrival_s
 
     size_m = 5000.0
     centre = (ORIGIN[0] + size_m / 2 + CELL_M / 2, ORIGIN[1] - size_m / 2 - CELL_M / 2)
@@ -449,14 +456,7 @@ def test_walls_with_too_few_vehicles_in_time_never_close_in_time(tmp_path, near)
     scn = prepare_scenario(cfg)
     cache = _Cache(scn)
     by_count = accepted = 0
-    for t in np.geomspace(1300.0, 3600.0, 10):
-        cage = cache.design_cut(float(t))
-        if isinstance(cage, str):
-            continue
-        try:
-            phase = evaluate_containing(scn, cache.arrival, float(t), cage)
-        except InfeasibleError:
-            continue
+    for t, cage, phase in _evaluated_in_full(scn, cache, np.geomspace(1300.0, 3600.0, 10)):
         if not cache.enough_vehicles_in_time(cage):
             assert not phase.reachable, (t, phase.margin_s)
             points = cache.packed_points(cage)

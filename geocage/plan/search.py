@@ -125,8 +125,9 @@ class _Cache:
         self.first = entity_first_region(scn, self.arrival, self.fleet_s)
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
         self._arrival_near_s: np.ndarray | None = None
-        self._by_cells: dict[int, bool] = {}  # could_close_by_cells of each kept cut, by id
-        self._packed: dict[int, np.ndarray] = {}  # packed_points of each kept cage, by id
+        # what is derived once per kept cut or cage (they live in cuts / traced): (what, id) -> value
+        self._once: dict[tuple[str, int], Any] = {}
+        self._design_at: dict[float, Cut | str] = {}  # design_untraced by design time
         water = scn.terrain.water
         depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
         depth_max_m = float(depth.max()) if depth.size else 0.0
@@ -184,19 +185,35 @@ class _Cache:
         """
         if cage.closed_basin or cage.lines.is_empty:
             return True
-        cfg, terrain = self.scn.config, self.scn.terrain
-        xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
+        cfg = self.scn.config
+        xy, rr, cc = self._samples(cage)
         starts = self.scn.starts_xyz_m[:, :2]
         near_m = np.min(
             np.hypot(xy[:, None, 0] - starts[None, :, 0], xy[:, None, 1] - starts[None, :, 1]), axis=1
         )
         reach_m = station_reach_m(self.scn)
         close_s = self.scn.deploy_s + max(0.0, float(near_m.max()) - reach_m) / cfg.fleet.speed_m_s
-        col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
-        rr = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
-        cc = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
         close_s = max(close_s, float(self.manned_s[rr, cc].max()))
-        return wall_arrival_s(terrain, self.arrival, cage.lines) - close_s >= cfg.cage.margin_s
+        return self._wall_arrival_s(cage) - close_s >= cfg.cage.margin_s
+
+    def _samples(self, cage: Cage) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The wall's line points a quarter cell apart and their cells (rows, cols), once per cage."""
+        key = ("samples", id(cage))
+        if key not in self._once:
+            terrain = self.scn.terrain
+            xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
+            col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
+            rr = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
+            cc = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+            self._once[key] = (xy, rr, cc)
+        return self._once[key]
+
+    def _wall_arrival_s(self, cage: Cage) -> float:
+        """:func:`~geocage.plan.evaluate.wall_arrival_s` of the cage's lines, once per cage."""
+        key = ("arrival", id(cage))
+        if key not in self._once:
+            self._once[key] = wall_arrival_s(self.scn.terrain, self.arrival, cage.lines)
+        return self._once[key]
 
     def stations_lower_bound(self, cage: Cage) -> float:
         """A cheap lower bound on the stations of ``cage``'s wall, before covering it.
@@ -211,11 +228,8 @@ class _Cache:
         """
         if cage.closed_basin or cage.lines.is_empty:
             return 0.0
-        terrain, r = self.scn.terrain, self.scn.config.sensor.range_m
-        xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
-        col, row = ~terrain.transform @ (xy[:, 0], xy[:, 1])
-        rr = np.clip(np.floor(row).astype(int), 0, terrain.shape[0] - 1)
-        cc = np.clip(np.floor(col).astype(int), 0, terrain.shape[1] - 1)
+        r = self.scn.config.sensor.range_m
+        xy, rr, cc = self._samples(cage)
         depth_m = float(self.depth_around_m[rr, cc].max()) if len(xy) else 0.0
         per_station = station_area_bound_m2(r, depth_m)
         by_area = float(cage.wall_area_m2) / per_station if per_station > 0 else 0.0
@@ -236,18 +250,17 @@ class _Cache:
         """
         if cage.closed_basin or cage.lines.is_empty:
             return np.zeros((0, 2))
-        known = self._packed.get(id(cage))
-        if known is not None:
-            return known
-        terrain = self.scn.terrain
-        xy = shapely.get_coordinates(shapely.segmentize(cage.lines, terrain.cell_size_m / 4))
-        wet = np.nan_to_num(terrain.depth_at(xy[:, 0], xy[:, 1]), nan=0.0) > 0.0
+        key = ("packed", id(cage))
+        if key in self._once:
+            return self._once[key]
+        xy, _, _ = self._samples(cage)
+        wet = np.nan_to_num(self.scn.terrain.depth_at(xy[:, 0], xy[:, 1]), nan=0.0) > 0.0
         apart_m2 = (2.0 * station_reach_m(self.scn)) ** 2
         picked: list[np.ndarray] = []
         for p in xy[wet]:
             if not picked or float(np.min(np.sum((np.asarray(picked) - p) ** 2, axis=1))) > apart_m2:
                 picked.append(p)
-        self._packed[id(cage)] = found = np.asarray(picked, dtype=float).reshape(-1, 2)
+        self._once[key] = found = np.asarray(picked, dtype=float).reshape(-1, 2)
         return found
 
     def enough_vehicles_in_time(self, cage: Cage) -> bool:
@@ -265,7 +278,7 @@ class _Cache:
         if len(points) == 0:
             return True
         cfg, scn = self.scn.config, self.scn
-        by_s = wall_arrival_s(scn.terrain, self.arrival, cage.lines) - cfg.cage.margin_s - scn.deploy_s
+        by_s = self._wall_arrival_s(cage) - cfg.cage.margin_s - scn.deploy_s
         starts = scn.starts_xyz_m[:, :2]
         far_m = np.hypot(points[:, None, 0] - starts[None, :, 0], points[:, None, 1] - starts[None, :, 1])
         can = np.maximum(far_m - station_reach_m(scn), 0.0) / cfg.fleet.speed_m_s <= by_s
@@ -304,6 +317,8 @@ class _Cache:
         it be the other one, of the same value. The dense pass solves its
         grid in bisection order so that every band is narrow.
         """
+        if t in self._design_at:  # the search asks for one design time several times
+            return self._design_at[t]
         water = self.scn.terrain.water
         sources = self.sources(t)
         outside = water & (self.fleet_s > t) & ~sources
@@ -315,7 +330,8 @@ class _Cache:
             if upper is not None:
                 outside = outside | (water & ~upper)
             self.cuts[key] = self._solve(self.scn.terrain, sources, outside, barred=self.barred)
-        return self._keep_nested(t, b"A", self.cuts[key])
+        self._design_at[t] = self._keep_nested(t, b"A", self.cuts[key])
+        return self._design_at[t]
 
     def shortest_line_cut(self, t: float) -> Cut | str:
         """The cut of least wet length around the sources at t (over a 1 m sea), the map frame its sink.
@@ -372,17 +388,6 @@ class _Cache:
         except InfeasibleError as exc:
             return str(exc)
 
-    def cut(self, sources: np.ndarray, outside: np.ndarray | None, *, length: bool = False) -> Cut | str:
-        """The min cut (or the reason there is none), solved once per distinct masks.
-
-        ``length``: the cut of least wet *length* (the wall over a 1 m deep sea).
-        """
-        key = (b"L" if length else b"A") + (_key(sources) if outside is None else _key(sources, outside))
-        if key not in self.cuts:
-            terrain = self.length_terrain if length else self.scn.terrain
-            self.cuts[key] = self._solve(terrain, sources, outside)
-        return self.cuts[key]
-
     @property
     def length_terrain(self) -> Terrain:
         """The terrain over a 1 m deep sea: its cuts measure wet length (m), not wall area (made once)."""
@@ -408,9 +413,9 @@ class _Cache:
         """
         if cut.closed_basin:
             return True
-        known = self._by_cells.get(id(cut))
-        if known is not None:
-            return known
+        key = ("by_cells", id(cut))
+        if key in self._once:
+            return self._once[key]
         rows = np.flatnonzero(cut.inside.any(axis=1))
         cols = np.flatnonzero(cut.inside.any(axis=0))
         if rows.size == 0:
@@ -429,7 +434,7 @@ class _Cache:
             if cross.any():
                 latest = max(latest, float(np.minimum(manned_s[a], manned_s[b])[cross].max()))
                 earliest = min(earliest, float(np.maximum(near_s[a], near_s[b])[cross].min()))
-        self._by_cells[id(cut)] = verdict = earliest - latest >= self.scn.config.cage.margin_s
+        self._once[key] = verdict = earliest - latest >= self.scn.config.cage.margin_s
         return verdict
 
     @property
