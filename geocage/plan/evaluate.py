@@ -31,6 +31,7 @@ __all__ = [
     "earliest_manned_s",
     "entity_first_region",
     "evaluate_containing",
+    "reach_square_cells",
     "station_reach_m",
     "wall_arrival_s",
 ]
@@ -54,6 +55,16 @@ def station_reach_m(scn: Scenario) -> float:
     sensor = scn.config.sensor
     cone_m = sensor.cone_height_m if sensor.shape == "cone" else 0.0
     return math.hypot(sensor.range_m, cone_m or 0.0)
+
+
+def reach_square_cells(scn: Scenario) -> int:
+    """Half-width (cells) of a square around a cell holding every point within the sensor's reach of it.
+
+    A point of the cell and a point within reach of it are at most reach + a
+    cell's diagonal apart in each axis (their cells' corners), and a square
+    holds the disc.
+    """
+    return math.ceil(station_reach_m(scn) / scn.terrain.cell_size_m + math.sqrt(2.0))
 
 
 def earliest_manned_s(scn: Scenario, fleet_s: np.ndarray) -> np.ndarray:
@@ -84,7 +95,7 @@ def earliest_manned_s(scn: Scenario, fleet_s: np.ndarray) -> np.ndarray:
     deploy_s, terrain = float(scn.deploy_s), scn.terrain
     cell_m, speed = terrain.cell_size_m, scn.config.fleet.speed_m_s
     reach_m = station_reach_m(scn)
-    half = math.ceil(reach_m / cell_m + math.sqrt(2.0)) + 1
+    half = reach_square_cells(scn) + 1
     near_s = ndimage.minimum_filter(np.where(np.isnan(fleet_s), np.inf, fleet_s), size=2 * half + 1)
     field_s = deploy_s + np.maximum(near_s - deploy_s - 2.0 * cell_m / speed, 0.0) / math.sqrt(2.0)
     rows, cols = terrain.shape
@@ -97,7 +108,9 @@ def earliest_manned_s(scn: Scenario, fleet_s: np.ndarray) -> np.ndarray:
     return np.maximum(field_s, line_s)
 
 
-def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray) -> np.ndarray:
+def entity_first_region(
+    scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarray, manned_s: np.ndarray | None = None
+) -> np.ndarray:
     """Cells the entity can reach before any station that could cover them is manned, around the sighting.
 
     A wall point p is held by a station within the sensor's reach of it,
@@ -111,9 +124,12 @@ def entity_first_region(scn: Scenario, arrival_s: np.ndarray, fleet_s: np.ndarra
 
     (It used the bare 16-neighbour field, whose steps are up to 2.75 %
     longer than the straight routes the vehicles fly: far from the starts it
-    barred walls a vehicle reaches in time.)
+    barred walls a vehicle reaches in time.) ``manned_s``: that bound when
+    the caller has it already (the search keeps it).
     """
-    first = np.isfinite(arrival_s) & (arrival_s < earliest_manned_s(scn, fleet_s))
+    if manned_s is None:
+        manned_s = earliest_manned_s(scn, fleet_s)
+    first = np.isfinite(arrival_s) & (arrival_s < manned_s)
     labels, _ = ndimage.label(first, structure=np.ones((3, 3), dtype=bool))
     s0 = scn.sightings[0]
     label = labels[scn.terrain.rowcol(s0.x_m, s0.y_m)]

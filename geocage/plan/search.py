@@ -34,6 +34,7 @@ from geocage.plan.evaluate import (
     earliest_manned_s,
     entity_first_region,
     evaluate_containing,
+    reach_square_cells,
     station_reach_m,
     wall_arrival_s,
 )
@@ -122,8 +123,8 @@ class _Cache:
                 scn.terrain, scn.starts_xyz_m, speed_m_s=cfg.fleet.speed_m_s
             )
         self.fleet_s = fleet_s
-        self.first = entity_first_region(scn, self.arrival, self.fleet_s)
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
+        self.first = entity_first_region(scn, self.arrival, self.fleet_s, self.manned_s)
         self._arrival_near_s: np.ndarray | None = None
         # what is derived once per kept cut or cage (they live in cuts / traced): (what, id) -> value
         self._once: dict[tuple[str, int], Any] = {}
@@ -166,7 +167,7 @@ class _Cache:
         need_m = 2.0 * scn.config.missions.min_water_m
         if need_m <= 0.0:
             return None
-        half = math.ceil(station_reach_m(scn) / scn.terrain.cell_size_m + math.sqrt(2.0))
+        half = reach_square_cells(scn)
         deepest_m = ndimage.maximum_filter(depth_around_m, size=2 * half + 1, mode="nearest")
         barred = scn.terrain.water & (deepest_m < need_m)
         return barred if barred.any() else None
