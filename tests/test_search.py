@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from geocage.cage.cut import solve_cut
+from geocage.cage.cut import Cut, solve_cut
 from geocage.config import load_config
 from geocage.errors import InfeasibleError, InputError
 from geocage.plan import plan_scenario, prepare_scenario, size_fleet
@@ -250,20 +250,13 @@ def test_great_belt_with_too_few_vehicles_advises_the_fleet_size():
     assert f"the fewest that would close one are {sizing['auvs_needed']}" in summary["advice"]
 
 
-@pytest.mark.parametrize("seed", range(8))
-def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
-    """A design cut solved between its neighbours' cuts (the band only) is the whole problem's cut.
+def _random_seabed_scenario(seed, *, vehicles=1, margin_s=0.0):
+    """A 36 x 36 random seabed with islands, the sighting in the middle, a patchy fleet field from a corner.
 
-    As t grows the sources only grow and the outside only shrinks, so the least min cuts are
-    nested; ``_Cache.design_cut`` joins what the nearest solved cuts below and above t prove to
-    the terminals. Random seabeds with islands, patchy fleet fields (so the outside has holes),
-    design times in random order: every cage is the one a fresh, whole-problem cut gives (the same
-    inside cells, the same value), every refusal the same message; every shortest-line cut (the
-    stop rule's, nested the same way) has the whole problem's value.
+    Returns (scn, arrival_s, fleet_s, rng): a duck-typed scenario for ``_Cache`` with the fields given.
     """
     from types import SimpleNamespace
 
-    from geocage.cage.cut import solve_cage
     from geocage.terrain import make_terrain
 
     rng = np.random.default_rng(seed)
@@ -284,14 +277,32 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
         terrain=terrain,
         sightings=(SimpleNamespace(x_m=x_m, y_m=y_m),),
         deploy_s=200.0,
-        starts_xyz_m=np.array([[*(terrain.transform @ (4.5, 4.5)), 0.0]]),
+        starts_xyz_m=np.array([[*(terrain.transform @ (4.5, 4.5)), 0.0]] * vehicles),
         config=SimpleNamespace(
             sensor=SimpleNamespace(shape="sphere", range_m=40.0, cone_height_m=None),
-            cage=SimpleNamespace(neighbourhood=(4, 8, 16)[seed % 3]),
+            cage=SimpleNamespace(neighbourhood=(4, 8, 16)[seed % 3], margin_s=margin_s),
             fleet=SimpleNamespace(speed_m_s=2.0),
             missions=SimpleNamespace(min_water_m=1.0),
         ),
     )
+    return scn, arrival_s, fleet_s, rng
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
+    """A design cut solved between its neighbours' cuts (the band only) is the whole problem's cut.
+
+    As t grows the sources only grow and the outside only shrinks, so the least min cuts are
+    nested; ``_Cache.design_cut`` joins what the nearest solved cuts below and above t prove to
+    the terminals. Random seabeds with islands, patchy fleet fields (so the outside has holes),
+    design times in random order: every cage is the one a fresh, whole-problem cut gives (the same
+    inside cells, the same value), every refusal the same message; every shortest-line cut (the
+    stop rule's, nested the same way) has the whole problem's value.
+    """
+    from geocage.cage.cut import solve_cage
+
+    scn, arrival_s, fleet_s, rng = _random_seabed_scenario(seed)
+    terrain = scn.terrain
     cache = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)
     times = rng.permutation(np.geomspace(60.0, 1400.0, 30))
     banded = 0
@@ -317,6 +328,40 @@ def test_nested_design_cuts_are_the_cuts_of_the_whole_problem(seed):
         alone = solve_cut(cache.length_terrain, sources, neighbourhood=scn.config.cage.neighbourhood)
         assert line.cut_value_m2 == pytest.approx(alone.cut_value_m2, rel=1e-9)  # a 1 m sea: many ties
     assert banded >= 10  # most were solved between two others
+
+
+def test_design_times_skipped_by_their_band_are_late_or_too_long_as_whole_problem_cuts():
+    """The dense pass never cuts a design time whose band of nested cuts is proven late or too long.
+
+    ``_Search._settle`` marks the design times between two solved cuts when no cut of that band can
+    close in time by its cells (``band_never_in_time``) or every one needs more stations than the
+    fleet by its shortest line (``band_too_long``). Random seabeds with islands and patchy fleet
+    fields, margins 0 to 300 s, 3 to 12 vehicles: every marked design time, cut afresh as a whole
+    problem, fails ``could_close_by_cells`` (late) or has a wet line needing at least the stations
+    the band claims (long); both kinds occur.
+    """
+    from geocage.plan.search import _LINE_SLACK
+
+    late = long = 0
+    for seed in range(12):
+        vehicles, margin_s = (3, 6, 12)[seed % 3], (0.0, 100.0, 300.0)[seed // 3 % 3]
+        scn, arrival_s, fleet_s, _ = _random_seabed_scenario(seed, vehicles=vehicles, margin_s=margin_s)
+        cache = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)
+        _Search(cache)._settle([float(t) for t in np.geomspace(60.0, 1400.0, 60)])
+        per_m = np.pi * scn.config.sensor.range_m
+        for t in cache.late_by_band:
+            fresh = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)
+            cut = fresh.design_untraced(t)
+            if isinstance(cut, Cut):
+                assert not fresh.could_close_by_cells(cut), (seed, t, cache.late_by_band[t])
+                late += 1
+        for t, (_, _, need) in cache.long_by_band.items():
+            fresh = _Cache(scn, arrival_s=arrival_s, fleet_s=fleet_s)
+            cut = fresh.design_untraced(t)
+            if isinstance(cut, Cut):
+                assert _LINE_SLACK * fresh.wet_length_m(cut) / per_m >= need * (1 - 1e-9), (seed, t, need)
+                long += 1
+    assert late >= 20 and long >= 20, (late, long)
 
 
 def test_design_cuts_avoid_water_no_station_can_cover_and_find_the_coverable_wall():

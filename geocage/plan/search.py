@@ -56,6 +56,13 @@ SCAN_STEPS = 16  # at most this many scan points before the first reachable cage
 _LINE_SLACK = 0.97
 SIZING_FACTOR = 10  # fleet sizing covers walls of up to this many times the fleet's vehicles
 SIZING_RESOLUTION = 0.05  # and narrows its bracket to this share of the design time (advice, not a plan)
+BAND_LABELLINGS = 24  # the most labellings a band of design cuts may take to prove none closes in time
+_TAU_SLACK_S = 1e-3  # a pair is called bad at a closing time only this clearly (float rounding)
+# the two cells of every horizontal, then every vertical, 4-neighbour pair of a grid
+_PAIRS = (
+    ((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
+    ((slice(0, -1), slice(None)), (slice(1, None), slice(None))),
+)
 
 
 def station_area_bound_m2(range_m: float, depth_max_m: float) -> float:
@@ -102,6 +109,65 @@ def _key(*masks: np.ndarray) -> bytes:
     return h.digest()
 
 
+def _blocked_at_every_closing_time(
+    open_: np.ndarray,
+    start: np.ndarray,
+    target: np.ndarray,
+    pairs: list[tuple[np.ndarray, np.ndarray]],
+    budget: int,
+) -> int | None:
+    """Labellings that prove a bad path from ``start`` to ``target`` at every closing time, or None.
+
+    ``pairs``: the (lo, hi) bounds of the horizontal then the vertical
+    4-neighbour pairs of cells (:meth:`_Cache.band_never_in_time`); a pair
+    of open cells is *bad* at closing time tau if ``lo > tau`` or
+    ``hi < tau`` (or ``lo`` is never). For an interval ``[a, b]`` of tau,
+    pairs with ``lo > b`` or ``hi < a`` are bad throughout it, so one
+    labelling (cells at even, pairs at odd offsets of a doubled grid,
+    4-connected) proves the whole interval when they join ``start`` to
+    ``target``. The rays below every finite ``lo`` and above every finite
+    ``hi`` take one each; the interval between is halved (geometrically)
+    until each part is proven, giving up at a single tau with no bad path
+    (something may close then) or after ``budget`` labellings.
+    """
+    rows, cols = open_.shape
+    grid = np.zeros((2 * rows - 1, 2 * cols - 1), dtype=bool)
+    grid[::2, ::2] = open_
+    joint = [open_[a] & open_[b] for a, b in _PAIRS]
+    count = 0
+
+    def proven(a: float, b: float) -> bool:
+        nonlocal count
+        count += 1
+        (lo_h, hi_h), (lo_v, hi_v) = pairs
+        grid[::2, 1::2] = joint[0] & ((lo_h > b + _TAU_SLACK_S) | (hi_h < a - _TAU_SLACK_S) | np.isinf(lo_h))
+        grid[1::2, ::2] = joint[1] & ((lo_v > b + _TAU_SLACK_S) | (hi_v < a - _TAU_SLACK_S) | np.isinf(lo_v))
+        labels, _ = ndimage.label(grid)
+        cells = labels[::2, ::2]
+        ids = np.unique(cells[start])
+        return bool(np.isin(cells[target], ids[ids > 0]).any())
+
+    lows = [lo[ok & np.isfinite(lo)] for (lo, _), ok in zip(pairs, joint, strict=True)]
+    highs = [hi[ok & np.isfinite(hi)] for (_, hi), ok in zip(pairs, joint, strict=True)]
+    t_lo = min((float(x.min()) for x in lows if x.size), default=math.inf)
+    t_hi = max((float(x.max()) for x in highs if x.size), default=-math.inf)
+    if not math.isfinite(t_lo) or not math.isfinite(t_hi):
+        return None
+    below, above = t_lo - 2 * _TAU_SLACK_S, max(t_hi, t_lo) + 2 * _TAU_SLACK_S
+    if not proven(-math.inf, below) or not proven(above, math.inf):
+        return None
+    todo = [(below, above)]
+    while todo:
+        a, b = todo.pop(0)
+        if proven(a, b):
+            continue
+        mid = math.sqrt(a * b) if a > 0.0 else 0.5 * (a + b)
+        if count + 1 >= budget or not a < mid < b or not proven(mid, mid):
+            return None
+        todo += [(a, mid), (mid, b)]
+    return count
+
+
 class _Cache:
     """Arrival fields, min cuts and evaluated cages of one scenario, shared by its searches."""
 
@@ -129,6 +195,9 @@ class _Cache:
         # what is derived once per kept cut or cage (they live in cuts / traced): (what, id) -> value
         self._once: dict[tuple[str, int], Any] = {}
         self._design_at: dict[float, Cut | str] = {}  # design_untraced by design time
+        # design times never cut: why none of the band of cuts around each can be the answer
+        self.late_by_band: dict[float, tuple[float, float]] = {}  # (band): none closes in time
+        self.long_by_band: dict[float, tuple[float, float, float]] = {}  # (band, stations): too many
         water = scn.terrain.water
         depth = scn.terrain.depth_m[water & np.isfinite(scn.terrain.depth_m)]
         depth_max_m = float(depth.max()) if depth.size else 0.0
@@ -288,6 +357,87 @@ class _Cache:
         match = csgraph.maximum_bipartite_matching(sparse.csr_matrix(can), perm_type="column")
         return bool((match >= 0).all())
 
+    def _band_ends(self, t_lo: float, t_hi: float) -> tuple[Cut, Cut] | None:
+        """The design cuts at two design times with no design cut solved between them, else None.
+
+        Only then does every design time between get exactly this bracket
+        (:meth:`_nested`); closed basins and refusals bracket nothing.
+        """
+        ends = self.design_untraced(t_lo), self.design_untraced(t_hi)
+        if not all(isinstance(c, Cut) and not c.closed_basin for c in ends):
+            return None
+        times = self._nested_times[b"A"]
+        if bisect.bisect_right(times, t_lo) != bisect.bisect_left(times, t_hi):
+            return None
+        return ends
+
+    def band_never_in_time(self, t_lo: float, t_hi: float) -> bool:
+        """True if no design time strictly between two solved ones has a cut that closes in time by its cells.
+
+        A cut at t between them holds ``S(t_lo) & S(t_hi)`` and lies within
+        ``S(t_hi)`` (:meth:`_nested`, when no design cut was solved between
+        them). :meth:`could_close_by_cells` passes a cut only if some closing
+        time tau has, on every open 4-neighbour pair it separates,
+        ``lo <= tau <= hi`` with ``lo`` the smaller
+        :func:`~geocage.plan.evaluate.earliest_manned_s` of the two cells and
+        ``hi`` the larger :attr:`arrival_near_s` less the margin. A path of
+        pairs failing that at tau from the held cells to the cells outside
+        ``S(t_hi)`` is separated by every such cut, so if one exists at every
+        tau (:func:`_blocked_at_every_closing_time`, over the band's window)
+        none of them closes in time: the search skips them without a cut.
+        """
+        ends = self._band_ends(t_lo, t_hi)
+        if ends is None:
+            return False
+        lower, upper = ends
+        held = lower.inside & upper.inside
+        band = upper.inside & ~held
+        if not band.any():  # every cut between is this one
+            return not self.could_close_by_cells(upper)
+        rows = np.flatnonzero(band.any(axis=1))
+        cols = np.flatnonzero(band.any(axis=0))
+        shape = self.scn.terrain.shape
+        window = (
+            slice(max(rows[0] - 1, 0), min(rows[-1] + 2, shape[0])),
+            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, shape[1])),
+        )  # the band and every cell next to it
+        open_ = ~self.scn.terrain.land[window]
+        manned_s, near_s = self.manned_s[window], self.arrival_near_s[window]
+        margin_s = self.scn.config.cage.margin_s
+        pairs = [
+            (np.minimum(manned_s[a], manned_s[b]), np.maximum(near_s[a], near_s[b]) - margin_s)
+            for a, b in _PAIRS
+        ]
+        start, target = open_ & held[window], open_ & ~upper.inside[window]
+        if not start.any() or not target.any():
+            return False
+        return _blocked_at_every_closing_time(open_, start, target, pairs, BAND_LABELLINGS) is not None
+
+    def band_too_long(self, t_lo: float, t_hi: float, count: int) -> float | None:
+        """A lower bound on the stations of every cut strictly between two solved ones if over ``count``.
+
+        Such a cut holds ``S(t_lo) & S(t_hi)`` and lies within ``S(t_hi)``
+        (as in :meth:`band_never_in_time`), so its wet line is at least the
+        shortest line between the two (a min cut of the band over a 1 m deep
+        sea), which one station spans at most ``pi r`` of (the rule of
+        :meth:`_Search._beyond`). Tried only where both ends' own lines
+        already need more than ``count`` (their graph values: no trace).
+        """
+        ends = self._band_ends(t_lo, t_hi)
+        if ends is None:
+            return None
+        lower, upper = ends
+        per_m = math.pi * self.scn.config.sensor.range_m
+        if min(self.wet_length_m(lower), self.wet_length_m(upper)) * _LINE_SLACK / per_m <= count:
+            return None
+        water = self.scn.terrain.water
+        held = lower.inside & upper.inside
+        found = self._solve(self.length_terrain, held, water & ~upper.inside)
+        if not isinstance(found, Cut):
+            return None
+        need = _LINE_SLACK * float(found.cut_value_m2) / per_m
+        return need if need > count else None
+
     def sources(self, t: float) -> np.ndarray:
         """The cut's sources at design time t: the contaminated set and the entity-first region."""
         return contaminated_mask(self.arrival, t) | self.first
@@ -429,8 +579,7 @@ class _Cache:
         inside, open_ = cut.inside[window], ~self.scn.terrain.land[window]
         near_s, manned_s = self.arrival_near_s[window], self.manned_s[window]
         latest, earliest = -math.inf, math.inf
-        for a, b in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
-                     ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):  # fmt: skip
+        for a, b in _PAIRS:
             cross = open_[a] & open_[b] & (inside[a] != inside[b])
             if cross.any():
                 latest = max(latest, float(np.minimum(manned_s[a], manned_s[b])[cross].max()))
@@ -442,7 +591,8 @@ class _Cache:
     def arrival_near_s(self) -> np.ndarray:
         """The 3 x 3 maximum of the entity's arrival field, land as never (made once)."""
         if self._arrival_near_s is None:
-            arrival = np.where(self.scn.terrain.land, np.inf, np.nan_to_num(self.arrival, nan=np.inf))
+            arrival = np.nan_to_num(self.arrival, nan=np.inf, posinf=np.inf)
+            arrival = np.where(self.scn.terrain.land, np.inf, arrival)
             self._arrival_near_s = ndimage.maximum_filter(arrival, size=3, mode="nearest")
         return self._arrival_near_s
 
@@ -562,20 +712,6 @@ def resolution_s(scn: Scenario, t: float, fraction: float = 0.01) -> float:
     return fraction * t
 
 
-def _bisection_order(n: int) -> list[int]:
-    """0 .. n-1, each range's middle before its halves (breadth first): 5 -> [2, 1, 4, 0, 3]."""
-    order, ranges = [], [(0, n)]
-    while ranges:
-        nxt = []
-        for lo, hi in ranges:
-            if lo < hi:
-                mid = (lo + hi) // 2
-                order.append(mid)
-                nxt += [(lo, mid), (mid + 1, hi)]
-        ranges = nxt
-    return order
-
-
 class _Search:
     """One search over design times (see the module notes of :mod:`geocage.plan.planner`)."""
 
@@ -617,6 +753,14 @@ class _Search:
         """
         cache = self.cache
         cap = self._target(fewer) if beat else None  # the most stations worth covering
+        if cap is not None and t in cache.late_by_band:
+            a, b = cache.late_by_band[t]
+            note = f"no wall designed between {a:.0f} s and {b:.0f} s can close in time (by its cells)"
+            return self._done(_Eval(t, "skipped", note=note))
+        if cap is not None and t in cache.long_by_band and cache.long_by_band[t][2] > cap:
+            a, b, need = cache.long_by_band[t]
+            note = f"every wall designed between {a:.0f} s and {b:.0f} s needs over {need:.1f} stations"
+            return self._done(_Eval(t, "skipped", note=note))
         if cap is not None:
             cut = cache.design_untraced(t)
             if isinstance(cut, Cut) and not cache.could_close_by_cells(cut):
@@ -740,11 +884,41 @@ class _Search:
         while t < end_s:
             times.append(t)
             t *= 1.0 + self.fraction
-        for i in _bisection_order(len(times)):  # cut first in this order: each cut's band is narrow
-            self.cache.design_untraced(times[i])
+        self._settle(times)
         for t in times:
             self.evaluate(t, beat=True, fewer=True)
         self.grid = (t0, end_s, self.fraction, len(times))
+
+    def _settle(self, times: list[float]) -> None:
+        """Cut the grid's design times halving ranges (each cut's band is narrow), skipping proven bands.
+
+        Between two cut design times with no cut solved between them, when
+        :meth:`_Cache.band_never_in_time` proves that no cut of the band
+        closes in time, the design times inside are marked late by that band
+        and never cut; otherwise the middle one is cut and both halves follow.
+        """
+        cache = self.cache
+        if not times:
+            return
+        cap = self._target(fewer=True)  # only falls as the best improves
+        cache.design_untraced(times[0])
+        cache.design_untraced(times[-1])
+        ranges = [(0, len(times) - 1)]
+        while ranges:
+            i, j = ranges.pop()
+            if j - i < 2:
+                continue
+            if j - i > 2 and cache.band_never_in_time(times[i], times[j]):
+                for k in range(i + 1, j):
+                    cache.late_by_band[times[k]] = (times[i], times[j])
+                continue
+            if j - i > 4 and (need := cache.band_too_long(times[i], times[j], cap)) is not None:
+                for k in range(i + 1, j):
+                    cache.long_by_band[times[k]] = (times[i], times[j], need)
+                continue
+            mid = (i + j) // 2
+            cache.design_untraced(times[mid])
+            ranges += [(mid, j), (i, mid)]
 
     def _bracket(self) -> tuple[float, float] | None:
         """The first reachable design time evaluated, and the last one before it without a reachable cage."""
