@@ -465,7 +465,8 @@ def test_no_cover_has_fewer_stations_than_the_walls_packing(flat):
 
     Circles around the sighting on the flat 40 m seabed (120 m spheres) at several design times: the
     cover's stations are never fewer than the packing, and the packing is close (on a circle a
-    station covers about 2r of line, the packing spaces its points just over 2r apart).
+    station covers about 2r of line, the packing spaces its points just over 2r apart); nor fewer
+    than the packing of the cut's cells (``packing_by_cells``), which is close too.
     """
     from geocage.plan.evaluate import cover_cage
 
@@ -480,6 +481,8 @@ def test_no_cover_has_fewer_stations_than_the_walls_packing(flat):
         assert packed <= stations, (t, packed, stations)
         assert packed >= 0.75 * stations, (t, packed, stations)
         assert cache.stations_lower_bound(cage) >= packed
+        by_cells = cache.packing_by_cells(cache.design_untraced(t))  # before tracing: half a cell looser
+        assert 0.6 * stations <= by_cells <= stations, (t, by_cells, stations)
 
 
 @pytest.mark.parametrize("near", [12, 24])

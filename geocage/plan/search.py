@@ -192,6 +192,7 @@ class _Cache:
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
         self.first = entity_first_region(scn, self.arrival, self.fleet_s, self.manned_s)
         self._arrival_near_s: np.ndarray | None = None
+        self._wet_core: np.ndarray | None = None  # cells whose 3 x 3 centres all have wet seabed
         # what is derived once per kept cut or cage (they live in cuts / traced): (what, id) -> value
         self._once: dict[tuple[str, int], Any] = {}
         self._design_at: dict[float, Cut | str] = {}  # design_untraced by design time
@@ -587,6 +588,55 @@ class _Cache:
         self._once[key] = verdict = earliest - latest >= self.scn.config.cage.margin_s
         return verdict
 
+    def packing_by_cells(self, cut: Cut) -> int:
+        """A lower bound on the stations of ``cut``'s wall from its cells, before tracing it.
+
+        The traced line crosses the segment between the centres of every two
+        4-neighbour cells the cut separates (:meth:`could_close_by_cells`),
+        so it has a point within half a cell of that segment's midpoint.
+        Where all nine cell centres around both cells have seabed below the
+        surface, that point is wet (the seabed is bilinear between centres).
+        Midpoints of such pairs picked greedily (by angle round the inside)
+        more than twice the reach plus a cell apart give line points more
+        than twice the reach apart: each needs its own station
+        (:meth:`packed_points`).
+        """
+        if cut.closed_basin:
+            return 0
+        key = ("packing_by_cells", id(cut))
+        if key in self._once:
+            return self._once[key]
+        terrain = self.scn.terrain
+        if self._wet_core is None:
+            seabed = np.where(terrain.land, 0.0, np.nan_to_num(terrain.depth_m, nan=-np.inf))
+            seabed = np.where(terrain.unknown, -np.inf, seabed)
+            self._wet_core = ndimage.minimum_filter(seabed, size=3, mode="nearest") > 0.0
+        rows = np.flatnonzero(cut.inside.any(axis=1))
+        cols = np.flatnonzero(cut.inside.any(axis=0))
+        r0, c0 = max(rows[0] - 1, 0), max(cols[0] - 1, 0)
+        window = (
+            slice(r0, min(rows[-1] + 2, terrain.shape[0])),
+            slice(c0, min(cols[-1] + 2, terrain.shape[1])),
+        )
+        inside, core = cut.inside[window], self._wet_core[window]
+        mids = []
+        for (a, b), step in zip(_PAIRS, ((0.5, 1.0), (1.0, 0.5)), strict=True):
+            rr, cc = np.nonzero(core[a] & core[b] & (inside[a] != inside[b]))
+            mids.append(np.column_stack([r0 + rr + step[0], c0 + cc + step[1]]))  # (row, col) of the midpoint
+        pts = np.concatenate(mids)
+        found = 0
+        if len(pts):
+            centre = np.argwhere(inside).mean(axis=0) + np.array([r0 + 0.5, c0 + 0.5])
+            pts = pts[np.argsort(np.arctan2(pts[:, 0] - centre[0], pts[:, 1] - centre[1]))]
+            apart = (2.0 * station_reach_m(self.scn) / terrain.cell_size_m + 1.0) ** 2  # in cells
+            picked = np.empty((0, 2))
+            for p in pts:
+                if not len(picked) or float(np.min(np.sum((picked - p) ** 2, axis=1))) > apart:
+                    picked = np.vstack([picked, p])
+            found = len(picked)
+        self._once[key] = found
+        return found
+
     @property
     def arrival_near_s(self) -> np.ndarray:
         """The 3 x 3 maximum of the entity's arrival field, land as never (made once)."""
@@ -765,6 +815,9 @@ class _Search:
             cut = cache.design_untraced(t)
             if isinstance(cut, Cut) and not cache.could_close_by_cells(cut):
                 note = "the wall is too far from the starts to close in time (by its cells)"
+                return self._done(_Eval(t, "skipped", note=note))
+            if isinstance(cut, Cut) and (need := cache.packing_by_cells(cut)) > cap:
+                note = f"the wall needs at least {need} stations (by its cells)"
                 return self._done(_Eval(t, "skipped", note=note))
         cage = cache.design_cut(t)
         if isinstance(cage, _Uncoverable):  # not the map edge: later design times may wall elsewhere
