@@ -947,8 +947,11 @@ class _Search:
 
         Between two cut design times with no cut solved between them, when
         :meth:`_Cache.band_never_in_time` proves that no cut of the band
-        closes in time, the design times inside are marked late by that band
-        and never cut; otherwise the middle one is cut and both halves follow.
+        closes in time, or :meth:`_Cache.band_too_long` that every one needs
+        more stations than the cap (the fleet's vehicles or one fewer than
+        the best so far, which only falls), the design times inside are
+        marked with that band and never cut (:meth:`evaluate` skips them);
+        otherwise the middle one is cut and both halves follow.
         """
         cache = self.cache
         if not times:
