@@ -109,6 +109,27 @@ def _key(*masks: np.ndarray) -> bytes:
     return h.digest()
 
 
+def _around(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The box of ``mask``'s cells and every cell next to them (rows, cols), None if it has none."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    return (
+        slice(max(rows[0] - 1, 0), min(rows[-1] + 2, mask.shape[0])),
+        slice(max(cols[0] - 1, 0), min(cols[-1] + 2, mask.shape[1])),
+    )
+
+
+def _pairwise_apart(points: np.ndarray, apart_sq: float) -> np.ndarray:
+    """The (k, 2) points taken in order that lie over ``sqrt(apart_sq)`` from every one taken before."""
+    picked: list[np.ndarray] = []
+    for p in points:
+        if not picked or float(np.min(np.sum((np.asarray(picked) - p) ** 2, axis=1))) > apart_sq:
+            picked.append(p)
+    return np.asarray(picked, dtype=float).reshape(-1, 2)
+
+
 def _blocked_at_every_closing_time(
     open_: np.ndarray,
     start: np.ndarray,
@@ -136,12 +157,13 @@ def _blocked_at_every_closing_time(
     joint = [open_[a] & open_[b] for a, b in _PAIRS]
     count = 0
 
+    slots = ((slice(0, None, 2), slice(1, None, 2)), (slice(1, None, 2), slice(0, None, 2)))  # h, v pairs
+
     def proven(a: float, b: float) -> bool:
         nonlocal count
         count += 1
-        (lo_h, hi_h), (lo_v, hi_v) = pairs
-        grid[::2, 1::2] = joint[0] & ((lo_h > b + _TAU_SLACK_S) | (hi_h < a - _TAU_SLACK_S) | np.isinf(lo_h))
-        grid[1::2, ::2] = joint[1] & ((lo_v > b + _TAU_SLACK_S) | (hi_v < a - _TAU_SLACK_S) | np.isinf(lo_v))
+        for slot, (lo, hi), ok in zip(slots, pairs, joint, strict=True):
+            grid[slot] = ok & ((lo > b + _TAU_SLACK_S) | (hi < a - _TAU_SLACK_S) | np.isinf(lo))
         labels, _ = ndimage.label(grid)
         cells = labels[::2, ::2]
         ids = np.unique(cells[start])
@@ -192,7 +214,7 @@ class _Cache:
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
         self.first = entity_first_region(scn, self.arrival, self.fleet_s, self.manned_s)
         self._arrival_near_s: np.ndarray | None = None
-        self._wet_core: np.ndarray | None = None  # cells whose 3 x 3 centres all have wet seabed
+        self._wet_core: np.ndarray | None = None
         # what is derived once per kept cut or cage (they live in cuts / traced): (what, id) -> value
         self._once: dict[tuple[str, int], Any] = {}
         self._design_at: dict[float, Cut | str] = {}  # design_untraced by design time
@@ -326,12 +348,7 @@ class _Cache:
             return self._once[key]
         xy, _, _ = self._samples(cage)
         wet = np.nan_to_num(self.scn.terrain.depth_at(xy[:, 0], xy[:, 1]), nan=0.0) > 0.0
-        apart_m2 = (2.0 * station_reach_m(self.scn)) ** 2
-        picked: list[np.ndarray] = []
-        for p in xy[wet]:
-            if not picked or float(np.min(np.sum((np.asarray(picked) - p) ** 2, axis=1))) > apart_m2:
-                picked.append(p)
-        self._once[key] = found = np.asarray(picked, dtype=float).reshape(-1, 2)
+        self._once[key] = found = _pairwise_apart(xy[wet], (2.0 * station_reach_m(self.scn)) ** 2)
         return found
 
     def enough_vehicles_in_time(self, cage: Cage) -> bool:
@@ -395,13 +412,7 @@ class _Cache:
         band = upper.inside & ~held
         if not band.any():  # every cut between is this one
             return not self.could_close_by_cells(upper)
-        rows = np.flatnonzero(band.any(axis=1))
-        cols = np.flatnonzero(band.any(axis=0))
-        shape = self.scn.terrain.shape
-        window = (
-            slice(max(rows[0] - 1, 0), min(rows[-1] + 2, shape[0])),
-            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, shape[1])),
-        )  # the band and every cell next to it
+        window = _around(band)  # the band and every cell next to it
         open_ = ~self.scn.terrain.land[window]
         manned_s, near_s = self.manned_s[window], self.arrival_near_s[window]
         margin_s = self.scn.config.cage.margin_s
@@ -568,15 +579,9 @@ class _Cache:
         key = ("by_cells", id(cut))
         if key in self._once:
             return self._once[key]
-        rows = np.flatnonzero(cut.inside.any(axis=1))
-        cols = np.flatnonzero(cut.inside.any(axis=0))
-        if rows.size == 0:
+        window = _around(cut.inside)  # every cell next to an inside one
+        if window is None:
             return True
-        shape = self.scn.terrain.shape
-        window = (
-            slice(max(rows[0] - 1, 0), min(rows[-1] + 2, shape[0])),
-            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, shape[1])),
-        )  # every cell next to an inside one
         inside, open_ = cut.inside[window], ~self.scn.terrain.land[window]
         near_s, manned_s = self.arrival_near_s[window], self.manned_s[window]
         latest, earliest = -math.inf, math.inf
@@ -607,18 +612,11 @@ class _Cache:
         if key in self._once:
             return self._once[key]
         terrain = self.scn.terrain
-        if self._wet_core is None:
-            seabed = np.where(terrain.land, 0.0, np.nan_to_num(terrain.depth_m, nan=-np.inf))
-            seabed = np.where(terrain.unknown, -np.inf, seabed)
-            self._wet_core = ndimage.minimum_filter(seabed, size=3, mode="nearest") > 0.0
-        rows = np.flatnonzero(cut.inside.any(axis=1))
-        cols = np.flatnonzero(cut.inside.any(axis=0))
-        r0, c0 = max(rows[0] - 1, 0), max(cols[0] - 1, 0)
-        window = (
-            slice(r0, min(rows[-1] + 2, terrain.shape[0])),
-            slice(c0, min(cols[-1] + 2, terrain.shape[1])),
-        )
-        inside, core = cut.inside[window], self._wet_core[window]
+        window = _around(cut.inside)
+        if window is None:
+            return 0
+        r0, c0 = window[0].start, window[1].start
+        inside, core = cut.inside[window], self.wet_core[window]
         mids = []
         for (a, b), step in zip(_PAIRS, ((0.5, 1.0), (1.0, 0.5)), strict=True):
             rr, cc = np.nonzero(core[a] & core[b] & (inside[a] != inside[b]))
@@ -629,13 +627,19 @@ class _Cache:
             centre = np.argwhere(inside).mean(axis=0) + np.array([r0 + 0.5, c0 + 0.5])
             pts = pts[np.argsort(np.arctan2(pts[:, 0] - centre[0], pts[:, 1] - centre[1]))]
             apart = (2.0 * station_reach_m(self.scn) / terrain.cell_size_m + 1.0) ** 2  # in cells
-            picked = np.empty((0, 2))
-            for p in pts:
-                if not len(picked) or float(np.min(np.sum((picked - p) ** 2, axis=1))) > apart:
-                    picked = np.vstack([picked, p])
-            found = len(picked)
+            found = len(_pairwise_apart(pts, apart))
         self._once[key] = found
         return found
+
+    @property
+    def wet_core(self) -> np.ndarray:
+        """Cells whose 3 x 3 cell centres all have seabed below the surface (made once)."""
+        if self._wet_core is None:
+            terrain = self.scn.terrain
+            seabed = np.where(terrain.land, 0.0, np.nan_to_num(terrain.depth_m, nan=-np.inf))
+            seabed = np.where(terrain.unknown, -np.inf, seabed)
+            self._wet_core = ndimage.minimum_filter(seabed, size=3, mode="nearest") > 0.0
+        return self._wet_core
 
     @property
     def arrival_near_s(self) -> np.ndarray:
@@ -650,8 +654,11 @@ class _Cache:
         """The graph value of ``cage``'s inside over a 1 m deep sea: its wet line, as the cut measures it."""
         if cage.closed_basin:
             return 0.0
-        nbhd = self.scn.config.cage.neighbourhood
-        return cut_value_m2(self.length_terrain, cage.inside, neighbourhood=nbhd)
+        key = ("wet_length", id(cage))
+        if key not in self._once:  # the dense pass asks for a band end's several times
+            nbhd = self.scn.config.cage.neighbourhood
+            self._once[key] = cut_value_m2(self.length_terrain, cage.inside, neighbourhood=nbhd)
+        return self._once[key]
 
     def phase(self, t: float, cage: Cage, limit: int | None, per_base: bool) -> CagePhase | str:
         """The covered, routed and timed cage (or why it cannot be), once per distinct cut.
