@@ -186,3 +186,52 @@ def test_graph_connectivity_is_four_connectivity_of_water(terrain, neighbourhood
     assert np.all(graph.capacity_m2 > 0)
     land = terrain.land.ravel()
     assert not np.any(land[graph.tail] | land[graph.head])
+
+
+@pytest.mark.parametrize("neighbourhood", [4, 8, 16])
+def test_edge_grids_and_crossing_capacities_are_the_graphs_edges(neighbourhood):
+    """Sliced edge grids and a cut's crossing capacities against the flat edge list (islands, unknown)."""
+    from geocage.cage.grid import iter_crossing_capacities, iter_edge_grids
+
+    rng = np.random.default_rng(neighbourhood)
+    depth = rng.uniform(-4.0, 30.0, (37, 45))
+    depth[depth < 0] = 0.0  # scattered land cells and spits
+    unknown = np.zeros(depth.shape, bool)
+    unknown[:4, 30:] = True
+    terrain = make_terrain(np.where(unknown, np.nan, depth), cell_size_m=10.0, unknown=unknown)
+    graph = build_grid_graph(terrain, neighbourhood=neighbourhood)
+    window = (3, 34, 2, 41)
+    r0, r1, c0, c1 = window
+    cols = terrain.shape[1]
+    tail_r, tail_c = np.divmod(graph.tail, cols)
+    head_r, head_c = np.divmod(graph.head, cols)
+    within = (tail_r >= r0) & (tail_r < r1) & (head_r >= r0) & (head_r < r1)
+    within &= (np.minimum(tail_c, head_c) >= c0) & (np.maximum(tail_c, head_c) < c1)
+    expected = {
+        ((tr - r0) * (c1 - c0) + tc - c0, (hr - r0) * (c1 - c0) + hc - c0): cap
+        for tr, tc, hr, hc, cap in zip(
+            tail_r[within],
+            tail_c[within],
+            head_r[within],
+            head_c[within],
+            graph.capacity_m2[within],
+            strict=True,
+        )
+    }
+    index = np.arange((r1 - r0) * (c1 - c0)).reshape(r1 - r0, c1 - c0)
+    found = {}
+    for _, tail, head, capacity in iter_edge_grids(terrain, neighbourhood=neighbourhood, window=window):
+        keep = capacity > 0
+        found.update(zip(zip(index[tail][keep], index[head][keep], strict=True), capacity[keep], strict=True))
+    assert found == expected
+
+    inside = rng.random((r1 - r0, c1 - c0)) < 0.4
+    flat = inside.ravel()
+    crossing = sorted(cap for (a, b), cap in expected.items() if flat[a] != flat[b])
+    got = [
+        c
+        for caps in iter_crossing_capacities(terrain, inside, neighbourhood=neighbourhood, window=window)
+        for c in caps
+    ]
+    assert sorted(c for c in got if c > 0) == pytest.approx(crossing, rel=1e-12)
+    assert len(crossing) > 100

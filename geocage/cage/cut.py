@@ -109,7 +109,8 @@ from geocage.cage.grid import (
     GridGraph,
     Window,
     family_lengths_m,
-    iter_grid_edges,
+    iter_crossing_capacities,
+    iter_edge_grids,
     problem_window,
     sink_mask,
 )
@@ -332,14 +333,14 @@ def _cut_terrain(
     window = problem_window(active, neighbourhood)
     r0, r1, c0, c1 = window
     src = np.ascontiguousarray(source[r0:r1, c0:c1]).ravel()
-    reducer = Reducer(src, inner[r0:r1, c0:c1].ravel() & ~src)
+    reducer = Reducer(src, inner[r0:r1, c0:c1].ravel() & ~src, (r1 - r0, c1 - c0))
     offsets, _ = family_lengths_m(neighbourhood, terrain.cell_size_m)
     big_m2 = _barred_capacity_m2(terrain, window, neighbourhood) if barred is not None else 0.0
-    for k, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
+    for k, tail, head, capacity in iter_edge_grids(terrain, neighbourhood=neighbourhood, window=window):
         if barred is not None:
-            inside_box = _all_barred(barred[r0:r1, c0:c1], *(int(o) for o in offsets[k])).ravel()[tail]
-            capacity = np.where(inside_box, big_m2, capacity)
-        reducer.add(tail, head, capacity)
+            inside_box = _all_barred(barred[r0:r1, c0:c1], *(int(o) for o in offsets[k]))[tail]
+            capacity[inside_box & (capacity > 0)] = big_m2
+        reducer.add_grid(tail, head, capacity)
     problem = reducer.problem
     del reducer
     inside_w, flow_m2, scale, name = _solve(problem, src, backend)
@@ -391,10 +392,12 @@ def _crossing_value(
     terrain: Terrain, inside_w: np.ndarray, window: Window, neighbourhood: int
 ) -> tuple[float, int]:
     """Sum of the capacities (m²) and count of the edges of ``window`` with one end in ``inside_w`` (flat)."""
+    r0, r1, c0, c1 = window
+    inside = inside_w.reshape(r1 - r0, c1 - c0)
     value, count = 0.0, 0
-    for _, tail, head, capacity in iter_grid_edges(terrain, neighbourhood=neighbourhood, window=window):
-        crossing = crossing_edges(inside_w, tail, head)
-        value += float(capacity[crossing].sum())
+    for capacity in iter_crossing_capacities(terrain, inside, neighbourhood=neighbourhood, window=window):
+        crossing = capacity[capacity > 0]
+        value += float(crossing.sum())
         count += crossing.size
     return value, count
 

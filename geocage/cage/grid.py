@@ -67,6 +67,8 @@ __all__ = [
     "GridGraph",
     "build_grid_graph",
     "family_lengths_m",
+    "iter_crossing_capacities",
+    "iter_edge_grids",
     "iter_grid_edges",
     "problem_window",
     "sink_mask",
@@ -282,37 +284,101 @@ def iter_grid_edges(
     capacity_m2 : ndarray of float64
         Wall area (m²) charged when a cut crosses the edge; always > 0.
     """
-    offsets, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
+    grids = iter_edge_grids(terrain, neighbourhood=neighbourhood, window=window)
+    rows, cols = _window_shape(terrain, window)
+    n = rows * cols
+    index = np.arange(n, dtype=np.int32 if n < 2**31 - 1 else np.int64).reshape(rows, cols)
+    for k, tail, head, capacity in grids:
+        keep = capacity > 0
+        yield k, index[tail][keep], index[head][keep], capacity[keep]
+
+
+def _window_shape(terrain: Terrain, window: Window | None) -> tuple[int, int]:
+    """Rows and columns of ``window`` (the whole terrain if None), checked to lie inside the grid."""
     r0, r1, c0, c1 = (0, terrain.shape[0], 0, terrain.shape[1]) if window is None else window
     if not (0 <= r0 <= r1 <= terrain.shape[0] and 0 <= c0 <= c1 <= terrain.shape[1]):
         msg = f"grid window {window} is not inside the grid {terrain.shape}"
         raise InputError(msg)
+    return r1 - r0, c1 - c0
+
+
+def iter_edge_grids(
+    terrain: Terrain, *, neighbourhood: int = 16, window: Window | None = None
+) -> Iterator[tuple[int, tuple[slice, slice], tuple[slice, slice], np.ndarray]]:
+    """Yield the edges of the grid graph one family at a time, as grids.
+
+    The edges of :func:`iter_grid_edges` without their cell numbers: for one
+    family, the window's cells ``[tail]`` are the tails and ``[head]`` the
+    heads of a grid of candidate edges, and ``capacity_m2`` (tail-shaped)
+    holds each edge's capacity, 0 where there is no edge. A cut works on the
+    grids by slicing (its vertex codes, its inside mask) instead of gathering
+    by cell numbers: no edge-sized index arrays.
+
+    Yields
+    ------
+    family : int
+    tail, head : (row slice, column slice) into the window
+    capacity_m2 : ndarray of float64, shape of the tail slice
+    """
+    offsets, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
+    _window_shape(terrain, window)
+    r0, r1, c0, c1 = (0, terrain.shape[0], 0, terrain.shape[1]) if window is None else window
     land = terrain.land[r0:r1, c0:c1]
     unknown = terrain.unknown[r0:r1, c0:c1]
     depth = np.where(land | unknown, 0.0, np.nan_to_num(terrain.depth_m[r0:r1, c0:c1], nan=0.0))
-    yield from _family_edges(land, unknown, depth, offsets, lengths)
-
-
-def _family_edges(
-    land: np.ndarray, unknown: np.ndarray, depth: np.ndarray, offsets: np.ndarray, lengths: np.ndarray
-) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
-    """The edges of :func:`iter_grid_edges` on one grid of cells (land, unknown, depth with 0 there)."""
     rows, cols = land.shape
-    n = rows * cols
-    itype = np.int32 if n < 2**31 - 1 else np.int64
-    index = np.arange(n, dtype=itype).reshape(rows, cols)
     for k, (dr, dc) in enumerate(offsets):
         rt, rh = _slices(rows, int(dr))
         ct, ch = _slices(cols, int(dc))
-        da, db = depth[rt, ct], depth[rh, ch]
-        ua, ub = unknown[rt, ct], unknown[rh, ch]
-        # An unknown end takes the other end's depth; unknown-unknown stays 0.
-        mean = np.where(ua, db, np.where(ub, da, 0.5 * (da + db)))
-        keep = ~(land[rt, ct] | land[rh, ch]) & (mean > 0)
+        drop = land[rt, ct] | land[rh, ch]
         blocked = _blocked(land, int(dr), int(dc))
         if blocked is not None:
-            keep &= ~blocked
-        yield k, index[rt, ct][keep], index[rh, ch][keep], lengths[k] * mean[keep]
+            drop |= blocked
+        ends = depth[rt, ct], depth[rh, ch], unknown[rt, ct], unknown[rh, ch]
+        yield k, (rt, ct), (rh, ch), _capacity_m2(*ends, drop, lengths[k])
+
+
+def _capacity_m2(
+    da: np.ndarray, db: np.ndarray, ua: np.ndarray, ub: np.ndarray, drop: np.ndarray, length_m: float
+) -> np.ndarray:
+    """Edge capacities from their ends' depths (0 on land) and unknown flags; 0 where ``drop``."""
+    # An unknown end takes the other end's depth; unknown-unknown stays 0.
+    mean = np.where(ua, db, np.where(ub, da, 0.5 * (da + db)))
+    mean[drop] = 0.0
+    mean *= length_m
+    return mean
+
+
+def iter_crossing_capacities(
+    terrain: Terrain, inside: np.ndarray, *, neighbourhood: int, window: Window
+) -> Iterator[np.ndarray]:
+    """The capacities (m², 0 for no edge) of the edges with one end in ``inside``, family by family.
+
+    The edges of :func:`iter_edge_grids` that a cut with source side
+    ``inside`` (window-shaped) crosses, worked out only where the two ends
+    differ: a cut's value is read from its few crossing edges, not from
+    every edge of the window.
+    """
+    offsets, lengths = family_lengths_m(neighbourhood, terrain.cell_size_m)
+    r0, r1, c0, c1 = window
+    land = terrain.land[r0:r1, c0:c1]
+    unknown = terrain.unknown[r0:r1, c0:c1]
+    depth_m = terrain.depth_m[r0:r1, c0:c1]
+    rows, cols = land.shape
+    for k, (dr, dc) in enumerate(offsets):
+        rt, rh = _slices(rows, int(dr))
+        ct, ch = _slices(cols, int(dc))
+        i, j = np.nonzero(inside[rt, ct] != inside[rh, ch])
+        ta, tb = i + rt.start, j + ct.start
+        ha, hb = ta + int(dr), tb + int(dc)
+        drop = land[ta, tb] | land[ha, hb]
+        blocked = _blocked(land, int(dr), int(dc))
+        if blocked is not None:
+            drop |= blocked[i, j]
+        ua, ub = unknown[ta, tb], unknown[ha, hb]
+        da = np.where(drop | ua, 0.0, np.nan_to_num(depth_m[ta, tb], nan=0.0))
+        db = np.where(drop | ub, 0.0, np.nan_to_num(depth_m[ha, hb], nan=0.0))
+        yield _capacity_m2(da, db, ua, ub, drop, lengths[k])
 
 
 def problem_window(active: np.ndarray, neighbourhood: int) -> Window | None:

@@ -122,7 +122,8 @@ class Reduced:
 class Reducer:
     """Builds a :class:`Reduced` problem from edge chunks."""
 
-    def __init__(self, source: np.ndarray, inner: np.ndarray) -> None:
+    def __init__(self, source: np.ndarray, inner: np.ndarray, shape: tuple[int, int] | None = None) -> None:
+        self.shape = (source.size,) if shape is None else shape  # of the cell grid (add_grid)
         self.m = int(inner.sum())
         self.code = np.full(source.size, self.m + 1, dtype=np.int32)  # sink by default
         self.code[source] = self.m
@@ -136,8 +137,25 @@ class Reducer:
         Only the few edges that touch a terminal are worked on apart (by their indices, not
         with full-size masks): fresh memory is what the first call in a process pays for.
         """
+        self._add_coded(take_blocks(self.code, tail), take_blocks(self.code, head), capacity_m2)
+
+    def add_grid(self, tail: tuple[slice, slice], head: tuple[slice, slice], capacity_m2: np.ndarray) -> None:
+        """Add one family of grid edges (:func:`~geocage.cage.grid.iter_edge_grids`; capacity 0: no edge).
+
+        The codes of the ends are slices of the code grid, not gathers. Edges
+        joining two sources or two sinks are never cut and are left out, so
+        the count and the least capacity (of the rounding bound) are over the
+        edges a cut can cross.
+        """
+        code = self.code.reshape(self.shape)
+        a, b = code[tail], code[head]
+        m = self.m
+        keep = capacity_m2 > 0
+        keep &= (a < m) | (b < m) | (a != b)
+        self._add_coded(a[keep], b[keep], capacity_m2[keep])
+
+    def _add_coded(self, a: np.ndarray, b: np.ndarray, capacity_m2: np.ndarray) -> None:
         m, p = self.m, self.problem
-        a, b = take_blocks(self.code, tail), take_blocks(self.code, head)
         inner = np.less(a, m)
         inner &= b < m
         p.chunks.append((a[inner], b[inner], capacity_m2[inner]))
