@@ -96,7 +96,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from affine import Affine
@@ -429,8 +429,22 @@ class _TerrainMasks:
     digest: bytes
     sinks: np.ndarray
     labels: np.ndarray
+    basins: dict[bytes, np.ndarray] = field(default_factory=dict)
+
+    def basins_of(self, source: np.ndarray) -> np.ndarray:
+        """The water bodies holding a source cell (a search asks for the same few again and again)."""
+        held = np.unique(self.labels[source])
+        key = held.tobytes()
+        if key not in self.basins:
+            if len(self.basins) >= _BASINS_KEPT:
+                self.basins.pop(next(iter(self.basins)))
+            basins = np.isin(self.labels, held)
+            basins.flags.writeable = False  # shared by every cut of these water bodies
+            self.basins[key] = basins
+        return self.basins[key]
 
 
+_BASINS_KEPT = 4
 _MASKS: dict[int, tuple[weakref.ref, _TerrainMasks]] = {}
 
 
@@ -548,10 +562,9 @@ def solve_cut(
             raise InfeasibleError(msg)
         sinks = sinks | (np.asarray(outside, bool) & ~terrain.land)
     _check_feasible(terrain, source, sinks)
-    labels = masks.labels
-    basins = np.isin(labels, np.unique(labels[source]))
+    basins = masks.basins_of(source)
     if not np.any(basins & sinks):
-        return Cut(basins, 0.0, neighbourhood, closed_basin=True)
+        return Cut(basins.copy(), 0.0, neighbourhood, closed_basin=True)
     inside, value, bound, name = _cut_terrain(
         terrain, source, basins & ~sinks, neighbourhood, backend, barred=barred
     )
