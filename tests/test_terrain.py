@@ -207,3 +207,48 @@ def test_make_terrain_masks_and_depth_at_bilinear():
     x0, y0 = t.transform @ (0.5, 0.5)
     x1, _ = t.transform @ (1.5, 0.5)
     assert t.depth_at((x0 + x1) / 2, y0)[0] == pytest.approx(15.0)
+
+
+def _reference_coastline_digest(shp):
+    import hashlib
+
+    digest = hashlib.sha256()
+    for suffix in (".shp", ".shx", ".dbf", ".prj", ".cpg"):
+        for part in (shp.with_suffix(suffix), shp.with_suffix(suffix.upper())):
+            if part.is_file():
+                data = part.read_bytes()
+                digest.update(suffix.encode() + len(data).to_bytes(8, "little") + data)
+                break
+    return digest.hexdigest()
+
+
+def test_coastline_checksum_covers_the_shapefile_sidecars(tmp_path):
+    import hashlib
+
+    import geopandas as gpd
+    from shapely.geometry import box
+
+    from geocage.terrain import sha256_coastline
+
+    path = _write_raster(tmp_path / "d.tif", np.full((20, 20), 10.0))
+    coast = tmp_path / "land.shp"
+    gpd.GeoDataFrame(geometry=[box(500_500, 5_999_000, 501_300, 5_999_800)], crs="EPSG:32632").to_file(coast)
+    assert coast.with_suffix(".prj").is_file()
+    before = read_terrain(path, coast).checksums["coastline"]
+    assert before == sha256_coastline(coast) == _reference_coastline_digest(coast)
+    assert before != hashlib.sha256(coast.read_bytes()).hexdigest()
+
+    # a .prj that shifts every polygon (same .shp bytes) changes the digest
+    shp_bytes = coast.read_bytes()
+    coast.with_suffix(".prj").write_text(rasterio.crs.CRS.from_epsg(32633).to_wkt())
+    assert coast.read_bytes() == shp_bytes
+    after = sha256_coastline(coast)
+    assert after != before
+    assert after == _reference_coastline_digest(coast)
+
+    # a missing sidecar is left out, not an error; a non-shapefile is its plain sha256
+    coast.with_suffix(".cpg").unlink(missing_ok=True)
+    assert sha256_coastline(coast) == _reference_coastline_digest(coast)
+    other = tmp_path / "land.geojson"
+    gpd.GeoDataFrame(geometry=[box(0, 0, 1, 1)], crs="EPSG:4326").to_file(other)
+    assert sha256_coastline(other) == hashlib.sha256(other.read_bytes()).hexdigest()

@@ -8,6 +8,7 @@ from geocage.terrain.read import (
     make_terrain,
     outside_hint,
     read_terrain,
+    sha256_coastline,
     sha256_file,
     work_crs_for,
 )
@@ -29,6 +30,7 @@ __all__ = [
     "read_gshhg_land",
     "read_terrain",
     "sample_topobathy",
+    "sha256_coastline",
     "sha256_file",
     "work_crs_for",
     "write_sample",

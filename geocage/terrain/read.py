@@ -44,6 +44,7 @@ __all__ = [
     "make_terrain",
     "outside_hint",
     "read_terrain",
+    "sha256_coastline",
     "sha256_file",
     "work_crs_for",
 ]
@@ -255,11 +256,50 @@ NODATA_CHOICES = ("auto", "land", "unknown", "coastline")
 
 
 def sha256_file(path: str | os.PathLike[str]) -> str:
-    """Hex SHA-256 of a file (and of its shapefile sidecars' main file only)."""
+    """Hex SHA-256 of one file's bytes."""
     digest = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
             digest.update(block)
+    return digest.hexdigest()
+
+
+_SHAPEFILE_PARTS = (".shp", ".shx", ".dbf", ".prj", ".cpg")
+
+
+def sha256_coastline(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a coastline file, with a shapefile's sidecars.
+
+    Parameters
+    ----------
+    path : path-like
+        The coastline file ``terrain.coastline`` names.
+
+    Returns
+    -------
+    str
+        For a ``.shp`` (any case): SHA-256 over, for each of ``.shp``, ``.shx``,
+        ``.dbf``, ``.prj``, ``.cpg`` in that order whose file exists beside it
+        (same stem; the lower-case suffix tried first, then the upper-case
+        one), ``suffix.encode()`` + ``len(data)`` as 8 little-endian bytes +
+        ``data``. Any other file: :func:`sha256_file`.
+
+    Notes
+    -----
+    A changed ``.prj`` moves every land polygon, so it has to change the
+    digest ``summary.json`` records; ``geocage verify`` computes the same
+    digest on its own.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".shp":
+        return sha256_file(path)
+    digest = hashlib.sha256()
+    for suffix in _SHAPEFILE_PARTS:
+        for candidate in (path.with_suffix(suffix), path.with_suffix(suffix.upper())):
+            if candidate.is_file():
+                data = candidate.read_bytes()
+                digest.update(suffix.encode() + len(data).to_bytes(8, "little") + data)
+                break
     return digest.hexdigest()
 
 
@@ -376,7 +416,7 @@ def read_terrain(
     depth = np.where(water, depth, np.where(land, 0.0, np.nan))
     checksums = {"bathymetry": sha256_file(path)}
     if coastline is not None:
-        checksums["coastline"] = sha256_file(coastline)
+        checksums["coastline"] = sha256_coastline(coastline)
     source = path.name if coastline is None else f"{path.name} + {Path(coastline).name}"
     logger.info(
         "terrain %s: %d x %d cells of %.1f m in %s; %d water, %d land, %d unknown",
