@@ -22,7 +22,10 @@ from typing import Any
 
 from geocage.errors import InputError
 
-__all__ = ["Inputs", "read_inputs", "sha256_of"]
+__all__ = ["Inputs", "coastline_sha256", "read_inputs", "sha256_of"]
+
+SHAPEFILE_PARTS = (".shp", ".shx", ".dbf", ".prj", ".cpg")
+"""The files of a shapefile the coastline digest covers, in this order."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,6 +66,38 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
+def shapefile_parts(path: Path) -> list[Path]:
+    """The files of a shapefile that exist beside ``path`` (same stem), in :data:`SHAPEFILE_PARTS` order.
+
+    Each suffix is tried in lower case, then in upper case; the first that exists counts.
+    """
+    out = []
+    for suffix in SHAPEFILE_PARTS:
+        for candidate in (path.with_suffix(suffix), path.with_suffix(suffix.upper())):
+            if candidate.is_file():
+                out.append(candidate)
+                break
+    return out
+
+
+def coastline_sha256(path: Path) -> str:
+    """Hex SHA-256 of a coastline: a shapefile with its sidecars, any other file by its bytes.
+
+    For a ``.shp`` (any case) the digest runs over each existing part of
+    :func:`shapefile_parts` as ``suffix.encode()`` (the lower-case suffix) +
+    ``len(data)`` as 8 little-endian bytes + ``data``, so a changed ``.prj``
+    (which moves every polygon) or ``.dbf`` changes it. This is verify's own
+    code for the digest ``summary.json`` records (CONTRACT.md: checksums checked).
+    """
+    if path.suffix.lower() != ".shp":
+        return sha256_of(path)
+    digest = hashlib.sha256()
+    for part in shapefile_parts(path):
+        data = part.read_bytes()
+        digest.update(part.suffix.lower().encode() + len(data).to_bytes(8, "little") + data)
+    return digest.hexdigest()
+
+
 def _entry(summary: dict, key: str, source: Path, *, optional: bool = False) -> Path | None:
     inputs = summary.get("inputs")
     if not isinstance(inputs, dict):
@@ -85,10 +120,12 @@ def _entry(summary: dict, key: str, source: Path, *, optional: bool = False) -> 
             "restore it or re-run geocage plan"
         )
         raise InputError(msg)
-    digest = sha256_of(path)
+    digest = coastline_sha256(path) if key == "coastline" else sha256_of(path)
     if digest != entry["sha256"]:
+        parts = shapefile_parts(path) if key == "coastline" and path.suffix.lower() == ".shp" else []
+        covers = f" (with {', '.join(p.name for p in parts[1:])})" if len(parts) > 1 else ""
         msg = (
-            f"{key} file {path} has changed since the plan was written (sha256 {digest[:12]}… but "
+            f"{key} file {path}{covers} has changed since the plan was written (sha256 {digest[:12]}… but "
             f"{source} inputs.{key}.sha256 records {entry['sha256'][:12]}…); "
             "restore the file or re-run geocage plan"
         )
