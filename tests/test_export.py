@@ -41,7 +41,7 @@ GPX_NS = {"g": "http://www.topografix.com/GPX/1/1"}
 
 PROPERTIES = {
     "sighting": {"kind", "time", "index", "depth_m"},
-    "contaminated_area": {"kind", "at_time", "entity_speed_m_s"},
+    "contaminated_area": {"kind", "cage_type", "at_time", "entity_speed_m_s"},
     "cage": {"kind", "cage_type", "wall_area_m2", "length_m"},
     "station": {"kind", "auv_id", "depth_m", "sensor_range_m", "eta_s", "cage_type", "sensor_shape"},
     "transit": {"kind", "auv_id", "length_m", "eta_s"},

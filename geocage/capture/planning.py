@@ -46,7 +46,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Point
 
 from geocage.capture.cylinder import CaptureCylinder
 from geocage.capture.options import (
@@ -78,6 +78,7 @@ __all__ = [
     "cage_area_m2",
     "cage_outline",
     "cage_shape",
+    "capture_departure_s",
     "capture_radius_m",
     "plan_capture",
     "plan_capture_from",
@@ -288,10 +289,28 @@ def plan_capture(scn: Scenario, containing: CagePhase, *, sighting_index: int = 
     """
     s = scn.sightings[sighting_index]
     t_s = (s.time - scn.sightings[0].time).total_seconds()
-    found = plan_capture_from(scn, vehicle_positions_at(scn, containing, t_s), s, sighting_s=t_s)
+    depart_s = capture_departure_s(scn, t_s)
+    if depart_s > t_s:
+        logger.info(
+            "sighting %d comes %.0f s before the fleet deploys; the capture leaves at the deployment",
+            s.index, depart_s - t_s,
+        )  # fmt: skip
+    veh = vehicle_positions_at(scn, containing, depart_s)
+    found = plan_capture_from(scn, veh, s, sighting_s=t_s, depart_s=depart_s)
     # the planner's last routes are made: the water graphs go before the entity's field is computed
     forget_water_graph(scn.terrain.water)
     return _planned_phase(scn, found)
+
+
+def capture_departure_s(scn: Scenario, sighting_s: float) -> float:
+    """When the vehicles leave for a capture at a sighting ``sighting_s`` s after the first one.
+
+    Not before the sighting (the sphere is centred on it) and not before the
+    fleet deploys (``scn.deploy_s``, itself never before the first sighting):
+    a sighting made before the deployment is captured from the deployment,
+    the vehicles then still at their starts.
+    """
+    return max(float(sighting_s), float(scn.deploy_s))
 
 
 def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
@@ -311,6 +330,7 @@ def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
         )  # fmt: skip
     stations, timing, assignment = option.placed.stations_xyd_m, option.timing, option.assignment
     bottleneck_s = assignment.bottleneck_eta_s
+    close_s = found.depart_s + bottleneck_s  # the vehicles leave at depart_s (not before the deployment)
     transits, etas = assigned_transits(option.routes, assignment.station_vehicle)
     arrival = entity_arrival_s(scn.terrain, (s.x_m, s.y_m), speed_m_s=cfg.entity.speed_m_s)
     model, _ = cage_outline(
@@ -319,20 +339,31 @@ def _planned_phase(scn: Scenario, found: CapturePlan) -> CagePhase:
     margin_s = timing.margin_m / cfg.entity.speed_m_s
     logger.info(
         "capture %s at sighting %d: %d of %d stations in water, R %.0f m, closes %.0f s after, margin %.0f m",
-        base["shape"], s.index, len(stations), sphere.auvs, sphere.radius_m, bottleneck_s, timing.margin_m,
+        base["shape"], s.index, len(stations), sphere.auvs, sphere.radius_m, close_s - t_s, timing.margin_m,
     )  # fmt: skip
     return CagePhase(
         "capturing", t_s, ring, cage_area_m2(option), ring.length, stations, stations,
-        np.asarray(assignment.station_vehicle), etas, transits, t_s + bottleneck_s,
-        t_s + bottleneck_s + margin_s, margin_s, bool(timing.closes_in_time),
-        contaminated_polygon(scn.terrain, arrival, bottleneck_s), sphere=model,
+        np.asarray(assignment.station_vehicle), etas, transits, close_s,
+        close_s + margin_s, margin_s, bool(timing.closes_in_time),
+        _capture_area(scn, s, arrival, close_s - t_s), sphere=model,
         capture_xyz_m=shrink_end_xyz(option),
         extra={
-            **base, "close_after_sighting_s": bottleneck_s, "margin_m": timing.margin_m,
+            **base, "close_after_sighting_s": close_s - t_s, "margin_m": timing.margin_m,
             "time_to_capture_s": timing.time_to_capture_s, "capture_radius_m": timing.capture_radius_m,
             "stations_dropped": len(option.placed.dropped), "points": sphere.points, "rule": sphere.rule,
         },
     )  # fmt: skip
+
+
+def _capture_area(scn: Scenario, s: Sighting, arrival_s: np.ndarray, after_s: float):
+    """Where the entity may be ``after_s`` after sighting ``s``: the cells it reaches, within straight reach.
+
+    The cells alone over-state it by up to a work cell, which on a coarse
+    grid reaches past a capturing sphere that holds the entity.
+    """
+    cells = contaminated_polygon(scn.terrain, arrival_s, after_s)
+    reach = Point(s.x_m, s.y_m).buffer(max(scn.config.entity.speed_m_s * after_s, 1e-3), quad_segs=32)
+    return cells.intersection(reach)
 
 
 def cage_shape(option: CaptureOption) -> str:

@@ -182,7 +182,8 @@ class MissionSet:
         at ``contaminated_at_time``, when its last vehicle arrives, so it
         starts that long before, the bottleneck ETA: the deployment (or the
         first sighting, if the fleet deploys before it) for a containing
-        cage, the capture's sighting for a capturing one.
+        cage, the capture's sighting (or the deployment, if it comes later:
+        no vehicle leaves before it) for a capturing one.
     close_time : datetime
         When its last vehicle is on station.
     auv_ids : tuple of int

@@ -150,6 +150,7 @@ def _phase_features(tf: Transformer, phase: Plan, flown: dict[str, Any] | None =
             _geometry_dict(tf, phase.contaminated_area),
             {
                 "kind": "contaminated_area",
+                "cage_type": phase.cage_type,  # which phase's: a capture may close before the containing cage
                 "at_time": _iso_z(phase.contaminated_at_time),
                 "entity_speed_m_s": float(phase.entity_speed_m_s),
             },
@@ -175,7 +176,7 @@ def plan_feature_collection(plan: Plan) -> dict[str, Any]:
 
     Features, each with the property ``kind`` (CONTRACT.md): ``sighting``
     (Point [lon, lat, -depth_m]; ``time``, ``index``, ``depth_m``),
-    ``contaminated_area`` ((Multi)Polygon; ``at_time``, ``entity_speed_m_s``),
+    ``contaminated_area`` ((Multi)Polygon; ``cage_type``, ``at_time``, ``entity_speed_m_s``),
     ``cage`` ((Multi)LineString; ``cage_type``, ``wall_area_m2``,
     ``length_m``), ``station`` (Point [lon, lat, -depth_m]; ``auv_id``,
     ``depth_m``, ``sensor_range_m``, ``eta_s``, ``cage_type``) and

@@ -269,19 +269,27 @@ def missions_summary(plan: Plan, *, hold_s: float | None = None) -> list[dict[st
     One entry per phase with stations (:func:`geocage.export.common.mission_sets`):
     ``phase``, ``cage_type``, ``folder`` (``"."``: the output folder itself),
     ``auv_ids``, ``fly_from`` (start the whole set then: the deployment, or
-    the capture's sighting), ``on_station_by`` and ``hold`` ("until
+    the capture's sighting, or the deployment if that comes later), ``on_station_by`` and ``hold`` ("until
     released", or the configured seconds).
     """
     hold = "until released" if hold_s is None else f"{hold_s:g} s, then the mission ends"
     out = []
     for m in mission_sets(plan):
-        start = "the deployment" if m.cage_type == "containing" else "the capture's sighting"
+        start = "the deployment" if m.cage_type == "containing" else _capture_start(m)
         out.append({
             "phase": m.number, "cage_type": m.cage_type, "folder": m.folder or ".",
             "auv_ids": list(m.auv_ids), "fly_from": _iso_z(m.start_time), "start_at": start,
             "on_station_by": _iso_z(m.close_time), "hold": hold,
         })  # fmt: skip
     return out
+
+
+def _capture_start(m: Any) -> str:
+    """What a capturing set's ``fly_from`` is: its sighting, or the deployment when that comes later."""
+    sighting = m.plan.sightings[-1].time if m.plan.sightings else None
+    if sighting is not None and (m.start_time - sighting).total_seconds() > 0.5:
+        return "the deployment (the capture's sighting comes before it)"
+    return "the capture's sighting"
 
 
 def _warn_short_hold(plan: Plan, hold_s: float | None) -> None:
