@@ -518,3 +518,48 @@ def test_walls_with_too_few_vehicles_in_time_never_close_in_time(tmp_path, near)
         assert by_count >= 2
     else:
         assert accepted >= 1
+
+
+@pytest.fixture(scope="module")
+def sample_cfg(sample_survey, tmp_path_factory):
+    """``pipelines/sample.toml`` on the written sample (32 vehicles, an orca at 0.6 m/s)."""
+    raster, coast = sample_survey
+    text = (ROOT / "pipelines" / "sample.toml").read_text()
+    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
+    text = text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+    path = tmp_path_factory.mktemp("sample-cfg") / "sample.toml"
+    path.write_text(text)
+    return load_config(path)
+
+
+def _at_speed(cfg, speed_m_s: float):
+    from dataclasses import replace
+
+    return replace(cfg, fleet=replace(cfg.fleet, speed_m_s=speed_m_s))
+
+
+def test_a_paced_design_is_the_design_of_the_slower_fleet(sample_cfg):
+    """The cuts of ``_Cache.paced(k)`` are those of a fleet k times slower (sinks, first region)."""
+    fast = prepare_scenario(_at_speed(sample_cfg, 1.0))
+    slow = prepare_scenario(_at_speed(sample_cfg, 1.0 / 1.15))
+    paced, own = _Cache(fast).paced(1.15), _Cache(slow)
+    assert np.array_equal(paced.first, own.first)
+    np.testing.assert_allclose(paced.design_fleet_s, own.fleet_s, rtol=1e-9)
+    for t in (1500.0, 3000.0, 6000.0):
+        a, b = paced.design_untraced(t), own.design_untraced(t)
+        assert isinstance(a, Cut) and isinstance(b, Cut)
+        assert np.array_equal(a.inside, b.inside), t
+    # ... while every bound that skips a wall stays the real fleet's
+    assert np.array_equal(paced.manned_s, _Cache(fast).manned_s)
+
+
+def test_a_faster_fleet_never_loses_the_cage_a_slower_one_closes(sample_cfg):
+    """Fleet speed 0.76 and 0.78 m/s cage the sample's orca; 0.8 m/s did not: its design times
+    walled where the faster fleet reached first, too far to close in time, and the advice asked
+    for 0.84 m/s. The slower fleet's cage closes sooner with the faster one; the search finds it."""
+    slower = plan_scenario(_at_speed(sample_cfg, 0.76)).phases[0]
+    assert slower.reachable
+    for speed_m_s in (0.8, 0.82):
+        phase = plan_scenario(_at_speed(sample_cfg, speed_m_s)).phases[0]
+        assert phase.reachable, speed_m_s
+        assert phase.margin_s >= sample_cfg.cage.margin_s

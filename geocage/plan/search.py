@@ -15,6 +15,7 @@ time asked for it.
 from __future__ import annotations
 
 import bisect
+import copy
 import dataclasses
 import hashlib
 import logging
@@ -56,6 +57,12 @@ SCAN_STEPS = 16  # at most this many scan points before the first reachable cage
 _LINE_SLACK = 0.97
 SIZING_FACTOR = 10  # fleet sizing covers walls of up to this many times the fleet's vehicles
 SIZING_RESOLUTION = 0.05  # and narrows its bracket to this share of the design time (advice, not a plan)
+# A search that finds no reachable cage tries again with cages designed as for a slower fleet
+# (design paces): its walls stay closer, and a fleet that is faster than a design's pace closes
+# that design's cage sooner. Tried only after a near miss (the closest cage would close with a
+# fleet at most NEAR_MISS times as fast), first success wins.
+DESIGN_PACES = (1.05, 1.15, 1.35)
+NEAR_MISS = 1.5
 BAND_LABELLINGS = 24  # the most labellings a band of design cuts may take to prove none closes in time
 _TAU_SLACK_S = 1e-3  # a pair is called bad at a closing time only this clearly (float rounding)
 # the two cells of every horizontal, then every vertical, 4-neighbour pair of a grid
@@ -213,6 +220,9 @@ class _Cache:
         self.fleet_s = fleet_s
         self.manned_s = earliest_manned_s(scn, self.fleet_s)
         self.first = entity_first_region(scn, self.arrival, self.fleet_s, self.manned_s)
+        # the fleet field the cages are designed for (:meth:`paced`); every bound and time uses the real one
+        self.pace = 1.0
+        self.design_fleet_s = self.fleet_s
         self._arrival_near_s: np.ndarray | None = None
         self._wet_core: np.ndarray | None = None
         # what is derived once per kept cut or cage (they live in cuts / traced): (what, id) -> value
@@ -450,6 +460,35 @@ class _Cache:
         need = _LINE_SLACK * float(found.cut_value_m2) / per_m
         return need if need > count else None
 
+    def paced(self, pace: float) -> _Cache:
+        """This cache with its cages designed as for a fleet ``pace`` times slower (same scenario).
+
+        A design time's cut keeps out the water the fleet cannot reach by
+        then, and the entity-first region in: with a faster fleet both give
+        way and the wall may move out to where it is too long or too far to
+        close in time, while the wall designed for a slower fleet would still
+        close (sooner, with this one). So the design is not monotone in the
+        fleet's speed; designing at a slower pace recovers those walls. Only
+        the design fields change: every cage is still covered, routed and
+        timed with the real fleet, every bound that skips a wall uses the real
+        fleet, and the cuts, covers and phases found so far are shared (they
+        are keyed by what they are, not by design time).
+        """
+        other = copy.copy(self)
+        scn = self.scn
+        fleet = scn.config.fleet
+        slow = replace(
+            scn, config=replace(scn.config, fleet=replace(fleet, speed_m_s=fleet.speed_m_s / pace))
+        )
+        other.pace = pace
+        other.design_fleet_s = scn.deploy_s + (self.fleet_s - scn.deploy_s) * pace
+        other.first = entity_first_region(slow, self.arrival, other.design_fleet_s)
+        other._design_at = {}
+        other.late_by_band, other.long_by_band = {}, {}
+        other._nested_times = {b"A": [], b"L": []}
+        other._nested_at = {b"A": {}, b"L": {}}
+        return other
+
     def sources(self, t: float) -> np.ndarray:
         """The cut's sources at design time t: the contaminated set and the entity-first region."""
         return contaminated_mask(self.arrival, t) | self.first
@@ -484,7 +523,7 @@ class _Cache:
             return self._design_at[t]
         water = self.scn.terrain.water
         sources = self.sources(t)
-        outside = water & (self.fleet_s > t) & ~sources
+        outside = water & (self.design_fleet_s > t) & ~sources
         key = b"A" + _key(sources, outside)
         if key not in self.cuts:
             lower, upper = self._nested(t, b"A")
@@ -881,6 +920,8 @@ class _Search:
                 "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
                 e.design_s, p.wall_area_m2, len(p.stations_xyz_m), p.close_s, p.margin_s,
             )  # fmt: skip
+        if self.cache.pace != 1.0:
+            entry["design_pace"] = self.cache.pace  # designed as for a fleet this many times slower
         self.trace.append(entry)
         if self.on_evaluated is not None:
             self.on_evaluated(entry)
@@ -1069,7 +1110,32 @@ def run_search(
     ``bound``: give the chosen cage its cover's lower bound (``auv_lower_bound``;
     one more cover), as the summary reports it; the candidates never get it.
     """
-    return _Search(cache or _Cache(scn), bound=bound, on_evaluated=on_evaluated).run()
+    cache = cache or _Cache(scn)
+    found = _Search(cache, bound=bound, on_evaluated=on_evaluated).run()
+    if not _near_miss(found, scn):
+        return found
+    for pace in DESIGN_PACES:
+        again = _Search(cache.paced(pace), bound=bound, on_evaluated=on_evaluated).run()
+        if again.best is not None and again.best.reachable:
+            logger.info("cages designed as for a fleet %.2f times slower: one closes in time", pace)
+            why = f"{again.why} (cages designed for a fleet {pace:g} times slower; at its own: {found.why})"
+            return replace(
+                again,
+                trace=found.trace + again.trace,
+                why=why,
+                evals=found.evals + again.evals,
+            )
+    return found
+
+
+def _near_miss(found: SearchResult, scn: Scenario) -> bool:
+    """No reachable cage, and the closest one would close with a fleet at most NEAR_MISS times as fast."""
+    best = found.best
+    if best is None or best.reachable or not math.isfinite(best.margin_s):
+        return False
+    travel_s = best.close_s - scn.deploy_s  # what a faster fleet shortens
+    spare_s = travel_s + best.margin_s - scn.config.cage.margin_s  # the most the travel may take
+    return travel_s > 0 and spare_s > travel_s / NEAR_MISS
 
 
 SearchCache = _Cache  # the public name: callers that run many searches share fields through it
