@@ -216,7 +216,61 @@ def write_plan(
         "terrain_options": {"values": "depth", "nodata": nodata, "work_crs": None},
     }
     (folder / "summary.json").write_text(json.dumps(summary))
+    write_missions(folder)
     return folder
+
+
+def _qgc_nav(command: int, lon: float, lat: float, alt: float, hold_s: float = 0.0) -> dict:
+    return {
+        "Altitude": alt, "AltitudeMode": 1, "autoContinue": True, "command": command, "frame": 3,
+        "params": [hold_s, 2.0, 0, None, lat, lon, alt], "type": "SimpleItem",
+    }  # fmt: skip
+
+
+def write_missions(folder: Path, *, fleet_m_s: float = FLEET_M_S) -> None:
+    """Write mission-auv<K>.plan and routes.gpx as CONTRACT.md describes them, from plan.geojson.
+
+    Each vehicle flies its transit (every vertex a waypoint) to where it holds
+    (the cone's vehicle, else the station) at ``fleet_m_s`` and loiters there; a
+    plan with stations of two cage types gets phase1-contain/ and phase2-capture/.
+    """
+    for old in [*folder.rglob("*.plan"), folder / "routes.gpx"]:
+        old.unlink(missing_ok=True)
+    feats = json.loads((folder / "plan.geojson").read_text())["features"]
+    stations = [f for f in feats if f["properties"].get("kind") == "station"]
+    transits = [f for f in feats if f["properties"].get("kind") == "transit"]
+    cages = list(dict.fromkeys(f["properties"].get("cage_type", "containing") for f in stations))
+    cages.sort(key=lambda c: c != "containing")
+    rtes, used = [], set()
+    for number, cage in enumerate(cages, start=1):
+        label = f"phase{number}-{'contain' if cage == 'containing' else 'capture'}"
+        sub = folder / label if len(cages) > 1 else folder
+        sub.mkdir(exist_ok=True)
+        for f in (f for f in stations if f["properties"].get("cage_type", "containing") == cage):
+            props = f["properties"]
+            hold = props.get("vehicle") or f["geometry"]["coordinates"]
+            tr = next(
+                t for k, t in enumerate(transits)
+                if k not in used and t["properties"]["auv_id"] == props["auv_id"]
+            )  # fmt: skip
+            used.add(transits.index(tr))
+            path = [*tr["geometry"]["coordinates"][:-1], hold]
+            items = [
+                {"command": 178, "frame": 0, "params": [1, fleet_m_s, -1, 0, 0, 0, 0], "type": "SimpleItem"}
+            ]
+            items += [_qgc_nav(16, *p[:2], p[2] if len(p) > 2 else 0.0) for p in path[1:]]
+            items.append(_qgc_nav(17, *hold[:2], hold[2]))
+            home = [path[0][1], path[0][0], 0]
+            doc = {"fileType": "Plan", "mission": {"items": items, "plannedHomePosition": home}, "version": 1}
+            (sub / f"mission-auv{props['auv_id']}.plan").write_text(json.dumps(doc))
+            name = f"auv{props['auv_id']}" + (f"-{label}" if len(cages) > 1 else "")
+            pts = "".join(
+                f'<rtept lat="{p[1]}" lon="{p[0]}"><ele>{p[2] if len(p) > 2 else 0.0}</ele></rtept>'
+                for p in path
+            )
+            rtes.append(f"<rte><name>{name}</name>{pts}</rte>")
+    gpx = '<gpx xmlns="http://www.topografix.com/GPX/1/1" version="1.1">' + "".join(rtes) + "</gpx>"
+    (folder / "routes.gpx").write_text(gpx)
 
 
 # ---------------------------------------------------------------- scenarios

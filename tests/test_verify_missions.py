@@ -114,3 +114,168 @@ def test_a_changed_prj_beside_the_coastline_is_noticed(contain_plan, sample_data
     finally:
         prj.write_bytes(original)
     assert verify_plan(contain_plan).closed
+
+
+# ---------------------------------------------------------------- the files the vehicles fly
+
+
+def _stations(folder: Path, cage: str = "containing") -> list[dict]:
+    doc = _read(folder / "plan.geojson")
+    return [
+        f
+        for f in doc["features"]
+        if f["properties"]["kind"] == "station" and f["properties"].get("cage_type") == cage
+    ]
+
+
+def _mission(folder: Path, auv: int, sub: str = "") -> tuple[Path, dict]:
+    path = (folder / sub if sub else folder) / f"mission-auv{auv}.plan"
+    return path, _read(path)
+
+
+def _fails_with(folder: Path, pattern: str) -> None:
+    result = verify_plan(folder)
+    assert not result.closed, result.message
+    assert any(__import__("re").search(pattern, p) for p in result.problems), result.message
+
+
+def test_the_written_plans_verify_closed_with_their_missions(contain_plan, capture_plan):
+    for folder in (contain_plan, capture_plan):
+        result = verify_plan(folder)
+        assert result.closed, result.message
+        assert not result.problems
+
+
+def test_a_moved_station_waypoint_in_a_mission_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path)
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    path, doc = _mission(folder, auv)
+    for item in doc["mission"]["items"]:
+        if item["command"] in (16, 17):
+            item["params"][5] += 0.05  # about 3.6 km east
+    _write(path, doc)
+    _fails_with(
+        folder, rf"mission-auv{auv}\.plan: items\[1\] is at .* from the containing station of auv {auv}"
+    )
+
+
+def test_a_mission_one_metre_deeper_than_its_station_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path)
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    path, doc = _mission(folder, auv)
+    item = next(i for i in doc["mission"]["items"] if i["command"] == 16)
+    item["params"][6] -= 1.0
+    item["Altitude"] = item["params"][6]
+    _write(path, doc)
+    _fails_with(folder, rf"mission-auv{auv}\.plan: items\[1\] is at .* 1\.00 m in depth from")
+
+
+def test_a_missing_or_an_extra_mission_file_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path)
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    path, _ = _mission(folder, auv)
+    shutil.move(path, folder / "mission-auv99.plan")
+    result = verify_plan(folder)
+    assert not result.closed
+    text = "\n".join(result.problems)
+    assert f"mission-auv{auv}.plan is missing" in text
+    assert "mission-auv99.plan is a mission no vehicle of the verified plan flies" in text
+
+
+def test_a_mission_faster_than_the_fleet_or_slower_than_timed_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path / "fast")
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    path, doc = _mission(folder, auv)
+    doc["mission"]["items"][0]["params"][1] = 8.0
+    _write(path, doc)
+    _fails_with(
+        folder, rf"mission-auv{auv}\.plan: items\[0\] sets 8 m/s, faster than the config's fleet speed 4"
+    )
+    doc["mission"]["items"][0]["params"][1] = 1.0
+    _write(path, doc)
+    _fails_with(folder, rf"mission-auv{auv}\.plan: the vehicle of auv {auv} reaches its containing station")
+
+
+def test_a_mission_that_stops_holding_or_holds_on_the_way_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path)
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    path, doc = _mission(folder, auv)
+    original = json.loads(json.dumps(doc))
+    doc["mission"]["items"] = [i for i in doc["mission"]["items"] if i["command"] != 17]
+    _write(path, doc)
+    _fails_with(folder, rf"mission-auv{auv}\.plan: the vehicle must hold at its station until released")
+    doc = original
+    doc["mission"]["items"].insert(1, {**doc["mission"]["items"][-1], "command": 20})  # return to launch
+    _write(path, doc)
+    _fails_with(folder, rf"mission-auv{auv}\.plan: items\[1\] is command 20")
+
+
+def test_a_moved_gpx_point_or_a_missing_route_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path)
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    gpx = folder / "routes.gpx"
+    text = gpx.read_text()
+    head, sep, tail = text.partition(f"<name>auv{auv}</name>")
+    station = tail.index("<rtept", tail.index("<rtept") + 1)
+    lon_at = tail.index('lon="', station) + 5
+    lon = float(tail[lon_at : tail.index('"', lon_at)])
+    tail = tail[:lon_at] + f"{lon + 0.1:.6f}" + tail[tail.index('"', lon_at) :]
+    gpx.write_text(head + sep + tail)
+    _fails_with(
+        folder, rf"routes\.gpx route auv{auv}: route auv{auv} point 1 is at .* from the containing station"
+    )
+    gpx.write_text(text.replace(f"<name>auv{auv}</name>", "<name>auv999</name>"))
+    _fails_with(folder, rf"routes\.gpx: has no route auv{auv} for auv {auv}")
+
+
+def test_capture_missions_hold_for_the_cage_and_end_where_the_shrink_ends(capture_plan, tmp_path):
+    folder = _copy(capture_plan, tmp_path)
+    auv = _stations(folder, "capturing")[0]["properties"]["auv_id"]
+    path, doc = _mission(folder, auv, "phase2-capture")
+    original = json.loads(json.dumps(doc))
+    navs = [i for i in doc["mission"]["items"] if i["command"] in (16, 17)]
+    for item in navs[-2:]:  # the end of the shrink and its loiter
+        item["params"][4] += 0.01
+    _write(path, doc)
+    _fails_with(
+        folder, rf"phase2-capture/mission-auv{auv}\.plan: items\[\d+\] is at .* capture_position of auv {auv}"
+    )
+    doc = original
+    hold = [i for i in doc["mission"]["items"] if i["command"] == 16][-2]
+    hold["params"][0] += 120.0
+    _write(path, doc)
+    _fails_with(folder, rf"phase2-capture/mission-auv{auv}\.plan: items\[\d+\] holds .* before the shrink")
+
+
+# ---------------------------------------------------------------- one vehicle per station, the shrink
+
+
+def test_one_vehicle_holding_two_stations_is_a_mismatch(contain_plan, tmp_path):
+    folder = _copy(contain_plan, tmp_path)
+    doc = _read(folder / "plan.geojson")
+    st = [f for f in doc["features"] if f["properties"]["kind"] == "station"]
+    a, b = st[0]["properties"]["auv_id"], st[1]["properties"]["auv_id"]
+    for f in doc["features"]:
+        if f["properties"].get("auv_id") == b:
+            f["properties"]["auv_id"] = a
+    _write(folder / "plan.geojson", doc)
+    _fails_with(folder, rf"auv {a} holds two containing stations at once")
+
+
+def test_a_capture_without_its_capture_positions_is_not_checked(capture_plan, tmp_path):
+    for how in ("one", "all"):
+        folder = _copy(capture_plan, tmp_path / how)
+        doc = _read(folder / "plan.geojson")
+        caps = [
+            f
+            for f in doc["features"]
+            if f["properties"]["kind"] == "station" and f["properties"].get("cage_type") == "capturing"
+        ]
+        for f in caps[:1] if how == "one" else caps:
+            del f["properties"]["capture_position"]
+        _write(folder / "plan.geojson", doc)
+        result = verify_plan(folder)
+        assert not result.closed
+        shrunk = next(p for p in result.phases if p["cage_type"] == "shrunk capturing")
+        assert shrunk["status"] == "missing"
+        assert "NOT CHECKED" in shrunk["message"] and "capture_position" in shrunk["message"]

@@ -19,7 +19,9 @@ at their claimed ``capture_position``) is checked on a voxel model of the source
 (:mod:`geocage.verify.phase`): the open water is flooded from the recomputed
 contaminated set (joined with the plan's own area) and the cage is closed iff
 the flood cannot reach the map edge or unknown water. A vehicle that arrives
-after the entity can reach its part of the wall makes the cage *late*. What
+after the entity can reach the cage -- any of its stations, which lie on its
+wall -- makes the cage *late* (:mod:`geocage.verify.closing`, from verify's own
+stations, transit times and entity bound; never the plan's cage lines). What
 the plan claims about itself (a station's ``sensor_range_m`` or ``eta_s``,
 the contaminated area, the terrain options, the speeds) is compared with the
 recomputation; a disagreement fails the plan with a one-line reason.
@@ -49,8 +51,10 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
 from geocage.errors import InputError
+from geocage.verify.closing import late_stations
 from geocage.verify.inputs import Inputs, read_inputs
 from geocage.verify.leak import Leak
+from geocage.verify.missions import check_missions
 from geocage.verify.phase import (
     AREA_TOLERANCE_M,
     DEFAULT_MAX_VOXELS,
@@ -239,6 +243,19 @@ def _sighting_claims(claims, inp: Inputs, work: CRS, problems: list[str]) -> Non
             )
 
 
+def _shrink_claimed(capture: dict) -> bool:
+    """summary.json says the capture shrinks: a positive time to capture, or an end radius inside the cage."""
+
+    def number(key: str) -> float | None:
+        v = capture.get(key)
+        return (
+            float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+        )
+
+    took, end, start = number("time_to_capture_s"), number("capture_radius_m"), number("radius_m")
+    return (took is not None and took > 0) or (end is not None and start is not None and end < start - 1e-6)
+
+
 def verify_plan(
     plan_dir: str | Path,
     *,
@@ -310,8 +327,15 @@ def verify_plan(
     tol = max(
         src.cell_max_m, 1.5 * float(cell) if isinstance(cell, (int, float)) and math.isfinite(cell) else 0.0
     )
-    phases = recompute_phases(inp, claims, src, expected, tol, str(capture.get("shape", "sphere")))
+    shrink = _shrink_claimed(capture)
+    phases = recompute_phases(
+        inp, claims, src, expected, tol, str(capture.get("shape", "sphere")), shrink_claimed=shrink
+    )
+    for ph in phases:  # the timing verdict from verify's own data only, never the plan's cage lines
+        if ph.setup is not None and ph.cage_type in ("containing", "capturing"):
+            ph.late = late_stations(src, ph.setup, ph.arrivals)
     _close_claims(summary, phases, problems)
+    problems.extend(check_missions(folder, summary, claims, phases, inp, src))
     _sighting_claims(claims, inp, work, problems)
     outcomes = [
         check_phase(src, ph.setup, voxel_size_m=voxel_size_m, max_voxels=max_voxels, refine=refine)
@@ -360,7 +384,7 @@ def _phase_line(src: SourceGrid, ph: Phase, out: PhaseOutcome | None) -> tuple[s
         others = f" (and {len(ph.late) - 1} more stations)" if len(ph.late) > 1 else ""
         return "late", (
             f"LATE: {cage} {closes}: the vehicle of auv {auv} arrives {late_s:.0f} s after the entity can "
-            f"reach its part of the wall near ({lon:.5f}, {lat:.5f}){others}"
+            f"reach the cage at the station near ({lon:.5f}, {lat:.5f}){others}"
         )
     if out.leak is None:
         return "closed", (

@@ -56,6 +56,8 @@ class Inputs:
     cone_height_m: float | None
     keeping_m: float
     overrides: tuple[str, ...]
+    hold_s: float | None = None  # [missions] hold_s: None holds until released
+    min_water_m: float = 1.0  # [missions] min_water_m: water kept above and below a holding vehicle
 
 
 def sha256_of(path: Path) -> str:
@@ -233,6 +235,13 @@ def read_inputs(summary: dict, source: Path) -> Inputs:
     raw = _apply(raw, overrides, config)
     r = _R(config)
     terrain, entity, fleet, sensor = (r.table(raw, k) for k in ("terrain", "entity", "fleet", "sensor"))
+    missions = r.table(raw, "missions")
+    hold_s = (
+        None if missions.get("hold_s") is None else r.number(missions, "hold_s", "missions", positive=False)
+    )
+    min_water_m = r.number(missions, "min_water_m", "missions", default=1.0, positive=False)
+    if min_water_m < 0 or (hold_s is not None and not 0 <= hold_s <= 65535):
+        raise r.fail("[missions]", f"hold_s = {hold_s!r}, min_water_m = {min_water_m!r} are out of range")
     for key, named in (("bathymetry", bathymetry), ("coastline", coastline)):
         given = r.path(terrain, key)
         if given != (None if named is None else named.resolve()):
@@ -284,4 +293,6 @@ def read_inputs(summary: dict, source: Path) -> Inputs:
         cone_height_m=r.number(sensor, "cone_height_m", "sensor") if shape == "cone" else None,
         keeping_m=keeping,
         overrides=overrides,
+        hold_s=hold_s,
+        min_water_m=min_water_m,
     )

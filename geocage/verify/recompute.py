@@ -60,6 +60,10 @@ class Phase:
     problems: list[str] = field(default_factory=list)
     late: list[tuple[int, float, tuple[float, float]]] = field(default_factory=list)  # auv, s, where
     station_count: int = 0
+    transits: dict[int, TransitClaim] = field(default_factory=dict)  # auv -> the transit timed
+    etas: dict[int, float] = field(default_factory=dict)  # auv -> transit s at fleet speed
+    depart_s: float = 0.0  # departure, s after the phase's sighting
+    shrink_s: float | None = None  # a capture's shrink at fleet speed (None: no shrink checked)
 
 
 def _lonlat(src: SourceGrid, x: float, y: float) -> str:
@@ -171,13 +175,11 @@ def _time_stations(phase: Phase, pc: PhaseClaims, claims, fleet: _Fleet, src, in
             phase.problems.append(f"{who} has no transit ending where it holds; re-run geocage plan")
             continue
         used.add(tr.index)
+        phase.transits[st.auv_id] = tr
         if pc.cage_type == "containing":
             fleet.containing[st.auv_id] = tr
         start = start_of(st.auv_id)
-        if start is None:
-            phase.problems.append(
-                f"{who}: auv {st.auv_id} is not one of the config's {len(fleet.starts)} vehicles"
-            )
+        if start is None:  # _vehicle_problems says so
             continue
         gap = float(np.linalg.norm(tr.path_xyz[0] - start))
         if gap > MATCH_M:
@@ -201,6 +203,26 @@ def _time_stations(phase: Phase, pc: PhaseClaims, claims, fleet: _Fleet, src, in
                     f"{eta * v:.0f} m long, {eta:.1f} s at {v:g} m/s"
                 )
         phase.arrivals[st.auv_id] = depart_s + eta
+        phase.etas[st.auv_id] = eta
+
+
+def _vehicle_problems(pc: PhaseClaims, inp: Inputs) -> list[str]:
+    """One station per vehicle in a phase, and every vehicle one of the config's fleet."""
+    out = []
+    seen: dict[int, int] = {}
+    for st in pc.stations:
+        if st.auv_id in seen:
+            out.append(
+                f"auv {st.auv_id} holds two {pc.cage_type} stations at once (plan.geojson features"
+                f"[{seen[st.auv_id]}] and [{st.index}]); a vehicle holds one station per phase"
+            )
+        seen.setdefault(st.auv_id, st.index)
+        if not 1 <= st.auv_id <= len(inp.starts):
+            out.append(
+                f"{pc.cage_type} station of auv {st.auv_id}: the config's fleet has vehicles 1 to "
+                f"{len(inp.starts)} (fleet.starts)"
+            )
+    return list(dict.fromkeys(out))
 
 
 def _late_on_trace(phase: Phase, setup: PhaseSetup, src: SourceGrid) -> None:
@@ -257,9 +279,20 @@ def _area_holds_spread(phase: Phase, setup: PhaseSetup, src: SourceGrid, tol_m: 
 
 
 def recompute_phases(
-    inp: Inputs, claims: PlanClaims, src: SourceGrid, expected: list[str], tol_m: float, capture_shape: str
+    inp: Inputs,
+    claims: PlanClaims,
+    src: SourceGrid,
+    expected: list[str],
+    tol_m: float,
+    capture_shape: str,
+    *,
+    shrink_claimed: bool = False,
 ):
-    """The recomputed phases (containing first), each with its setup, timing and problems."""
+    """The recomputed phases (containing first), each with its setup, timing and problems.
+
+    ``shrink_claimed``: summary.json says the capture shrinks; then every capturing station
+    must say where its shrink ends (``capture_position``), else the shrink is NOT CHECKED.
+    """
     fleet = _Fleet(inp, src)
     tf = Transformer.from_crs(4326, src.work_crs, always_xy=True)
     used: set[int] = set()
@@ -278,6 +311,7 @@ def recompute_phases(
             )
             continue
         phase.station_count = len(pc.stations)
+        phase.problems.extend(_vehicle_problems(pc, inp))
         t_sighting = sighting.time
         if cage == "containing":
             depart = max(deploy, t_sighting)
@@ -290,6 +324,7 @@ def recompute_phases(
                 return fleet.position_at(auv, after_deploy)
 
         depart_s = (depart - t_sighting).total_seconds()
+        phase.depart_s = depart_s
         _time_stations(phase, pc, claims, fleet, src, inp, depart_s, start_of, used)
         sensors = []
         for st in pc.stations:
@@ -317,6 +352,8 @@ def recompute_phases(
             )
             raise InputError(msg)
         shrink = _shrink_s(pc, inp) if cage == "capturing" else None
+        phase.shrink_s = shrink
+        unchecked = _unchecked_shrink(pc, shrink_claimed) if cage == "capturing" else None
         reach_s = horizon + (shrink or 0.0)
         arrival = entity_arrival_s(src, (float(row), float(col)), inp.entity_speed_m_s, reach_s)
         shell = None
@@ -332,7 +369,25 @@ def recompute_phases(
         _late_on_trace(phase, phase.setup, src)
         if shrink is not None:
             out.append(_shrunk_phase(phase, pc, sensors, shrink))
+        elif unchecked is not None:
+            out.append(
+                Phase("shrunk capturing", None, None, problems=[unchecked], station_count=len(pc.stations))
+            )
     return out
+
+
+def _unchecked_shrink(pc: PhaseClaims, claimed: bool) -> str | None:
+    """Why the capture's shrink cannot be checked although the plan has one, or None."""
+    missing = [st.auv_id for st in pc.stations if st.capture_xyz is None]
+    if not missing or not (claimed or len(missing) < len(pc.stations)):
+        return None
+    who = (
+        "any capturing station" if len(missing) == len(pc.stations) else f"auv {', '.join(map(str, missing))}"
+    )
+    return (
+        f"the capture shrinks (summary.json capture, or other stations' capture_position) but plan.geojson "
+        f"gives no capture_position for {who}, so where the shrink ends is unknown; re-run geocage plan"
+    )
 
 
 def _shrink_s(pc: PhaseClaims, inp: Inputs) -> float | None:
