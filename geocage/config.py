@@ -337,7 +337,15 @@ def load_config(path: str | Path, *, overrides: list[str] | tuple[str, ...] = ()
         msg = f"config file {source} cannot be read ({exc.strerror}); check its permissions"
         raise InputError(msg) from exc
     raw = apply_overrides(raw, overrides, source)
-    return dataclasses.replace(_parse(raw, source), overrides=tuple(overrides))
+    try:
+        return dataclasses.replace(_parse(raw, source), overrides=tuple(overrides))
+    except InputError as exc:  # name the --set that brought the bad key or value, not only the file
+        text = str(exc)
+        for item in reversed(overrides):
+            key = item.partition("=")[0].strip()
+            if re.search(rf"(^|[\s:]){re.escape(key)}(\s|$|[=\[.])", text):
+                raise InputError(f"{text} (it comes from --set {item!r})") from exc
+        raise
 
 
 _KEY_PART = re.compile(r"[A-Za-z0-9_-]+")  # a bare TOML key: what a --set key path is made of

@@ -101,3 +101,11 @@ def test_python_dash_m_runs_the_cli():
         [sys.executable, "-m", "geocage", "--version"], capture_output=True, text=True, check=False
     )
     assert proc.returncode == 0 and "geocage" in proc.stdout
+
+
+def test_a_negative_simulation_seed_is_exit_2_before_any_work(tmp_path):
+    code, out = _run(
+        "simulate", str(ROOT / "pipelines" / "sample.toml"), "--out", str(tmp_path / "o"), "--seed", "-1"
+    )
+    assert code == 2 and "--seed" in out and "internal error" not in out
+    assert not (tmp_path / "o").exists()

@@ -63,6 +63,31 @@ def test_set_override_parses_toml_values(tmp_path):
 
 
 @pytest.mark.parametrize(
+    ("item", "match"),
+    [
+        (
+            "entity.sped_m_s=1",
+            r"entity.sped_m_s is not a known key.*\(it comes from --set 'entity.sped_m_s=1'\)",
+        ),
+        (
+            "fleet.speed_m_s=-2",
+            r"fleet.speed_m_s = -2 must be > 0.*\(it comes from --set 'fleet.speed_m_s=-2'\)",
+        ),
+    ],
+)
+def test_a_bad_set_override_is_named_in_the_error(tmp_path, item, match):
+    with pytest.raises(InputError, match=match):
+        load_config(_write(tmp_path, GOOD), overrides=["sensor.range_m=100", item])
+
+
+def test_an_error_in_the_file_is_not_blamed_on_a_set_override(tmp_path):
+    path = _write(tmp_path, GOOD.replace("speed_m_s = 1.5", "speed_m_s = -1.5"))
+    with pytest.raises(InputError, match=r"entity.speed_m_s = -1.5 must be > 0") as err:
+        load_config(path, overrides=["fleet.speed_m_s=3"])
+    assert "--set" not in str(err.value)
+
+
+@pytest.mark.parametrize(
     ("edit", "match"),
     [
         (("speed_m_s = 1.5", "speed_m_s = -1.5"), r"entity.speed_m_s = -1.5 must be > 0"),

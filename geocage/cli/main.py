@@ -403,7 +403,13 @@ def _ids(ids: list[int]) -> str:
     type=click.Path(file_okay=False, path_type=Path),
     help="Folder for timeline.json and each phase's plan files under phase-K/.",
 )
-@click.option("--seed", default=0, show_default=True, type=int, help="Random seed of the entity's motion.")
+@click.option(
+    "--seed",
+    default=0,
+    show_default=True,
+    type=click.IntRange(min=0),
+    help="Random seed of the entity's motion (0 or more).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
 @_set_option
 @_verbosity_options

@@ -97,7 +97,7 @@ class _Routing:
     def log(self, what: str, value_s: float) -> None:
         """Log how few of the pairs were routed (the point of routing on demand), and the result."""
         n_v, n_t = self.problem.shape
-        logger.info(
+        logger.debug(
             "%s: %d of %d pairs routed in %d rounds, %.1f s",
             what, int((self.routed & np.isfinite(self.bound)).sum()), n_v * n_t, self.rounds, value_s,
         )  # fmt: skip

@@ -908,15 +908,14 @@ class _Search:
             entry = {"design_s": e.design_s, "feasible": False, "note": e.note}
             if math.isfinite(e.wall_area_m2):
                 entry["wall_area_m2"] = e.wall_area_m2
-            log = logger.debug if e.status == "skipped" else logger.info
-            log("design time %.0f s: %s", e.design_s, e.note)
+            logger.debug("design time %.0f s: %s", e.design_s, e.note)  # the summary's trace has them all
         else:
             p = e.phase
             entry = {
                 "design_s": e.design_s, "feasible": e.reachable, "wall_area_m2": p.wall_area_m2,
                 "stations": len(p.stations_xyz_m), "close_s": p.close_s, "margin_s": p.margin_s,
             }  # fmt: skip
-            logger.info(
+            logger.debug(
                 "design time %.0f s: wall %.0f m2, %d stations, closes at %.0f s, margin %.0f s",
                 e.design_s, p.wall_area_m2, len(p.stations_xyz_m), p.close_s, p.margin_s,
             )  # fmt: skip
