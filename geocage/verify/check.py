@@ -307,6 +307,21 @@ def verify_plan(
     if final not in ("containing", "capturing"):
         msg = f"{summary_path}: cage_type = {final!r}; use containing or capturing (re-run geocage plan)"
         raise InputError(msg)
+    source = summary.get("sighting_source")
+    if source is not None and source != "config":
+        msg = (
+            f"{summary_path}: sighting_source = {source!r}: this phase of a simulation is planned around a "
+            "sighting the simulation made (not one of the config's entity.sightings), so verify cannot "
+            "recompute it from the inputs; verify a folder written by geocage plan"
+        )
+        raise InputError(msg)
+    if summary.get("flyable") is False:  # the planner wrote no missions: nothing a vehicle could fly
+        why = summary.get("advice") or summary.get("search_stop") or "summary.json gives no reason"
+        return VerifyResult(
+            False, f"NOT CLOSED: plan not flyable: {why}", None, None, None, 0, 0.0, 0,
+            status="not flyable", cage_type=final, seconds=round(time.perf_counter() - started, 3),
+            problems=(f"plan not flyable: {why}",),
+        )  # fmt: skip
     inp = read_inputs(summary, summary_path)
     problems = _summary_claims(summary, inp, summary_path)
     work = _work_crs(summary, inp, summary_path, problems)
@@ -456,6 +471,14 @@ def _result(src: SourceGrid, phases: list[Phase], outcomes: list, problems: list
         "phases": tuple(per_phase),
         "problems": tuple(mismatches),
     }
+    if failing:  # the verdict first: the first failing phase's LEAK / LATE / ... line
+        lines.insert(0, lines.pop(failing[0]))
+    elif mismatches:  # every phase closed but a claim disagrees: never a first line saying "closed"
+        lines.insert(
+            0,
+            f"NOT CLOSED: {len(mismatches)} mismatch{'es' if len(mismatches) != 1 else ''} between "
+            "the plan's files and verify's recomputation (below); every cage closes as recomputed",
+        )
     message = "\n".join(lines)
     if leak is None:
         return VerifyResult(status == "closed", message, None, None, None, **common)

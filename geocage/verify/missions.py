@@ -127,6 +127,7 @@ class _Checker:
         self.tf = Transformer.from_crs(4326, src.work_crs, always_xy=True)
         self.back = Transformer.from_crs(src.work_crs, 4326, always_xy=True)
         self.problems: list[str] = []
+        self.points: list[tuple[str, tuple[float, float, float]]] = []  # where a vehicle goes
 
     def where(self, xyz) -> str:
         lon, lat = self.back.transform(xyz[0], xyz[1])
@@ -203,6 +204,7 @@ class _Checker:
             self.problems.append(f"{name}: has no waypoint; the vehicle would not leave its home")
             return
         self.holds(name, navs)
+        self.points += [(f"{name}: items[{n.item}]", n.xyz) for n in navs]
         waypoints = [n for n in navs if n.command == NAV_WAYPOINT]
         points = [(f"items[{n.item}]", n.xyz) for n in waypoints]
         station_at = self.route(name, leg, (home, False), points)
@@ -384,6 +386,7 @@ class _Checker:
                 self.problems.append(f"{name}: route {leg.route_name} has no points")
                 continue
             what = f"{name} route {leg.route_name}"
+            self.points += [(f"{name}: {label}", xyz) for label, xyz in pts[1:]]
             if self.route(what, leg, (pts[0][1], True), pts[1:]) is not None:
                 self.crossing(what, np.asarray([xyz for _, xyz in pts]))
         for label in routes:
@@ -428,6 +431,14 @@ def check_missions(folder: Path, summary: dict, claims: PlanClaims, phases: list
     elif legs:
         ck.gpx(gpx, legs)
     ck.problems.extend(_summary_missions(summary, legs))
+    holds = [
+        (f"plan.geojson features[{st.index}]: the {pc.cage_type} {what} of auv {st.auv_id}", xyz)
+        for pc in claims.phases.values()
+        for st in pc.stations
+        for what, xyz in (("hold", st.end_xyz), ("capture_position", st.capture_xyz))
+        if xyz is not None
+    ]
+    ck.problems.extend(water_problems(src, holds + ck.points, inp.min_water_m))
     return ck.problems
 
 
@@ -450,4 +461,59 @@ def _summary_missions(summary: dict, legs: list[_Leg]) -> list[str]:
                 f"summary.json missions lists phase {number} as {got.get(number)!r}; verify flies "
                 f"{folder} with auv {sorted(ids)}"
             )
+    return out
+
+
+def seabed_m(src: SourceGrid, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
+    """The shallowest plausible seabed (m) at work-CRS points on verify's reading of the source raster.
+
+    The smaller of the depth of the cell holding the point (a raster value as the cell's area) and the
+    bilinear depth between the four cell centres around it (the planner's seabed model, land as 0):
+    a point below either lies in the rock by one reading of the data. NaN where a cell used is unknown.
+    """
+    row, col = src.work_to_rc(np.atleast_1d(x_m), np.atleast_1d(y_m))
+    rows, cols = src.shape
+    depth = np.where(src.land, 0.0, src.depth_m)
+
+    def at(r, c):
+        return depth[np.clip(r, 0, rows - 1), np.clip(c, 0, cols - 1)]
+
+    r0, c0 = np.floor(row - 0.5).astype(int), np.floor(col - 0.5).astype(int)
+    ty, tx = np.clip(row - 0.5 - r0, 0, 1), np.clip(col - 0.5 - c0, 0, 1)
+    bilinear = (1 - ty) * ((1 - tx) * at(r0, c0) + tx * at(r0, c0 + 1)) + ty * (
+        (1 - tx) * at(r0 + 1, c0) + tx * at(r0 + 1, c0 + 1)
+    )
+    holding = at(np.floor(row).astype(int), np.floor(col).astype(int))
+    outside = (row < 0) | (row >= rows) | (col < 0) | (col >= cols)
+    return np.where(outside, np.nan, np.minimum(bilinear, holding))
+
+
+def water_problems(src: SourceGrid, points: list[tuple[str, tuple[float, float, float]]], min_water_m: float):
+    """Points (label, work xyz) with less than ``min_water_m`` of water above or below them."""
+    if not points:
+        return []
+    xyz = np.array([p for _, p in points], dtype=float)
+    bed = seabed_m(src, xyz[:, 0], xyz[:, 1])
+    back = Transformer.from_crs(src.work_crs, 4326, always_xy=True)
+    out, seen = [], {}
+    for (label, p), b in zip(points, bed, strict=True):
+        key = (round(p[0]), round(p[1]), round(p[2], 1))
+        if key in seen:  # the same point in another file: counted on the first line about it
+            seen[key][1] += 1
+            continue
+        lon, lat = back.transform(p[0], p[1])
+        where = f"({lon:.6f}, {lat:.6f}) at {p[2]:.2f} m depth"
+        if not math.isfinite(b):
+            out.append(f"{label} {where}: the seabed there is unknown or off {src.source}")
+        elif p[2] < min_water_m - 1e-6 or b - p[2] < min_water_m - 1e-6:
+            out.append(
+                f"{label} {where} has {p[2]:.2f} m of water above and {b - p[2]:.2f} m below it (seabed "
+                f"{b:.2f} m on {src.source}); the config's missions.min_water_m is {min_water_m:g} m"
+            )
+        else:
+            continue
+        seen[key] = [len(out) - 1, 0]
+    for k, more in seen.values():
+        if more:
+            out[k] += f" (and {more} more mission items or route points there)"
     return out
