@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import logging
 import math
 import re
 import tomllib
@@ -21,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from geocage.errors import InputError
+
+logger = logging.getLogger(__name__)
 
 __all__ = [
     "CageConfig",
@@ -531,6 +534,11 @@ def _fleet(r: _Reader, f: dict) -> FleetConfig:
 def _sensor(r: _Reader, s: dict) -> SensorConfig:
     shape = r.text(s, "shape", "sensor", choices=("sphere", "cone"), default="sphere")
     cone = r.number(s, "cone_height_m", "sensor") if shape == "cone" else None
+    if shape != "cone" and "cone_height_m" in s:
+        logger.warning(
+            "%s: sensor.cone_height_m = %r is ignored: the sensor's shape is %r (set sensor.shape = \"cone\" "
+            "to use it, or remove it)", r.source, s["cone_height_m"], shape,
+        )  # fmt: skip
     range_m = r.number(s, "range_m", "sensor", default=150.0)
     keeping = None
     if "station_keeping_m" in s:

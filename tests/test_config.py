@@ -204,3 +204,10 @@ def test_every_pipeline_config_is_valid(config, sample_survey):
     cfg = load_config(config, overrides=overrides)
     assert cfg.entity.sightings and cfg.fleet.starts
     assert len(cfg.fleet.starts) >= 3
+
+
+def test_a_cone_height_for_a_sphere_is_warned_about(tmp_path, caplog):
+    with caplog.at_level("WARNING", logger="geocage.config"):
+        cfg = load_config(_write(tmp_path, GOOD), overrides=["sensor.cone_height_m=40"])
+    assert cfg.sensor.shape == "sphere" and cfg.sensor.cone_height_m is None
+    assert any("cone_height_m = 40 is ignored" in r.getMessage() for r in caplog.records)
