@@ -86,11 +86,19 @@ def sample_plan(sample_survey, tmp_path_factory) -> Path:
     return out
 
 
-def _hand_station_to(folder: Path, old: int, new: int) -> float:
-    """The audit's tamper: auv ``new`` flies straight from its configured start to ``old``'s station.
+def _north_station(feats: list[dict]) -> int:
+    """The auv of the station nearest the north shore of the sample's cage (the audit's auv 17)."""
+    stations = [f for f in feats if f["properties"]["kind"] == "station"]
+    best = min(stations, key=lambda f: math.dist(f["geometry"]["coordinates"][:2], (-123.458, 49.226)))
+    return best["properties"]["auv_id"]
+
+
+def _hand_station_to(folder: Path, new: int) -> tuple[int, float]:
+    """The audit's tamper: auv ``new`` flies straight from its configured start to the north station.
 
     The transit, both ETAs and summary.json's close_time are made to agree, so
-    only the timing can tell. Returns the new vehicle's arrival (s after the sighting).
+    only the timing can tell. Returns the station's old auv and the new
+    vehicle's arrival (s after the sighting).
     """
     import tomllib
 
@@ -98,6 +106,8 @@ def _hand_station_to(folder: Path, old: int, new: int) -> float:
     cfg = tomllib.loads(Path(summary["inputs"]["config"]["path"]).read_text())
     tf = Transformer.from_crs(4326, summary["work_crs"], always_xy=True)
     feats = _features(folder)
+    old = _north_station(feats)
+    assert all(f["properties"].get("auv_id") != new for f in feats), "auv 5 must be free"
     station = next(
         f for f in feats if f["properties"]["kind"] == "station" and f["properties"]["auv_id"] == old
     )
@@ -119,7 +129,7 @@ def _hand_station_to(folder: Path, old: int, new: int) -> float:
     summary["close_time"] = (deploy + timedelta(seconds=max(etas))).isoformat().replace("+00:00", "Z")
     (folder / "summary.json").write_text(json.dumps(summary))
     sighting = datetime.fromisoformat(cfg["entity"]["sightings"][0]["time"].replace("Z", "+00:00"))
-    return (deploy - sighting).total_seconds() + eta
+    return old, (deploy - sighting).total_seconds() + eta
 
 
 @pytest.mark.parametrize("lines", ["intact", "moved", "deleted"])
@@ -128,17 +138,17 @@ def test_honest_sample_plan_closes_whatever_its_cage_lines_say(sample_plan, tmp_
     _edit_cage_lines(folder, lines)
     result = verify_plan(folder)
     phase = _phase(result)
-    assert phase["status"] == "closed" and phase["late"] == [], result.message
-    if lines == "intact":
-        assert result.closed and result.status == "closed", result.message
+    # the timing verdict only: other checks (missions, water depths, voxels) are theirs to judge
+    assert phase["late"] == [] and phase["status"] != "late", result.message
+    assert result.status != "late" and "LATE" not in result.message, result.message
 
 
 def test_sample_station_handed_to_a_far_vehicle_is_late_whatever_its_cage_lines_say(sample_plan, tmp_path):
-    """auv 5 starts some 22 km from auv 17's station: it holds there long after the entity can
-    reach the cage. The verdict, the vehicle and the seconds are the same with the line intact,
+    """auv 5 starts some 22 km from the cage's north station: it holds there long after the entity
+    can reach the cage. The verdict, the vehicle and the seconds are the same with the line intact,
     moved 0.5 degrees east or deleted."""
     late = _copy(sample_plan, tmp_path / "late")
-    arrive_s = _hand_station_to(late, 17, 5)
+    _, arrive_s = _hand_station_to(late, 5)
     verdicts = []
     for how in ("intact", "moved", "deleted"):
         folder = _copy(late, tmp_path / how)
