@@ -425,16 +425,30 @@ def canonical(u: np.ndarray) -> np.ndarray:
     return u[order]
 
 
+#: Water a capturing station keeps above the shallowest plausible seabed (missions.min_water_m's default).
+STATION_WATER_M = 1.0
+
+
 def station_water(terrain: Terrain, xyd: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    seabed = terrain.depth_at(xyd[:, 0], xyd[:, 1])
+    """Which stations a vehicle can hold: below the surface, :data:`STATION_WATER_M` above the seabed.
+
+    The seabed is the shallowest plausible one (the bilinear seabed, or the
+    shallowest source depth of the cells it draws on if less,
+    :meth:`Terrain.shallow_at`); the entity's escape keeps the deepest.
+    """
+    x, y = xyd[:, 0], xyd[:, 1]
+    seabed = terrain.depth_at(x, y)
+    shallow = np.fmin(seabed, terrain.shallow_at(x, y))
     reasons = []
-    for d, s in zip(xyd[:, 2], seabed, strict=True):
+    for d, s, v in zip(xyd[:, 2], seabed, shallow, strict=True):
         if not math.isfinite(s):
             reasons.append("over unknown water or off the grid")
         elif d <= 0:
             reasons.append(f"{-d:.1f} m above the surface")
         elif d >= s:
             reasons.append(f"{d - s:.1f} m below the seabed" if s > 0 else "on land")
+        elif d > v - STATION_WATER_M:
+            reasons.append(f"within {STATION_WATER_M:g} m of the shallowest seabed ({v:.1f} m) there")
         else:
             reasons.append("")
     return np.array([r == "" for r in reasons]), reasons

@@ -480,10 +480,17 @@ def clearance(depth_m: np.ndarray | float, radius: float) -> np.ndarray:
 
     At least :data:`MIN_WATER_M` (the water a holding vehicle needs above and
     below it; :func:`geocage.cover.wall.cover_wall` sets it for its call), so
-    no station holds in water shallower than twice that.
+    no station holds in water shallower than twice that; plus
+    :data:`ROUNDING_M`, so that the missions' rounded positions keep it too.
     """
     eps = np.minimum(np.minimum(0.5, 0.25 * np.asarray(depth_m, float)), 0.05 * radius)
-    return np.maximum(eps, MIN_WATER_M.get())
+    water = MIN_WATER_M.get()
+    return np.maximum(eps, water + ROUNDING_M if water > 0 else 0.0)
+
+
+#: What the written missions' rounding may take off a kept clearance: depths to the centimetre,
+#: lon/lat to 1e-6 degrees (about 0.1 m, on a seabed sloping by up to 1 in 10).
+ROUNDING_M = 0.02
 
 
 # ---------------------------------------------------------------- set cover

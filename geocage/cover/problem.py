@@ -36,9 +36,22 @@ def normals(line_xy: np.ndarray, closed: bool) -> np.ndarray:
 
 
 def vehicle_depths(terrain: Terrain, xy: np.ndarray, normal: np.ndarray, height: float) -> np.ndarray:
-    """Seabed depth on both sides at ``height`` along the normals, shape (n, 2); NaN as 0."""
-    sides = [terrain.depth_at(*(xy + sign * height * normal).T) for sign in (1.0, -1.0)]
+    """A vehicle's seabed on both sides at ``height`` along the normals, shape (n, 2); NaN as 0.
+
+    The shallowest plausible seabed there (:func:`vehicle_seabed_m`).
+    """
+    sides = [vehicle_seabed_m(terrain, *(xy + sign * height * normal).T) for sign in (1.0, -1.0)]
     return np.nan_to_num(np.column_stack(sides), nan=0.0)
+
+
+def vehicle_seabed_m(terrain: Terrain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The seabed a vehicle holding at (x, y) must stay above: the shallowest plausible one.
+
+    The bilinear seabed of the work grid (deepest source depth per cell, the
+    entity's model) and the shallowest source depth of the cells it draws on
+    (:meth:`geocage.terrain.read.Terrain.shallow_at`), whichever is less.
+    """
+    return np.fmin(terrain.depth_at(x, y), terrain.shallow_at(x, y))
 
 
 @dataclass(slots=True, eq=False)
@@ -72,6 +85,9 @@ def build_problem(
         vlim = np.full(p.s_m.size, np.inf)
         if shape == "cone":
             vlim = vehicle_depths(terrain, p.xy_m, normals(p.xy_m, p.closed), cone.reach_m).max(axis=1)
+        # a station holds above the shallowest source seabed of the cells its bilinear seabed draws on
+        # (nodes sit wherever that set of cells changes, so between two nodes it is theirs)
+        vlim = np.fmin(vlim, np.nan_to_num(terrain.shallow_at(p.xy_m[:, 0], p.xy_m[:, 1]), nan=np.inf))
         land = getattr(terrain, "land_polygons", None)
         if land is not None:  # no station where the coastline has land, though the coarse cell is water
             vlim = np.where(shapely.contains_xy(land, p.xy_m[:, 0], p.xy_m[:, 1]), 0.0, vlim)

@@ -21,7 +21,16 @@ import geocage.cover.milp as cm
 from geocage.cover.bound import lower_bound
 from geocage.cover.columns import dp_columns
 from geocage.cover.cone import ConeSpec, flat_cone, wall_offsets
-from geocage.cover.problem import EMPTY, R_OPT, Problem, build_problem, candidate_grid, near, sample_grid
+from geocage.cover.problem import (
+    EMPTY,
+    R_OPT,
+    Problem,
+    build_problem,
+    candidate_grid,
+    near,
+    sample_grid,
+    vehicle_seabed_m,
+)
 from geocage.cover.stagger import dp_stagger
 from geocage.errors import InfeasibleError, InputError
 
@@ -316,9 +325,9 @@ def place_vehicles(prob: Problem, st: ck.Pts) -> np.ndarray:
             away[sel] = np.column_stack([e_minus, e_plus])
     standoff = prob.cone.reach_m * R_OPT - away  # the wall's farthest point stays in front of the base
     apex = [st.xy + standoff[:, k : k + 1] * sign * normal for k, sign in ((0, 1.0), (1, -1.0))]
-    dv = np.column_stack([np.nan_to_num(prob.terrain.depth_at(*a.T), nan=0.0) for a in apex])
+    dv = np.column_stack([np.nan_to_num(vehicle_seabed_m(prob.terrain, *a.T), nan=0.0) for a in apex])
     cone = prob.cone
-    wet = dv > st.z[:, None]
+    wet = dv - ck.MIN_WATER_M.get() >= st.z[:, None]  # the vehicle keeps min_water_m above the seabed
     sees = cone.slope * standoff > cone.drift_m * math.hypot(1.0, cone.slope)  # covers its own point
     ok = wet & sees
     bad = np.flatnonzero(~ok.any(axis=1))

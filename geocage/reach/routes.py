@@ -29,8 +29,12 @@ _SOURCE_BYTES = 400e6  # memory for one batch of Dijkstra sources (distances + p
 
 
 def seabed_clearance_m(seabed_depth_m: np.ndarray) -> np.ndarray:
-    """Clearance a transit keeps above the seabed: 1 m, or 10 % of the depth if shallower than 10 m."""
-    return np.minimum(1.0, 0.1 * np.asarray(seabed_depth_m, dtype=float))
+    """Clearance a transit keeps above the seabed: 1.02 m, or 10 % of the depth if shallower than 10.2 m.
+
+    The 2 cm over 1 m (``missions.min_water_m``'s default) are what the written
+    missions' rounding may take off (:data:`geocage.cover.kernels.ROUNDING_M`).
+    """
+    return np.minimum(1.02, 0.1 * np.asarray(seabed_depth_m, dtype=float))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -150,14 +154,23 @@ def _off_land(terrain: Terrain):
 def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.ndarray) -> list[np.ndarray]:
     """Add depths to horizontal routes: linear from start to target depth, off the seabed.
 
-    Every route is sampled at most one cell apart to find shoals between its
-    vertices; the seabed of all samples is looked up in one call.
+    Every route is sampled at most a quarter cell apart to find shoals
+    between its vertices; the seabed of all samples is looked up in one
+    call. That seabed is the shallowest plausible one: the bilinear seabed
+    and the shallowest source depth of every cell whose centre lies within
+    1.25 cells (:meth:`Terrain.shallow_at`), which holds the cells the
+    bilinear seabed draws on anywhere up to the next sample, so the straight
+    line between two samples stays above them too.
     """
-    dense = [kernels.densify(xy, terrain.cell_size_m) for _, _, xy in pairs]
+    dense = [kernels.densify(xy, terrain.cell_size_m / 4.0) for _, _, xy in pairs]
     if not dense:
         return []
     every = np.vstack([d for d, _ in dense])
-    seabed_all = np.nan_to_num(terrain.depth_at(every[:, 0], every[:, 1]), nan=0.0)
+    seabed_all = np.fmin(
+        terrain.depth_at(every[:, 0], every[:, 1]),
+        terrain.shallow_at(every[:, 0], every[:, 1], reach_cells=1.25),
+    )
+    seabed_all = np.nan_to_num(seabed_all, nan=0.0)
     ceiling_all = np.maximum(seabed_all - seabed_clearance_m(seabed_all), 0.0)
     bounds = np.cumsum([0] + [len(d) for d, _ in dense])
     out = []

@@ -197,7 +197,7 @@ def _enclosed_unknown_to_land(codes: np.ndarray, path: Path) -> None:
 
 
 def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path):
-    """Depth and codes on the work grid: kept as is if already there, else the conservative conversion.
+    """Depth, shallowest depth (None if unchanged) and codes on the work grid: as is, or converted.
 
     A north-up, square-celled raster in the work CRS is returned unchanged.
     Anything else (lon/lat, another projection, oblong cells, a rotated or
@@ -208,7 +208,7 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
 
     north_up = warp.is_north_up(transform)
     if src_crs == target and north_up and abs(abs(transform.a) - abs(transform.e)) < 1e-6 * abs(transform.a):
-        return depth, codes, transform, float(abs(transform.a))
+        return depth, None, codes, transform, float(abs(transform.a))
     if src_crs != target:
         warp.check_extent(transform, depth.shape, src_crs, target, path)
     corners = warp.corners_in(transform, depth.shape, src_crs, target)
@@ -221,11 +221,11 @@ def _to_work_grid(depth, codes, transform, src_crs: CRS, target: CRS, path: Path
             "north-up grid of %.1f m cells in %s (water wherever source water overlaps a cell)",
             path.name, angle, shear, cell, target.to_string(),
         )  # fmt: skip
-    out_depth, out_codes = warp.conservative_reproject(
+    out_depth, out_shallow, out_codes = warp.conservative_reproject(
         depth, codes, transform, src_crs, target, dst, width, height, corners
     )
     logger.info(
         "reprojected %s -> %s at %.1f m cells, erring towards water (a work cell is water where any source "
         "water overlaps it, at the deepest depth)", src_crs.to_string(), target.to_string(), cell,
     )  # fmt: skip
-    return out_depth, out_codes, dst, cell
+    return out_depth, out_shallow, out_codes, dst, cell

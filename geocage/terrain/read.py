@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,6 +94,11 @@ class Terrain:
         The coastline's land polygons in the work CRS (None without a
         coastline): stations and transits are kept out of them, not only out
         of the land cells (a coarse cell hides a shore that cuts it).
+    shallow_m : ndarray of float64 or None
+        The shallowest source water depth in each work cell (None: the cell
+        depth itself, a grid that is not resampled). ``depth_m`` is the
+        deepest, the entity's conservative model (no invented shallows);
+        a vehicle holds or passes above this one (:meth:`shallow_at`).
     """
 
     depth_m: np.ndarray
@@ -107,7 +113,9 @@ class Terrain:
     conflicts: dict = field(default_factory=dict)
     lonlat_bounds: tuple[float, float, float, float] | None = None
     land_polygons: object | None = None
+    shallow_m: np.ndarray | None = None
     _seabed_m: np.ndarray = field(init=False, repr=False)
+    _shallow_seabed_m: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         shape = self.depth_m.shape
@@ -131,6 +139,16 @@ class Terrain:
         seabed = np.where(self.unknown, np.nan, np.where(self.land, 0.0, self.depth_m))
         seabed.flags.writeable = False
         object.__setattr__(self, "_seabed_m", seabed)
+        # the water cells' shallowest depth; land and unknown cells hold no seabed a vehicle could be over
+        # (the bilinear seabed shoals towards land, and the coastline's polygons keep vehicles off it)
+        shallow = np.where(self.water, seabed, np.nan)
+        if self.shallow_m is not None:
+            if self.shallow_m.shape != shape:
+                msg = f"{self.source}: shallow_m must have the depth grid's shape {shape}"
+                raise InputError(msg)
+            shallow = np.where(self.water, np.fmin(self.shallow_m, seabed), np.nan)
+        shallow.flags.writeable = False
+        object.__setattr__(self, "_shallow_seabed_m", shallow)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -191,6 +209,55 @@ class Terrain:
         outside = (fc < -0.5) | (fr < -0.5) | (fc > cols - 0.5) | (fr > rows - 0.5)
         out[outside] = np.nan
         return out
+
+    def shallow_at(
+        self, x_m: np.ndarray | float, y_m: np.ndarray | float, *, reach_cells: float = 1.0
+    ) -> np.ndarray:
+        """The shallowest plausible seabed (m, positive down) at points: where a vehicle must stay above.
+
+        The least :attr:`shallow_m` of the water cells whose centre lies
+        within ``reach_cells`` cells of the point along both axes. With the
+        default 1 these are the cells the bilinear seabed
+        (:meth:`depth_at`) draws on (both sides' on a line between centres),
+        so no source water those cells hold is shallower than the result.
+        Land and unknown cells do not count (the bilinear seabed shoals to
+        land; the coastline's polygons keep vehicles off it); a point with no
+        water cell near, or outside the grid, is NaN.
+
+        A grid that was not resampled (``shallow_m`` None) is its own source:
+        there the result is the least depth of the water cells within
+        ``reach_cells - 1`` of the point (the cell holding it, by default).
+        A vehicle's seabed is this or the bilinear seabed, whichever is less.
+        """
+        x = np.atleast_1d(np.asarray(x_m, dtype=float))
+        y = np.atleast_1d(np.asarray(y_m, dtype=float))
+        col, row = ~self.transform @ (x, y)
+        fc = np.asarray(col, dtype=float) - 0.5
+        fr = np.asarray(row, dtype=float) - 0.5
+        if self.shallow_m is None:
+            # cells within reach - 1 of the point are those whose centre lies within reach - 1/2
+            return self._shallowest_near(fr, fc, max(float(reach_cells) - 0.5, 0.5 - 1e-9))
+        return self._shallowest_near(fr, fc, float(reach_cells))
+
+    def _shallowest_near(self, fr: np.ndarray, fc: np.ndarray, reach_cells: float) -> np.ndarray:
+        """Least shallow seabed of the cells whose centre is within ``reach_cells`` of (fr, fc)."""
+        rows, cols = self.shape
+        grid = self._shallow_seabed_m
+        eps = 1e-9
+        r_lo = np.clip(np.ceil(fr - reach_cells - eps).astype(int), 0, rows - 1)
+        r_hi = np.clip(np.floor(fr + reach_cells + eps).astype(int), 0, rows - 1)
+        c_lo = np.clip(np.ceil(fc - reach_cells - eps).astype(int), 0, cols - 1)
+        c_hi = np.clip(np.floor(fc + reach_cells + eps).astype(int), 0, cols - 1)
+        out = np.full(fr.shape, np.inf)
+        span = math.ceil(2 * reach_cells + 2 * eps) + 1
+        for dr in range(span):
+            for dc in range(span):
+                r, c = r_lo + dr, c_lo + dc
+                ok = (r <= r_hi) & (c <= c_hi)
+                v = grid[np.minimum(r, rows - 1), np.minimum(c, cols - 1)]
+                out = np.where(ok, np.fmin(out, v), out)
+        outside = (fc < -0.5) | (fr < -0.5) | (fc > cols - 0.5) | (fr > rows - 0.5)
+        return np.where(outside | np.isinf(out), np.nan, out)
 
 
 def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -406,7 +473,7 @@ def read_terrain(
     codes, conflicts = _classify(depth, src_transform, src_crs, coastline, nodata, path)
     target = _work_crs(work_crs, src_crs, src_transform, depth.shape, path)
     extent = lonlat_extent(src_transform, depth.shape, src_crs)
-    depth, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target, path)
+    depth, shallow, codes, transform, cell = _to_work_grid(depth, codes, src_transform, src_crs, target, path)
     water = codes == _WATER
     if not water.any():
         msg = f"{path} has no water cells (depth > 0); check terrain.values ({kind}) and the coastline"
@@ -442,6 +509,7 @@ def read_terrain(
         conflicts=conflicts,
         lonlat_bounds=extent,
         land_polygons=None if coastline is None else _land_polygons(coastline, target),
+        shallow_m=shallow,
     )
 
 
@@ -517,4 +585,5 @@ def crop_terrain(terrain: Terrain, rows: tuple[int, int], cols: tuple[int, int])
         checksums=terrain.checksums,
         conflicts=terrain.conflicts,
         lonlat_bounds=terrain.lonlat_bounds,
+        shallow_m=None if terrain.shallow_m is None else terrain.shallow_m[win],
     )

@@ -169,8 +169,9 @@ def conservative_reproject(
 
     Returns
     -------
-    (out_depth, out_codes)
-        Work-grid depth (deepest touching water, NaN elsewhere) and codes.
+    (out_depth, out_shallow, out_codes)
+        Work-grid depth (deepest touching water, NaN elsewhere), the
+        shallowest touching water (a vehicle's seabed) and codes.
     """
     xs, ys = corners
     inv = ~dst
@@ -187,9 +188,11 @@ def conservative_reproject(
     r0 = np.floor(row_lo - pad + _EPS).astype(np.int64)
     r1 = np.maximum(np.ceil(row_hi + pad - _EPS).astype(np.int64) - 1, r0)
     out_depth = np.full((height, width), -np.inf)
+    out_shallow = np.full((height, width), np.inf)  # the shallowest source water: a vehicle's seabed
     touched = np.zeros((4, height, width), dtype=bool)  # by any cell, water, unknown
     flat_codes = codes.ravel()
     flat_depth = np.where(np.isfinite(depth), depth, -np.inf).ravel()
+    flat_shallow = np.where(np.isfinite(depth), depth, np.inf).ravel()
     c0, c1, r0, r1 = c0.ravel(), c1.ravel(), r0.ravel(), r1.ravel()
     span_c = int((c1 - c0).max()) + 1
     span_r = int((r1 - r0).max()) + 1
@@ -202,6 +205,7 @@ def conservative_reproject(
             wet = k == _WATER
             touched[_WATER, rr[wet], cc[wet]] = True
             np.maximum.at(out_depth, (rr[wet], cc[wet]), flat_depth[ok][wet])
+            np.minimum.at(out_shallow, (rr[wet], cc[wet]), flat_shallow[ok][wet])
             unk = k == _UNKNOWN
             touched[_UNKNOWN, rr[unk], cc[unk]] = True
     out_codes = np.full((height, width), _LAND, dtype=np.uint8)
@@ -209,7 +213,8 @@ def conservative_reproject(
     out_codes[touched[_UNKNOWN] | ~touched[0] | beyond] = _UNKNOWN
     out_codes[touched[_WATER]] = _WATER
     out_depth = np.where(out_codes == _WATER, out_depth, np.nan)
-    return out_depth, out_codes
+    out_shallow = np.where((out_codes == _WATER) & np.isfinite(out_shallow), out_shallow, np.nan)
+    return out_depth, out_shallow, out_codes
 
 
 def _inside_frame(dst: Affine, width, height, transform: Affine, shape, src_crs, target, margin: float):
