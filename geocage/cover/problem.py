@@ -85,9 +85,13 @@ def build_problem(
         vlim = np.full(p.s_m.size, np.inf)
         if shape == "cone":
             vlim = vehicle_depths(terrain, p.xy_m, normals(p.xy_m, p.closed), cone.reach_m).max(axis=1)
-        # a station holds above the shallowest source seabed of the cells its bilinear seabed draws on
-        # (nodes sit wherever that set of cells changes, so between two nodes it is theirs)
-        vlim = np.fmin(vlim, np.nan_to_num(terrain.shallow_at(p.xy_m[:, 0], p.xy_m[:, 1]), nan=np.inf))
+        if terrain.shallow_m is not None:
+            # a resampled grid: a station holds above the shallowest source seabed of the cells its
+            # bilinear seabed draws on (nodes sit wherever that set of cells changes). A grid that is
+            # its own source keeps its bilinear seabed (a cell-value limit held for the whole piece
+            # between two nodes left coastal walls uncoverable by cones, Medes).
+            shallow = terrain.shallow_at(p.xy_m[:, 0], p.xy_m[:, 1])
+            vlim = np.fmin(vlim, np.nan_to_num(shallow, nan=np.inf))
         land = getattr(terrain, "land_polygons", None)
         if land is not None:  # no station where the coastline has land, though the coarse cell is water
             vlim = np.where(shapely.contains_xy(land, p.xy_m[:, 0], p.xy_m[:, 1]), 0.0, vlim)
