@@ -988,3 +988,17 @@ def test_real_capture_stations_end_their_shrink_at_the_capture_radius(name, tmp_
         )
         lat, lon = mission["mission"]["items"][-1]["params"][4:6]
         assert math.hypot(*np.subtract(to_work.transform(lon, lat), (ex, ey))) < 0.5
+
+
+def test_a_refinement_may_use_a_quarter_of_the_memory_but_an_explicit_limit_holds(monkeypatch):
+    """Unresolved phases refine past the first window's 25 M voxels on a machine with the memory."""
+    import os
+
+    from geocage.verify.phase import DEFAULT_MAX_VOXELS, refine_max_voxels
+
+    pages = {"SC_PAGE_SIZE": 4096, "SC_PHYS_PAGES": 16 * 2**30 // 4096}  # 16 GiB
+    monkeypatch.setattr(os, "sysconf", lambda name: pages[name])
+    assert refine_max_voxels() == int(0.25 * 16 * 2**30 / 40)  # about 107 M voxels
+    assert refine_max_voxels(500_000_000) == 500_000_000  # never below the window's own limit
+    pages["SC_PHYS_PAGES"] = 2 * 2**30 // 4096  # 2 GiB: the default window stays the limit
+    assert refine_max_voxels() == DEFAULT_MAX_VOXELS

@@ -61,6 +61,7 @@ from geocage.verify.phase import (
     VOXELS_PER_RANGE,
     PhaseOutcome,
     check_phase,
+    refine_max_voxels,
 )
 from geocage.verify.plan_files import parse_plan, read_json, work_crs_of
 from geocage.verify.recompute import Phase, recompute_phases
@@ -262,6 +263,7 @@ def verify_plan(
     voxel_size_m: float | None = None,
     max_voxels: int = DEFAULT_MAX_VOXELS,
     refine: bool = True,
+    refine_voxels: int | None = None,
 ) -> VerifyResult:
     """Re-check that every cage of a written plan closes in time, from its inputs alone.
 
@@ -278,7 +280,11 @@ def verify_plan(
         fit (with a warning); an explicit one that does not fit is an error.
     refine : bool
         If a phase is unresolved, halve the voxels and check again while the
-        window fits in ``max_voxels``.
+        window fits in ``refine_voxels``.
+    refine_voxels : int, optional
+        Largest window a refinement may take. Default: ``max_voxels`` when
+        that is given, else a quarter of the machine's memory
+        (:func:`~geocage.verify.phase.refine_max_voxels`).
 
     Returns
     -------
@@ -292,6 +298,8 @@ def verify_plan(
         the plan was written (checksums); a plan without stations.
     """
     started = time.perf_counter()
+    if refine_voxels is None:  # an explicit window limit holds for the refinements too
+        refine_voxels = refine_max_voxels() if max_voxels == DEFAULT_MAX_VOXELS else max_voxels
     folder = Path(plan_dir)
     if not folder.is_dir():
         msg = f"plan folder {folder} does not exist; give a folder written by geocage plan --out"
@@ -353,7 +361,14 @@ def verify_plan(
     problems.extend(check_missions(folder, summary, claims, phases, inp, src))
     _sighting_claims(claims, inp, work, problems)
     outcomes = [
-        check_phase(src, ph.setup, voxel_size_m=voxel_size_m, max_voxels=max_voxels, refine=refine)
+        check_phase(
+            src,
+            ph.setup,
+            voxel_size_m=voxel_size_m,
+            max_voxels=max_voxels,
+            refine=refine,
+            refine_voxels=refine_voxels,
+        )
         if ph.setup is not None
         else None
         for ph in phases

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,26 @@ VOXELS_PER_RANGE = 4
 """Default horizontal voxel size is at most the smallest sensor range (or cone height) / this."""
 DEFAULT_MAX_VOXELS = 25_000_000
 """Largest fine window (voxels): about 40 bytes each at the peak, so about 1 GB."""
+REFINE_MEMORY_SHARE = 0.25
+"""An unresolved phase may be refined into up to this share of the machine's memory (at 40 bytes a voxel)."""
+
+
+def refine_max_voxels(max_voxels: int = DEFAULT_MAX_VOXELS) -> int:
+    """Largest window a refinement may take: the machine's memory share, never less than ``max_voxels``.
+
+    A cover is proven to the sensor's planning range, with no slack for a
+    voxel to fall on either side of the sphere: on a wide survey the first
+    passes (within ``max_voxels``) can leave it unresolved, and one more
+    halving decides it (the sample at 2.4 km cells: 31.9 m voxels
+    unresolved, 15.9 m closed, 3 GB and 14 s).
+    """
+    try:
+        physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        physical = 0
+    return int(max(max_voxels, min(REFINE_MEMORY_SHARE * physical / 40.0, 400_000_000)))
+
+
 AREA_TOLERANCE_M = 0.2
 """plan.geojson stores 1e-6 degree (about 0.1 m): an area that ends on a voxel side
 may poke that far past it; overlaps thinner than this do not make a voxel a seed."""
@@ -250,18 +271,28 @@ def _one_pass(src: SourceGrid, ph: PhaseSetup, cells, sub: int):
 
 
 def check_phase(
-    src: SourceGrid, ph: PhaseSetup, *, voxel_size_m, max_voxels: int, refine: bool
+    src: SourceGrid,
+    ph: PhaseSetup,
+    *,
+    voxel_size_m,
+    max_voxels: int,
+    refine: bool,
+    refine_voxels: int | None = None,
 ) -> PhaseOutcome:
-    """Flood one cage's open water from its seeds; refine while unresolved and within budget."""
+    """Flood one cage's open water from its seeds; refine while unresolved and within budget.
+
+    ``refine_voxels``: the largest window a refinement may take (default ``max_voxels``).
+    """
     import time
 
     started = time.perf_counter()
     cells = window_cells(src, ph.sensors)
     sub = choose_sub(src, cells, ph.sensors, voxel_size_m, max_voxels)
+    budget = max_voxels if refine_voxels is None else max(refine_voxels, max_voxels)
     while True:
         grid, checked, status, leak, from_spread = _one_pass(src, ph, cells, sub)
         finer = 2 * sub
-        if status != "unresolved" or not refine or voxel_count(src, cells, finer) > max_voxels:
+        if status != "unresolved" or not refine or voxel_count(src, cells, finer) > budget:
             break
         logger.info("verify: unresolved at %.1f m voxels; refining to %.1f m", grid.size_m, grid.size_m / 2)
         sub = finer
