@@ -553,13 +553,34 @@ def test_a_paced_design_is_the_design_of_the_slower_fleet(sample_cfg):
     assert np.array_equal(paced.manned_s, _Cache(fast).manned_s)
 
 
-def test_a_faster_fleet_never_loses_the_cage_a_slower_one_closes(sample_cfg):
-    """Fleet speed 0.76 and 0.78 m/s cage the sample's orca; 0.8 m/s did not: its design times
-    walled where the faster fleet reached first, too far to close in time, and the advice asked
-    for 0.84 m/s. The slower fleet's cage closes sooner with the faster one; the search finds it."""
-    slower = plan_scenario(_at_speed(sample_cfg, 0.76)).phases[0]
-    assert slower.reachable
-    for speed_m_s in (0.8, 0.82):
-        phase = plan_scenario(_at_speed(sample_cfg, speed_m_s)).phases[0]
-        assert phase.reachable, speed_m_s
-        assert phase.margin_s >= sample_cfg.cage.margin_s
+def test_designs_that_run_ahead_of_the_fleet_still_find_its_cage_at_a_slower_pace(sample_cfg):
+    """A design that takes the fleet for faster than it is walls where it cannot close in time.
+
+    (At 0.8 m/s the sample's search did that to itself once: every design time walled where the
+    faster fleet reached first, too far, while the 0.76 m/s cage would close; the advice asked
+    for 0.84 m/s.) Here the first search designs as for a fleet 2.5 times as fast: no cage closes,
+    a near miss. The retry designs as for the real fleet and slower ones, covers, routes and times
+    with the real one: the cage the honest search finds.
+    """
+    from geocage.plan import search
+
+    scn = prepare_scenario(_at_speed(sample_cfg, 1.0))
+    honest = search.run_search(scn).best
+    assert honest.reachable
+
+    def run(paces):
+        cache = _Cache(scn)
+        cache.design_fleet_s = scn.deploy_s + (cache.fleet_s - scn.deploy_s) / 2.5
+        old, search.DESIGN_PACES = search.DESIGN_PACES, paces
+        try:
+            return search.run_search(scn, cache=cache)
+        finally:
+            search.DESIGN_PACES = old
+
+    ahead = run(())
+    assert not ahead.best.reachable and search._near_miss(ahead, scn)
+    found = run(search.DESIGN_PACES)
+    assert found.best.reachable
+    assert len(found.best.stations_xyz_m) == len(honest.stations_xyz_m)
+    assert found.best.margin_s == pytest.approx(honest.margin_s, abs=1.0)
+    assert any(entry.get("design_pace", 1.0) > 1.0 for entry in found.trace)
