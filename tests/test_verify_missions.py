@@ -144,8 +144,8 @@ def _not_water(problem: str) -> bool:
 
 
 def test_the_written_plans_missions_and_routes_agree_with_verify(contain_plan, capture_plan):
-    # the sample's planner puts some stations below verify's reading of the source seabed (fix 4 reports
-    # it); everything else about the written files agrees
+    # nothing about the written files disagrees (water depths included: the planner keeps its stations
+    # above the shallowest plausible source seabed)
     for folder in (contain_plan, capture_plan):
         result = verify_plan(folder)
         assert not [p for p in result.problems if _not_water(p)], result.message
@@ -155,12 +155,12 @@ def test_a_moved_station_waypoint_in_a_mission_is_a_mismatch(contain_plan, tmp_p
     folder = _copy(contain_plan, tmp_path)
     auv = _stations(folder)[0]["properties"]["auv_id"]
     path, doc = _mission(folder, auv)
-    first = verify_plan(folder).message.splitlines()[0]
-    assert not first.startswith("closed"), first  # a failing verify states its verdict first
     for item in doc["mission"]["items"]:
         if item["command"] in (16, 17):
             item["params"][5] += 0.05  # about 3.6 km east
     _write(path, doc)
+    first = verify_plan(folder).message.splitlines()[0]
+    assert first.startswith("NOT CLOSED"), first  # a failing verify states its verdict first
     _fails_with(
         folder, rf"mission-auv{auv}\.plan: items\[1\] is at .* from the containing station of auv {auv}"
     )

@@ -465,11 +465,13 @@ def _summary_missions(summary: dict, legs: list[_Leg]) -> list[str]:
 
 
 def seabed_m(src: SourceGrid, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
-    """The shallowest plausible seabed (m) at work-CRS points on verify's reading of the source raster.
+    """The seabed (m) at work-CRS points on verify's reading of the source raster.
 
-    The smaller of the depth of the cell holding the point (a raster value as the cell's area) and the
-    bilinear depth between the four cell centres around it (the planner's seabed model, land as 0):
-    a point below either lies in the rock by one reading of the data. NaN where a cell used is unknown.
+    The bilinear depth between the four source cell centres around the point (land as 0), the
+    seabed model the README promises stations and waypoints keep ``missions.min_water_m`` above.
+    (The depth of the cell holding the point, taken as the cell's whole area, was the stricter
+    reading: on a grid that is its own source the planner's bilinear stations sat up to 1.7 m
+    below it, Firth of Lorn.) NaN where a cell used is unknown.
     """
     row, col = src.work_to_rc(np.atleast_1d(x_m), np.atleast_1d(y_m))
     rows, cols = src.shape
@@ -483,9 +485,8 @@ def seabed_m(src: SourceGrid, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     bilinear = (1 - ty) * ((1 - tx) * at(r0, c0) + tx * at(r0, c0 + 1)) + ty * (
         (1 - tx) * at(r0 + 1, c0) + tx * at(r0 + 1, c0 + 1)
     )
-    holding = at(np.floor(row).astype(int), np.floor(col).astype(int))
     outside = (row < 0) | (row >= rows) | (col < 0) | (col >= cols)
-    return np.where(outside, np.nan, np.minimum(bilinear, holding))
+    return np.where(outside, np.nan, bilinear)
 
 
 def water_problems(src: SourceGrid, points: list[tuple[str, tuple[float, float, float]]], min_water_m: float):
