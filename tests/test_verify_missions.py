@@ -319,10 +319,13 @@ def test_a_station_or_waypoint_in_the_rock_or_at_the_surface_is_a_mismatch(tmp_p
         assert not result.closed
         assert any("features[" in p and "min_water_m is 1 m" in p for p in result.problems), result.message
         assert result.message.splitlines()[0].startswith("NOT CLOSED: "), result.message  # verdict first
-    result = verify_plan(_ring(tmp_path / "via", 10.0, via_m=30.0))
+    result = verify_plan(_ring(tmp_path / "via", 10.0, via_m=30.0))  # 10 m into the rock on the way down
     assert any(
-        p.startswith("mission-auv1.plan: items[1]") and "min_water_m is 1 m" in p for p in result.problems
+        p.startswith("mission-auv1.plan: items[1]") and "keeps in the water" in p for p in result.problems
     ), result.message
+    # in transit a vehicle only keeps in the water: min_water_m is what a holding vehicle keeps
+    low = verify_plan(_ring(tmp_path / "low", 10.0, via_m=19.6))  # 0.4 m above the seabed
+    assert not [p for p in low.problems if "water above" in p], low.message
     assert verify_plan(_ring(tmp_path / "ok", 10.0)).closed
 
 

@@ -438,7 +438,11 @@ def check_missions(folder: Path, summary: dict, claims: PlanClaims, phases: list
         for what, xyz in (("hold", st.end_xyz), ("capture_position", st.capture_xyz))
         if xyz is not None
     ]
-    ck.problems.extend(water_problems(src, holds + ck.points, inp.min_water_m))
+    # a holding vehicle keeps missions.min_water_m above and below it (the README's promise); a
+    # vehicle in transit keeps in the water, never in the rock or above the surface
+    ck.problems.extend(water_problems(src, holds, inp.min_water_m))
+    transit = "a vehicle in transit keeps in the water, between the surface and the seabed"
+    ck.problems.extend(water_problems(src, ck.points, 0.0, transit))
     return ck.problems
 
 
@@ -489,8 +493,17 @@ def seabed_m(src: SourceGrid, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     return np.where(outside, np.nan, bilinear)
 
 
-def water_problems(src: SourceGrid, points: list[tuple[str, tuple[float, float, float]]], min_water_m: float):
-    """Points (label, work xyz) with less than ``min_water_m`` of water above or below them."""
+def water_problems(
+    src: SourceGrid,
+    points: list[tuple[str, tuple[float, float, float]]],
+    min_water_m: float,
+    rule: str | None = None,
+):
+    """Points (label, work xyz) with less than ``min_water_m`` of water above or below them.
+
+    ``rule``: what the message says the point must keep (default: the config's min_water_m).
+    """
+    rule = rule or f"the config's missions.min_water_m is {min_water_m:g} m"
     if not points:
         return []
     xyz = np.array([p for _, p in points], dtype=float)
@@ -509,7 +522,7 @@ def water_problems(src: SourceGrid, points: list[tuple[str, tuple[float, float, 
         elif p[2] < min_water_m - 1e-6 or b - p[2] < min_water_m - 1e-6:
             out.append(
                 f"{label} {where} has {p[2]:.2f} m of water above and {b - p[2]:.2f} m below it (seabed "
-                f"{b:.2f} m on {src.source}); the config's missions.min_water_m is {min_water_m:g} m"
+                f"{b:.2f} m on {src.source}); {rule}"
             )
         else:
             continue
