@@ -510,3 +510,20 @@ def test_capture_missions_wait_for_the_last_vehicle_then_shrink(tmp_path):
     validator = _qgc_validator()
     for p in export_qgc.write_qgc_plans(plan, tmp_path):
         assert sorted(validator.iter_errors(json.loads(p.read_text())), key=str) == []
+
+
+def test_route_simplification_never_leaves_the_checked_legs_nor_goes_deeper():
+    """The planner checked its transit's legs against land and the seabed: a simplified route may only
+    drop samples along a straight leg, and never run deeper than them (a 5 m 3-D tolerance cut a
+    Medes shore's corner by 2 m)."""
+    from geocage.export.gpx import _rdp_keep
+
+    corner = np.array([[0.0, 0.0, 5.0], [50.0, 3.0, 5.0], [100.0, 0.0, 5.0]])  # 3 m round a point of land
+    assert _rdp_keep(corner, 5.0).all()
+    over_shoal = np.array([[0.0, 0.0, 10.0], [50.0, 0.0, 8.0], [100.0, 0.0, 10.0]])  # up 2 m over a shoal
+    assert _rdp_keep(over_shoal, 5.0).all()
+    samples = np.array([[0, 0, 0], [25, 0, 5], [50, 0, 10], [75, 0, 10], [100, 0, 10]], dtype=float)
+    # along one leg: the even descent and the level run go; the bend at 50 m stays (straight across it
+    # would be shallower there, which is allowed, but 3.5 m off in 3-D is past the tolerance of 1 m)
+    assert _rdp_keep(samples, 1.0).tolist() == [True, False, True, False, True]
+    assert _rdp_keep(samples, 5.0).tolist() == [True, False, False, False, True]  # shallower across: safe

@@ -80,8 +80,20 @@ def vehicle_route(plan: Plan, auv_id: int, *, tolerance_m: float = 5.0) -> tuple
     return np.vstack(points), np.concatenate(holds)
 
 
+_SAME_M = 0.01  # a dropped vertex lies this close to the kept route across it, or the route is shallower
+
+
 def _rdp_keep(points: np.ndarray, tolerance_m: float) -> np.ndarray:
-    """Boolean mask of the vertices Ramer-Douglas-Peucker keeps, in 3-D."""
+    """Boolean mask of the vertices a Ramer-Douglas-Peucker simplification keeps, safely.
+
+    A vertex is dropped only if the straight route across it passes within
+    ``tolerance_m`` in 3-D, within a centimetre horizontally and no deeper
+    than the vertex. The planner checked its transit's legs against land
+    and the seabed; the simplified route then runs over exactly those legs
+    (only samples along a straight leg go), never deeper, so it cannot cut
+    a shore's corner or dip into a shoal. (A plain 3-D tolerance of 5 m let
+    a Medes route cut a land cell by its corner.)
+    """
     keep = np.zeros(len(points), dtype=bool)
     keep[[0, -1]] = True
     stack = [(0, len(points) - 1)]
@@ -94,9 +106,15 @@ def _rdp_keep(points: np.ndarray, tolerance_m: float) -> np.ndarray:
         rel = points[i + 1 : j] - a
         denom = float(ab @ ab)
         t = np.clip(rel @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(rel))
-        dist = np.linalg.norm(rel - np.outer(t, ab), axis=1)
-        k = int(np.argmax(dist))
-        if dist[k] > tolerance_m:
+        off3 = np.linalg.norm(rel - np.outer(t, ab), axis=1) - tolerance_m
+        ab2 = ab[:2]
+        denom2 = float(ab2 @ ab2)
+        t2 = np.clip(rel[:, :2] @ ab2 / denom2, 0.0, 1.0) if denom2 > 0 else np.zeros(len(rel))
+        off2 = np.linalg.norm(rel[:, :2] - np.outer(t2, ab2), axis=1) - _SAME_M
+        deeper = (a[2] + t2 * ab[2]) - points[i + 1 : j, 2] - _SAME_M  # the route across, below the vertex
+        worst = np.maximum(np.maximum(off3, off2), deeper)
+        k = int(np.argmax(worst))
+        if worst[k] > 0:
             keep[i + 1 + k] = True
             stack.extend([(i, i + 1 + k), (i + 1 + k, j)])
     return keep
