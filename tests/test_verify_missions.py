@@ -354,3 +354,6 @@ def test_a_simulated_phase_names_why_it_cannot_be_verified(contain_plan, tmp_pat
     _write(folder / "summary.json", summary)
     with pytest.raises(InputError, match=r"sighting_source = 'detection'.*simulation"):
         verify_plan(folder)
+    summary["sighting_source"] = "first"  # a simulation's first phase: the config's own sighting 0
+    _write(folder / "summary.json", summary)
+    assert verify_plan(folder).closed

@@ -316,7 +316,7 @@ def verify_plan(
         msg = f"{summary_path}: cage_type = {final!r}; use containing or capturing (re-run geocage plan)"
         raise InputError(msg)
     source = summary.get("sighting_source")
-    if source is not None and source != "config":
+    if source is not None and source not in ("config", "first"):  # "first": the config's sighting 0
         msg = (
             f"{summary_path}: sighting_source = {source!r}: this phase of a simulation is planned around a "
             "sighting the simulation made (not one of the config's entity.sightings), so verify cannot "
