@@ -175,7 +175,7 @@ def _station_depths(terrain: Terrain, centre_xy, unit: np.ndarray, r_out: float,
     x = (centre_xy[0] + unit[:, 0:1] * t[None, :]).ravel()
     y = (centre_xy[1] + unit[:, 1:2] * t[None, :]).ravel()
     # the shallowest plausible seabed (a vehicle holds above it), not the entity's deepest one
-    seabed = np.fmin(terrain.depth_at(x, y), terrain.shallow_at(x, y)).reshape(len(unit), -1)
+    seabed = terrain.vehicle_seabed_at(x, y).reshape(len(unit), -1)
     col_f, row_f = ~terrain.transform @ (x, y)
     rows, cols = np.floor(row_f).astype(int), np.floor(col_f).astype(int)
     inside = (rows >= 0) & (rows < terrain.shape[0]) & (cols >= 0) & (cols < terrain.shape[1])

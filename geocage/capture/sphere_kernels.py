@@ -438,7 +438,7 @@ def station_water(terrain: Terrain, xyd: np.ndarray) -> tuple[np.ndarray, list[s
     """
     x, y = xyd[:, 0], xyd[:, 1]
     seabed = terrain.depth_at(x, y)
-    shallow = np.fmin(seabed, terrain.shallow_at(x, y))
+    shallow = terrain.vehicle_seabed_at(x, y)
     reasons = []
     for d, s, v in zip(xyd[:, 2], seabed, shallow, strict=True):
         if not math.isfinite(s):

@@ -38,20 +38,10 @@ def normals(line_xy: np.ndarray, closed: bool) -> np.ndarray:
 def vehicle_depths(terrain: Terrain, xy: np.ndarray, normal: np.ndarray, height: float) -> np.ndarray:
     """A vehicle's seabed on both sides at ``height`` along the normals, shape (n, 2); NaN as 0.
 
-    The shallowest plausible seabed there (:func:`vehicle_seabed_m`).
+    The shallowest plausible seabed there (:meth:`~geocage.terrain.read.Terrain.vehicle_seabed_at`).
     """
-    sides = [vehicle_seabed_m(terrain, *(xy + sign * height * normal).T) for sign in (1.0, -1.0)]
+    sides = [terrain.vehicle_seabed_at(*(xy + sign * height * normal).T) for sign in (1.0, -1.0)]
     return np.nan_to_num(np.column_stack(sides), nan=0.0)
-
-
-def vehicle_seabed_m(terrain: Terrain, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The seabed a vehicle holding at (x, y) must stay above: the shallowest plausible one.
-
-    The bilinear seabed of the work grid (deepest source depth per cell, the
-    entity's model) and the shallowest source depth of the cells it draws on
-    (:meth:`geocage.terrain.read.Terrain.shallow_at`), whichever is less.
-    """
-    return np.fmin(terrain.depth_at(x, y), terrain.shallow_at(x, y))
 
 
 @dataclass(slots=True, eq=False)

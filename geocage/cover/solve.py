@@ -29,7 +29,6 @@ from geocage.cover.problem import (
     candidate_grid,
     near,
     sample_grid,
-    vehicle_seabed_m,
 )
 from geocage.cover.stagger import dp_stagger
 from geocage.errors import InfeasibleError, InputError
@@ -325,7 +324,7 @@ def place_vehicles(prob: Problem, st: ck.Pts) -> np.ndarray:
             away[sel] = np.column_stack([e_minus, e_plus])
     standoff = prob.cone.reach_m * R_OPT - away  # the wall's farthest point stays in front of the base
     apex = [st.xy + standoff[:, k : k + 1] * sign * normal for k, sign in ((0, 1.0), (1, -1.0))]
-    dv = np.column_stack([np.nan_to_num(vehicle_seabed_m(prob.terrain, *a.T), nan=0.0) for a in apex])
+    dv = np.column_stack([np.nan_to_num(prob.terrain.vehicle_seabed_at(*a.T), nan=0.0) for a in apex])
     cone = prob.cone
     wet = dv - ck.MIN_WATER_M.get() >= st.z[:, None]  # the vehicle keeps min_water_m above the seabed
     sees = cone.slope * standoff > cone.drift_m * math.hypot(1.0, cone.slope)  # covers its own point

@@ -166,11 +166,7 @@ def _depth_profiles(terrain: Terrain, pairs, starts: np.ndarray, targets: np.nda
     if not dense:
         return []
     every = np.vstack([d for d, _ in dense])
-    seabed_all = np.fmin(
-        terrain.depth_at(every[:, 0], every[:, 1]),
-        terrain.shallow_at(every[:, 0], every[:, 1], reach_cells=1.25),
-    )
-    seabed_all = np.nan_to_num(seabed_all, nan=0.0)
+    seabed_all = np.nan_to_num(terrain.vehicle_seabed_at(every[:, 0], every[:, 1], reach_cells=1.25), nan=0.0)
     ceiling_all = np.maximum(seabed_all - seabed_clearance_m(seabed_all), 0.0)
     bounds = np.cumsum([0] + [len(d) for d, _ in dense])
     out = []

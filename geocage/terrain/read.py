@@ -239,6 +239,17 @@ class Terrain:
             return self._shallowest_near(fr, fc, max(float(reach_cells) - 0.5, 0.5 - 1e-9))
         return self._shallowest_near(fr, fc, float(reach_cells))
 
+    def vehicle_seabed_at(
+        self, x_m: np.ndarray | float, y_m: np.ndarray | float, *, reach_cells: float = 1.0
+    ) -> np.ndarray:
+        """The seabed a vehicle at points must stay above: the shallowest plausible one (m).
+
+        The bilinear seabed (:meth:`depth_at`, the deepest source depth per
+        cell: the entity's model) and :meth:`shallow_at` (``reach_cells``),
+        whichever is less; the entity's escape keeps the deepest.
+        """
+        return np.fmin(self.depth_at(x_m, y_m), self.shallow_at(x_m, y_m, reach_cells=reach_cells))
+
     def _shallowest_near(self, fr: np.ndarray, fc: np.ndarray, reach_cells: float) -> np.ndarray:
         """Least shallow seabed of the cells whose centre is within ``reach_cells`` of (fr, fc)."""
         rows, cols = self.shape
