@@ -231,25 +231,39 @@ def _slices(n: int, d: int) -> tuple[slice, slice]:
     return slice(-d, n), slice(0, n + d)
 
 
-def _blocked(land: np.ndarray, dr: int, dc: int) -> np.ndarray | None:
-    """Tail-shaped mask of edges of family (dr, dc) whose segment runs over land."""
-    rows, cols = land.shape
-    rs, _ = _slices(rows, dr)
-    cs, _ = _slices(cols, dc)
-    r0, c0 = rs.start, cs.start
-    nr, nc = rs.stop - rs.start, cs.stop - cs.start
+def _dropped(
+    land: np.ndarray, dr: int, dc: int, at: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """Edges of family (dr, dc) that carry nothing: an end on land, or the segment running over land.
+
+    Tail-shaped over the whole grid, or, with ``at`` (row and column arrays of
+    tail cells), for those edges only.
+    """
+    if at is None:
+        rows, cols = land.shape
+        rs, _ = _slices(rows, dr)
+        cs, _ = _slices(cols, dc)
+        r0, c0 = rs.start, cs.start
+        nr, nc = rs.stop - rs.start, cs.stop - cs.start
+
+        def cell(rr: int, cc: int) -> np.ndarray:
+            return land[r0 + rr : r0 + rr + nr, c0 + cc : c0 + cc + nc]
+
+    else:
+        tr, tc = at
+
+        def cell(rr: int, cc: int) -> np.ndarray:
+            return land[tr + rr, tc + cc]
+
+    drop = cell(0, 0) | cell(dr, dc)
     sc = 1 if dc > 0 else -1
-
-    def cell(rr: int, cc: int) -> np.ndarray:
-        return land[r0 + rr : r0 + rr + nr, c0 + cc : c0 + cc + nc]
-
     if abs(dr) + abs(dc) <= 1:
-        return None
+        return drop
     if abs(dr) == 1 and abs(dc) == 1:  # diagonal: both side cells must be land
-        return cell(0, dc) & cell(dr, 0)
+        return drop | (cell(0, dc) & cell(dr, 0))
     if abs(dc) == 2:  # (1, ±2): crosses (0, ±1) and (1, ±1)
-        return cell(0, sc) | cell(1, sc)
-    return cell(1, 0) | cell(1, dc)  # (2, ±1): crosses (1, 0) and (1, ±1)
+        return drop | cell(0, sc) | cell(1, sc)
+    return drop | cell(1, 0) | cell(1, dc)  # (2, ±1): crosses (1, 0) and (1, ±1)
 
 
 Window = tuple[int, int, int, int]  # (row0, row1, col0, col1): rows row0..row1-1, cols col0..col1-1
@@ -330,12 +344,8 @@ def iter_edge_grids(
     for k, (dr, dc) in enumerate(offsets):
         rt, rh = _slices(rows, int(dr))
         ct, ch = _slices(cols, int(dc))
-        drop = land[rt, ct] | land[rh, ch]
-        blocked = _blocked(land, int(dr), int(dc))
-        if blocked is not None:
-            drop |= blocked
         ends = depth[rt, ct], depth[rh, ch], unknown[rt, ct], unknown[rh, ch]
-        yield k, (rt, ct), (rh, ch), _capacity_m2(*ends, drop, lengths[k])
+        yield k, (rt, ct), (rh, ch), _capacity_m2(*ends, _dropped(land, int(dr), int(dc)), lengths[k])
 
 
 def _capacity_m2(
@@ -371,10 +381,7 @@ def iter_crossing_capacities(
         i, j = np.nonzero(inside[rt, ct] != inside[rh, ch])
         ta, tb = i + rt.start, j + ct.start
         ha, hb = ta + int(dr), tb + int(dc)
-        drop = land[ta, tb] | land[ha, hb]
-        blocked = _blocked(land, int(dr), int(dc))
-        if blocked is not None:
-            drop |= blocked[i, j]
+        drop = _dropped(land, int(dr), int(dc), at=(ta, tb))  # only at the crossing edges
         ua, ub = unknown[ta, tb], unknown[ha, hb]
         da = np.where(drop | ua, 0.0, np.nan_to_num(depth_m[ta, tb], nan=0.0))
         db = np.where(drop | ub, 0.0, np.nan_to_num(depth_m[ha, hb], nan=0.0))
