@@ -568,19 +568,25 @@ def test_designs_that_run_ahead_of_the_fleet_still_find_its_cage_at_a_slower_pac
     honest = search.run_search(scn).best
     assert honest.reachable
 
+    seen = []
+
     def run(paces):
         cache = _Cache(scn)
         cache.design_fleet_s = scn.deploy_s + (cache.fleet_s - scn.deploy_s) / 2.5
         old, search.DESIGN_PACES = search.DESIGN_PACES, paces
+        seen.clear()
         try:
-            return search.run_search(scn, cache=cache)
+            return search.run_search(scn, cache=cache, on_evaluated=seen.append)
         finally:
             search.DESIGN_PACES = old
 
     ahead = run(())
     assert not ahead.best.reachable and search._near_miss(ahead, scn)
-    found = run(search.DESIGN_PACES)
+    found = run((0.4, *search.DESIGN_PACES))  # a first retry as ahead of the fleet as the first search
     assert found.best.reachable
     assert len(found.best.stations_xyz_m) == len(honest.stations_xyz_m)
     assert found.best.margin_s == pytest.approx(honest.margin_s, abs=1.0)
     assert any(entry.get("design_pace", 1.0) > 1.0 for entry in found.trace)
+    assert found.trace == seen  # every design time of every search tried, in order
+    assert {entry.get("design_pace") for entry in found.trace} >= {None, 0.4}
+    assert found.max_flows > ahead.max_flows

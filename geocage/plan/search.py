@@ -1113,18 +1113,30 @@ def run_search(
     found = _Search(cache, bound=bound, on_evaluated=on_evaluated).run()
     if not _near_miss(found, scn):
         return found
+    tried = [found]
     for pace in DESIGN_PACES:
         again = _Search(cache.paced(pace), bound=bound, on_evaluated=on_evaluated).run()
+        tried.append(again)
         if again.best is not None and again.best.reachable:
             logger.info("cages designed as for a fleet %.2f times slower: one closes in time", pace)
             why = f"{again.why} (cages designed for a fleet {pace:g} times slower; at its own: {found.why})"
-            return replace(
-                again,
-                trace=found.trace + again.trace,
-                why=why,
-                evals=found.evals + again.evals,
-            )
-    return found
+            return _all_tried(again, tried, cache, why)
+    paces = ", ".join(f"{p:g}" for p in DESIGN_PACES)
+    return _all_tried(found, tried, cache, f"{found.why} (also designed for a fleet {paces} times slower)")
+
+
+def _all_tried(chosen: SearchResult, tried: list[SearchResult], cache: _Cache, why: str) -> SearchResult:
+    """``chosen`` with the trace, evaluations and work of every search tried (each paced cache counts
+    on from the first one's counts when it was made)."""
+    extra = tried[1:]
+    return replace(
+        chosen,
+        trace=[entry for r in tried for entry in r.trace],
+        why=why,
+        evals=[e for r in tried for e in r.evals],
+        max_flows=cache.max_flows + sum(r.max_flows - cache.max_flows for r in extra),
+        covers=cache.covers + sum(r.covers - cache.covers for r in extra),
+    )
 
 
 def _near_miss(found: SearchResult, scn: Scenario) -> bool:
