@@ -54,6 +54,13 @@ def sample_survey(tmp_path_factory) -> tuple[Path, Path]:
     return write_sample(tmp_path_factory.mktemp("sample"))
 
 
+def sample_config_text(raster: Path, coast: Path) -> str:
+    """``pipelines/sample.toml`` with its data paths on a written sample (:func:`sample_survey`)."""
+    text = (ROOT / "pipelines" / "sample.toml").read_text()
+    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
+    return text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+
+
 # --- ../shared beside the checkout ----------------------------------------------------------
 SHARED = SHARED_DATA.parent
 

@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import json
 from datetime import datetime, timedelta
-from pathlib import Path
 
 import pytest
 
-from tests.conftest import run_cli
+from tests.conftest import run_cli, sample_config_text
 
-ROOT = Path(__file__).resolve().parents[1]
 DEPLOY = "2026-05-20T12:05:00Z"
 EARLY_SIGHTING = (
     '  { lon = -123.45, lat = 49.20, depth_m = 50.0, time = "2026-05-20T12:00:00Z" },\n'
@@ -35,9 +33,7 @@ def early_capture(sample_survey, tmp_path_factory):
     """``pipelines/sample.toml`` with a second sighting at 12:02, three minutes before the deployment."""
     raster, coast = sample_survey
     base = tmp_path_factory.mktemp("capture-early")
-    text = (ROOT / "pipelines" / "sample.toml").read_text()
-    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
-    text = text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+    text = sample_config_text(raster, coast)
     one = '  { lon = -123.45, lat = 49.20, depth_m = 50.0, time = "2026-05-20T12:00:00Z" },\n'
     assert one in text and f'deploy_time = "{DEPLOY}"' in text
     config = base / "capearly.toml"

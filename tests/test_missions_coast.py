@@ -25,6 +25,7 @@ from geocage.cover.wall import cover_wall
 from geocage.errors import InfeasibleError
 from geocage.reach.fields import transit_routes
 from geocage.terrain import make_terrain
+from tests.conftest import sample_config_text
 
 ROOT = Path(__file__).resolve().parents[1]
 X0, Y0 = 500_000.0, 6_012_000.0
@@ -86,10 +87,7 @@ def sample_plan(sample_survey, tmp_path_factory):
     """``pipelines/sample.toml`` on the written sample, deployed 10 min after the sighting."""
     raster, coast = sample_survey
     base = tmp_path_factory.mktemp("sample-plan")
-    text = (ROOT / "pipelines" / "sample.toml").read_text()
-    text = text.replace("../out/sample-data/salish_sea.tif", str(raster)).replace(
-        "../out/sample-data/salish_sea_land.shp", str(coast)
-    )
+    text = sample_config_text(raster, coast)
     config = base / "sample.toml"
     config.write_text(text)
     out = base / "out"

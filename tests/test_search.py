@@ -17,6 +17,7 @@ from geocage.config import load_config
 from geocage.errors import InfeasibleError, InputError
 from geocage.plan import plan_scenario, prepare_scenario, size_fleet
 from geocage.plan.search import SCAN_FACTOR, _Cache, _Search
+from tests.conftest import sample_config_text
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL_M = 25.0
@@ -524,9 +525,7 @@ def test_walls_with_too_few_vehicles_in_time_never_close_in_time(tmp_path, near)
 def sample_cfg(sample_survey, tmp_path_factory):
     """``pipelines/sample.toml`` on the written sample (32 vehicles, an orca at 0.6 m/s)."""
     raster, coast = sample_survey
-    text = (ROOT / "pipelines" / "sample.toml").read_text()
-    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
-    text = text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+    text = sample_config_text(raster, coast)
     path = tmp_path_factory.mktemp("sample-cfg") / "sample.toml"
     path.write_text(text)
     return load_config(path)

@@ -20,15 +20,13 @@ import pytest
 
 from geocage.errors import InputError
 from geocage.verify import verify_plan
+from tests.conftest import sample_config_text
 
-ROOT = Path(__file__).resolve().parents[1]
 CAPTURE_SIGHTING = '{ lon = -123.455, lat = 49.203, depth_m = 60.0, time = "2026-05-20T12:30:00Z" },\n'
 
 
 def _config(raster: Path, coast: Path, out: Path, *, capture: bool) -> Path:
-    text = (ROOT / "pipelines" / "sample.toml").read_text()
-    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
-    text = text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+    text = sample_config_text(raster, coast)
     if capture:
         head, sep, tail = text.partition("sightings = [\n")
         first, nl, rest = tail.partition("\n")

@@ -27,6 +27,7 @@ from pyproj import Transformer
 from test_verify import FLEET_M_S, lonlat, ring_scenario, sha256_file, write_plan
 
 from geocage.verify import verify_plan
+from tests.conftest import sample_config_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,9 +75,7 @@ def sample_plan(sample_survey, tmp_path_factory) -> Path:
     """``geocage plan pipelines/sample.toml`` on the written sample."""
     raster, coast = sample_survey
     base = tmp_path_factory.mktemp("timing-sample")
-    text = (ROOT / "pipelines" / "sample.toml").read_text()
-    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
-    text = text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+    text = sample_config_text(raster, coast)
     config = base / "sample.toml"
     config.write_text(text)
     out = base / "plan"

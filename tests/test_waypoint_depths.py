@@ -26,11 +26,11 @@ from tests.conftest import (
     SYN_ORIGIN_XY_M,
     SYN_SHAPE,
     run_cli,
+    sample_config_text,
     synthetic_elevation,
     write_synthetic_survey,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 NAV_WAYPOINT, NAV_LOITER_UNLIM = 16, 17
 TOL_M = 0.05  # the missions' depths are rounded to centimetres
 
@@ -145,9 +145,7 @@ def test_synthetic_shoals_finer_than_the_work_grid_keep_min_water(bumpy_survey, 
 
 def test_the_sample_plan_keeps_min_water_above_the_source_seabed(sample_survey, tmp_path):
     raster, coast = sample_survey
-    text = (ROOT / "pipelines" / "sample.toml").read_text()
-    text = text.replace("../out/sample-data/salish_sea.tif", str(raster))
-    text = text.replace("../out/sample-data/salish_sea_land.shp", str(coast))
+    text = sample_config_text(raster, coast)
     config = tmp_path / "sample.toml"
     config.write_text(text)
     out = tmp_path / "out"
