@@ -131,6 +131,13 @@ def _mission(folder: Path, auv: int, sub: str = "") -> tuple[Path, dict]:
     return path, _read(path)
 
 
+def _first_mission(plan: Path, tmp_path: Path) -> tuple[Path, int, Path, dict]:
+    """A copy of ``plan`` to tamper with: the folder, its first containing station's auv and that mission."""
+    folder = _copy(plan, tmp_path)
+    auv = _stations(folder)[0]["properties"]["auv_id"]
+    return (folder, auv, *_mission(folder, auv))
+
+
 def _fails_with(folder: Path, pattern: str) -> None:
     result = verify_plan(folder)
     assert not result.closed, result.message
@@ -150,9 +157,7 @@ def test_the_written_plans_missions_and_routes_agree_with_verify(contain_plan, c
 
 
 def test_a_moved_station_waypoint_in_a_mission_is_a_mismatch(contain_plan, tmp_path):
-    folder = _copy(contain_plan, tmp_path)
-    auv = _stations(folder)[0]["properties"]["auv_id"]
-    path, doc = _mission(folder, auv)
+    folder, auv, path, doc = _first_mission(contain_plan, tmp_path)
     for item in doc["mission"]["items"]:
         if item["command"] in (16, 17):
             item["params"][5] += 0.05  # about 3.6 km east
@@ -165,9 +170,7 @@ def test_a_moved_station_waypoint_in_a_mission_is_a_mismatch(contain_plan, tmp_p
 
 
 def test_a_mission_one_metre_deeper_than_its_station_is_a_mismatch(contain_plan, tmp_path):
-    folder = _copy(contain_plan, tmp_path)
-    auv = _stations(folder)[0]["properties"]["auv_id"]
-    path, doc = _mission(folder, auv)
+    folder, auv, path, doc = _first_mission(contain_plan, tmp_path)
     item = next(i for i in doc["mission"]["items"] if i["command"] == 16)
     item["params"][6] -= 1.0
     item["Altitude"] = item["params"][6]
@@ -176,9 +179,7 @@ def test_a_mission_one_metre_deeper_than_its_station_is_a_mismatch(contain_plan,
 
 
 def test_a_missing_or_an_extra_mission_file_is_a_mismatch(contain_plan, tmp_path):
-    folder = _copy(contain_plan, tmp_path)
-    auv = _stations(folder)[0]["properties"]["auv_id"]
-    path, _ = _mission(folder, auv)
+    folder, auv, path, _ = _first_mission(contain_plan, tmp_path)
     shutil.move(path, folder / "mission-auv99.plan")
     result = verify_plan(folder)
     assert not result.closed
@@ -188,9 +189,7 @@ def test_a_missing_or_an_extra_mission_file_is_a_mismatch(contain_plan, tmp_path
 
 
 def test_a_mission_faster_than_the_fleet_or_slower_than_timed_is_a_mismatch(contain_plan, tmp_path):
-    folder = _copy(contain_plan, tmp_path / "fast")
-    auv = _stations(folder)[0]["properties"]["auv_id"]
-    path, doc = _mission(folder, auv)
+    folder, auv, path, doc = _first_mission(contain_plan, tmp_path / "fast")
     doc["mission"]["items"][0]["params"][1] = 8.0
     _write(path, doc)
     _fails_with(
@@ -202,9 +201,7 @@ def test_a_mission_faster_than_the_fleet_or_slower_than_timed_is_a_mismatch(cont
 
 
 def test_a_mission_that_stops_holding_or_holds_on_the_way_is_a_mismatch(contain_plan, tmp_path):
-    folder = _copy(contain_plan, tmp_path)
-    auv = _stations(folder)[0]["properties"]["auv_id"]
-    path, doc = _mission(folder, auv)
+    folder, auv, path, doc = _first_mission(contain_plan, tmp_path)
     original = json.loads(json.dumps(doc))
     doc["mission"]["items"] = [i for i in doc["mission"]["items"] if i["command"] != 17]
     _write(path, doc)
