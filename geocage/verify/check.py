@@ -51,7 +51,6 @@ from pyproj import CRS, Transformer
 from pyproj.exceptions import CRSError
 
 from geocage.errors import InputError
-from geocage.verify.closing import late_stations
 from geocage.verify.inputs import Inputs, read_inputs
 from geocage.verify.leak import Leak
 from geocage.verify.missions import check_missions
@@ -354,9 +353,6 @@ def verify_plan(
     phases = recompute_phases(
         inp, claims, src, expected, tol, str(capture.get("shape", "sphere")), shrink_claimed=shrink
     )
-    for ph in phases:  # the timing verdict from verify's own data only, never the plan's cage lines
-        if ph.setup is not None and ph.cage_type in ("containing", "capturing"):
-            ph.late = late_stations(src, ph.setup, ph.arrivals)
     _close_claims(summary, phases, problems)
     problems.extend(check_missions(folder, summary, claims, phases, inp, src))
     _sighting_claims(claims, inp, work, problems)

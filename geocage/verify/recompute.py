@@ -35,6 +35,7 @@ import shapely
 from pyproj import Transformer
 
 from geocage.errors import InputError
+from geocage.verify.closing import late_stations
 from geocage.verify.inputs import Inputs
 from geocage.verify.phase import PhaseSetup, Sensor
 from geocage.verify.plan_files import PhaseClaims, PlanClaims, StationClaim, TransitClaim
@@ -225,37 +226,6 @@ def _vehicle_problems(pc: PhaseClaims, inp: Inputs) -> list[str]:
     return list(dict.fromkeys(out))
 
 
-def _late_on_trace(phase: Phase, setup: PhaseSetup, src: SourceGrid) -> None:
-    """Stations whose vehicle arrives after the entity can reach the cage's trace within their range."""
-    lines = setup.lines
-    if lines is None or lines.is_empty or not setup.sensors:
-        return
-    step = 0.25 * min(src.cell_dx_m, src.cell_dy_m)
-    pts = shapely.get_coordinates(shapely.segmentize(lines, step))
-    row, col = src.work_to_rc(pts[:, 0], pts[:, 1])
-    rows, cols = src.shape
-    t = np.full(len(pts), np.inf)
-    for dr in (-1e-6, 1e-6):  # a point on a cell side is in both cells: each bounds it from below
-        for dc in (-1e-6, 1e-6):
-            r = np.clip(np.floor(row + dr).astype(int), 0, rows - 1)
-            c = np.clip(np.floor(col + dc).astype(int), 0, cols - 1)
-            t = np.minimum(t, np.where(np.isfinite(setup.arrival_s[r, c]), setup.arrival_s[r, c], np.inf))
-    sx, sy, _ = setup.sighting_xyz
-    t = np.maximum(
-        np.where(np.isfinite(t), t, 0.0), np.hypot(pts[:, 0] - sx, pts[:, 1] - sy) / setup.entity_speed_m_s
-    )
-    for s in setup.sensors:
-        arrive = phase.arrivals.get(s.auv_id)
-        if arrive is None:
-            continue
-        near = np.hypot(pts[:, 0] - s.station_xyz[0], pts[:, 1] - s.station_xyz[1]) <= s.range_m
-        if not near.any():
-            continue
-        k = int(np.argmin(np.where(near, t, np.inf)))
-        if arrive > t[k]:
-            phase.late.append((s.auv_id, arrive - float(t[k]), (float(pts[k, 0]), float(pts[k, 1]))))
-
-
 def _area_holds_spread(phase: Phase, setup: PhaseSetup, src: SourceGrid, tol_m: float) -> None:
     """The plan's contaminated area must hold the recomputed contaminated set at closing."""
     spread = (setup.arrival_s <= setup.horizon_s) & ~src.land
@@ -366,7 +336,8 @@ def recompute_phases(
             arrival, horizon, inp.entity_speed_m_s, shell,
         )  # fmt: skip
         _area_holds_spread(phase, phase.setup, src, tol_m)
-        _late_on_trace(phase, phase.setup, src)
+        # the timing verdict from verify's own data only (the stations), never the plan's cage lines
+        phase.late = late_stations(src, phase.setup, phase.arrivals)
         if shrink is not None:
             out.append(_shrunk_phase(phase, pc, sensors, shrink))
         elif unchecked is not None:
